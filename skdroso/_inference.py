@@ -1,0 +1,129 @@
+"""Fast inference for one or many fly classifiers at once.
+
+A :class:`FlyStack` holds the projections and output layers of ``n_members``
+fly classifiers that share the input width and the classes, laid out so that a
+single call encodes every member and computes every member's logits:
+
+- the members' projections are stacked into one sparse matrix, so one sparse
+  product gives all activations;
+- the int8 weights are stacked into one ``(n_members, n_neurons, n_classes)``
+  array. For a few images the logits are integer sums of the rows selected by
+  the codes (no float copy of the weights is made); for a batch, one BLAS
+  product per member on the integer-valued float32 weights. Both give exactly
+  the same integers (see :mod:`skdroso._quantize`), so a frame gets the same
+  scores alone or in a batch.
+
+A single DrosoNet is a stack of one member: there is one inference path.
+"""
+
+import numpy as np
+
+from ._encoding import (
+    binarize_top,
+    fly_projection_indices,
+    project,
+    stack_projections,
+)
+from ._softmax import softmax
+
+# below this many images, integer row sums beat a BLAS product per member
+_GATHER_MAX_ROWS = 4
+
+
+class FlyStack:
+    """Stacked fly encoders and output layers of several members.
+
+    Parameters
+    ----------
+    indices : list of ndarray of shape (n_neurons, c)
+        Pixel indices of each member's neurons.
+    n_features : int
+        Input width.
+    n_active : int
+        Ones per code (the same for every member).
+    weights : ndarray of shape (n_members, n_neurons, n_classes)
+        int8 weights (quantised members) or float32 weights.
+    scale : ndarray of shape (n_members, n_classes) or None
+        Per-column scales of int8 weights; ``None`` for float weights.
+    bias : ndarray of shape (n_members, n_classes), float32
+    """
+
+    def __init__(self, indices, n_features, n_active, weights, scale, bias):
+        self.HT = stack_projections(indices, n_features)
+        self.n_members, self.n_neurons, self.n_classes = weights.shape
+        self.n_active = n_active
+        self.weights = weights
+        self.scale = scale
+        self.bias = bias
+
+    @classmethod
+    def from_classifiers(cls, classifiers, indices=None):
+        """Stack fitted fly classifiers that share input width, code and classes.
+
+        Parameters
+        ----------
+        classifiers : list of fitted DrosoNet or FlyNet classifiers
+            All with the same ``n_features_in_``, ``n_neurons``,
+            ``sampling_ratio``, ``n_active_``, number of classes and
+            ``quantize``.
+        indices : list of ndarray, default=None
+            The members' projection indices when already at hand; rebuilt from
+            the members' seeds (in one vectorised call) otherwise.
+
+        Returns
+        -------
+        stack : FlyStack
+        """
+        first = classifiers[0]
+        if indices is None:
+            seeds = [clf.projection_seed_ for clf in classifiers]
+            indices = fly_projection_indices(
+                first.n_features_in_, first.n_neurons, first.sampling_ratio, seeds
+            )
+        weights = np.stack([clf.weights_ for clf in classifiers])
+        if first.weight_scale_ is None:
+            scale = None
+            # float layers sum in float64 so batch size cannot change the bits
+            weights = weights.astype(np.float64)
+        else:
+            scale = np.stack([clf.weight_scale_ for clf in classifiers])
+        bias = np.stack([clf.intercept_ for clf in classifiers])
+        return cls(list(indices), first.n_features_in_, first.n_active_, weights, scale, bias)
+
+    def codes(self, X):
+        """Binary codes of every member, shape (n_members, n_samples, n_neurons)."""
+        F = project(X, self.HT)  # (n_samples, n_members * n_neurons)
+        F = F.reshape(len(X) * self.n_members, self.n_neurons)
+        O = binarize_top(F, self.n_active)
+        return O.reshape(len(X), self.n_members, self.n_neurons).transpose(1, 0, 2)
+
+    def logits(self, X):
+        """Logits of every member, shape (n_members, n_samples, n_classes), float32."""
+        O = self.codes(X)
+        if self.scale is None:
+            acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
+            return acc + self.bias[:, None, :]
+        if len(X) <= _GATHER_MAX_ROWS:
+            acc = self._integer_sums(O)
+        else:
+            acc = np.empty((self.n_members, len(X), self.n_classes), np.float32)
+            for m in range(self.n_members):
+                np.matmul(O[m].astype(np.float32), self.weights[m], out=acc[m])
+        acc *= self.scale[:, None, :]
+        acc += self.bias[:, None, :]
+        return acc
+
+    def _integer_sums(self, O):
+        n_samples = O.shape[1]
+        acc = np.empty((self.n_members, n_samples, self.n_classes), np.float32)
+        member = np.arange(self.n_members)[:, None]
+        for i in range(n_samples):
+            # every code has exactly n_active ones: gather those weight rows
+            active = np.nonzero(O[:, i])[1].reshape(self.n_members, self.n_active)
+            acc[:, i] = self.weights[member, active].sum(axis=1, dtype=np.int32)
+        return acc
+
+    def proba(self, X):
+        """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
+        logits = self.logits(X)
+        return softmax(logits.reshape(-1, self.n_classes)).reshape(logits.shape)

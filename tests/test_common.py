@@ -1,0 +1,49 @@
+"""scikit-learn's estimator checks on every skdroso estimator.
+
+Every expected failure is named here with its reason: it is a debt written
+down, never a hidden skip.
+"""
+
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from skdroso import DrosoNetClassifier, FlyNetClassifier
+
+_STOCHASTIC_WEIGHTS = (
+    "the softmax layer is trained by Adam over shuffled mini-batches, so a weight"
+    " of 2 and a repeated sample take different optimisation paths (scikit-learn"
+    " lists the same expected failure for SGDClassifier)"
+)
+
+# Small settings keep the checks fast; they change no behaviour under test.
+ESTIMATORS = [
+    DrosoNetClassifier(n_neurons=32, max_iter=10),
+    FlyNetClassifier(max_iter=50),
+]
+
+PER_ESTIMATOR_XFAIL_CHECKS = {
+    "DrosoNetClassifier": {
+        "check_sample_weight_equivalence_on_dense_data": _STOCHASTIC_WEIGHTS,
+    },
+    "FlyNetClassifier": {
+        "check_sample_weight_equivalence_on_dense_data": _STOCHASTIC_WEIGHTS,
+    },
+}
+
+
+def _expected_failed_checks(estimator):
+    return PER_ESTIMATOR_XFAIL_CHECKS.get(type(estimator).__name__, {})
+
+
+@parametrize_with_checks(ESTIMATORS, expected_failed_checks=_expected_failed_checks)
+def test_sklearn_compatible_estimator(estimator, check):
+    check(estimator)
+
+
+def test_default_estimators_pass_check_estimator():
+    """The defaults themselves, not only the small settings, pass the checks."""
+    from sklearn.utils.estimator_checks import check_estimator
+
+    for estimator in (DrosoNetClassifier(), FlyNetClassifier()):
+        check_estimator(
+            estimator, expected_failed_checks=_expected_failed_checks(estimator)
+        )
