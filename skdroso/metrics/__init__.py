@@ -1,0 +1,17 @@
+"""Evaluation of place recognition: sequential precision-recall, scorer and display."""
+
+from ._display import SequentialPRDisplay
+from ._scorer import make_sequential_pr_scorer
+from ._sequential import (
+    recall_at_1,
+    sequential_pr_auc,
+    sequential_precision_recall_curve,
+)
+
+__all__ = [
+    "SequentialPRDisplay",
+    "make_sequential_pr_scorer",
+    "recall_at_1",
+    "sequential_pr_auc",
+    "sequential_precision_recall_curve",
+]

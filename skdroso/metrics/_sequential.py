@@ -1,0 +1,341 @@
+"""Precision-recall of single-best-match place recognition with a frame tolerance."""
+
+import re
+import textwrap
+import warnings
+from numbers import Integral
+
+import numpy as np
+from sklearn.exceptions import UndefinedMetricWarning
+from sklearn.metrics import auc
+from sklearn.utils._param_validation import Interval, StrOptions, validate_params
+
+_RECALL_CONVENTIONS = ("matches", "queries")
+_TOLERANCE = Interval(Integral, 0, None, closed="left")
+
+# Shared by the three public functions; validate_params checks the scalars, the
+# helpers below check the content of the arrays.
+_CONSTRAINTS = {
+    "y_true": ["array-like"],
+    "y_pred": ["array-like"],
+    "y_score": ["array-like"],
+    "tolerance": [_TOLERANCE],
+    "recall": [StrOptions(set(_RECALL_CONVENTIONS))],
+}
+
+# Parameter entries written once; a docstring line "%(name)s" is replaced by one.
+_SHARED_DOCS = {
+    "y_true": """y_true : array-like of shape (n_queries,)
+    True place of each query, as an integer index along the route
+    (integer-valued floats are accepted).""",
+    "y_pred": """y_pred : array-like of shape (n_queries,)
+    Predicted place of each query, in the same index units.""",
+    "y_score": """y_score : array-like of shape (n_queries,)
+    Confidence of each prediction: its best score, e.g. the maximum of the
+    row of ``decision_function``. Must be finite.""",
+    "tolerance": """tolerance : int, default=0
+    Largest place-index distance that still counts as correct. The paper's
+    "within 3 frames" is ``tolerance=1``, "within 5 frames" is 2.""",
+    "recall": """recall : {"matches", "queries"}, default="matches"
+    Recall convention, see :func:`sequential_precision_recall_curve`.""",
+}
+
+
+def _fill_doc(**docs):
+    """Decorator putting the shared parameter entries (and ``docs``) in a docstring."""
+    docs = {**_SHARED_DOCS, **docs}
+
+    def fill(obj):
+        if obj.__doc__ is None:  # python -OO
+            return obj
+        obj.__doc__ = re.sub(
+            r"^( *)%\((\w+)\)s$",
+            lambda match: textwrap.indent(docs[match.group(2)], match.group(1)),
+            obj.__doc__,
+            flags=re.MULTILINE,
+        )
+        return obj
+
+    return fill
+
+
+def _as_1d(name, values):
+    try:
+        array = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be a 1-D array-like of numbers; it could not be converted "
+            f"to an array: {exc}"
+        ) from exc
+    if array.ndim != 1:
+        raise ValueError(
+            f"{name} must be 1-D (one entry per query); got an array of shape "
+            f"{array.shape}. Pass a flat sequence, e.g. np.ravel({name})."
+        )
+    if array.size == 0:
+        raise ValueError(f"{name} is empty; pass at least one query.")
+    return array
+
+
+def _check_places(name, values):
+    """Place indices as int64; integer-valued floats are accepted."""
+    array = _as_1d(name, values)
+    kind = array.dtype.kind
+    if kind == "u" and array.max() > np.iinfo(np.int64).max:
+        raise ValueError(f"{name} holds place indices too large for int64.")
+    if kind == "f":
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name} must hold place indices; it contains NaN or inf.")
+        if np.any(array != np.round(array)) or np.any(np.abs(array) >= 2.0**63):
+            raise ValueError(
+                f"{name} must hold integer place indices (frame numbers); it contains "
+                "floats with a fractional part or out of the int64 range."
+            )
+    elif kind not in "iu":
+        raise ValueError(
+            f"{name} must hold integer place indices (frame numbers); got dtype "
+            f"{array.dtype}. Booleans and strings are not places: map them to "
+            "their position along the route first."
+        )
+    return array.astype(np.int64)
+
+
+def _check_scores(name, values):
+    array = _as_1d(name, values)
+    if array.dtype.kind not in "biuf":
+        raise ValueError(f"{name} must hold real numbers; got dtype {array.dtype}.")
+    with np.errstate(over="ignore"):
+        array = array.astype(np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(
+            f"{name} contains NaN or inf; every prediction needs a finite confidence."
+        )
+    return array
+
+
+def _check_tolerance(tolerance):
+    # validate_params takes True for the integer 1; a flag is never a frame count.
+    if isinstance(tolerance, (bool, np.bool_)):
+        raise ValueError(
+            f"tolerance must be a non-negative int (in places); got {tolerance!r}."
+        )
+    return int(tolerance)
+
+
+def _correct_predictions(y_true, y_pred, tolerance):
+    """Validate the places and return the boolean mask ``|y_pred - y_true| <= tol``."""
+    y_true = _check_places("y_true", y_true)
+    y_pred = _check_places("y_pred", y_pred)
+    tolerance = _check_tolerance(tolerance)
+    if y_true.shape != y_pred.shape:
+        raise ValueError(
+            "y_true and y_pred must have the same length (one entry per query); got "
+            f"{y_true.shape[0]} and {y_pred.shape[0]}."
+        )
+    # Distances through uint64 wrap-around: exact for any pair of int64 places,
+    # where int64 subtraction could overflow.
+    true_u, pred_u = y_true.astype(np.uint64), y_pred.astype(np.uint64)
+    distance = np.where(y_pred >= y_true, pred_u - true_u, true_u - pred_u)
+    return distance <= np.uint64(min(tolerance, np.iinfo(np.uint64).max))
+
+
+def _correct_and_confidence(y_true, y_pred, y_score, tolerance):
+    correct = _correct_predictions(y_true, y_pred, tolerance)
+    confidence = _check_scores("y_score", y_score)
+    if confidence.shape != correct.shape:
+        raise ValueError(
+            "y_score must have one confidence per query, as y_true and y_pred; got "
+            f"{confidence.shape[0]} scores for {correct.shape[0]} queries."
+        )
+    return correct, confidence
+
+
+@validate_params(_CONSTRAINTS, prefer_skip_nested_validation=True)
+@_fill_doc()
+def sequential_precision_recall_curve(
+    y_true, y_pred, y_score, *, tolerance=0, recall="matches"
+):
+    """Precision-recall curve of single-best-match place recognition.
+
+    Each query has one predicted place and a confidence. It is *correct* when
+    ``abs(y_pred - y_true) <= tolerance``. A threshold sweeps the distinct
+    confidences; the queries whose confidence reaches it are *accepted*.
+    Equal confidences are accepted together.
+
+    Parameters
+    ----------
+    %(y_true)s
+
+    %(y_pred)s
+
+    %(y_score)s
+
+    %(tolerance)s
+
+    recall : {"matches", "queries"}, default="matches"
+        Denominator of recall.
+
+        - ``"matches"`` (VPR-Bench and the DrosoNet paper): correct accepted
+          over all correct predictions. The curve is then exactly
+          ``sklearn.metrics.precision_recall_curve(correct, y_score)``, and its
+          recall always reaches 1.
+        - ``"queries"`` (VPR tutorial): correct accepted over the number of
+          queries. Its largest recall is :func:`recall_at_1`.
+
+    Returns
+    -------
+    precision : ndarray of shape (n_thresholds + 1,)
+        ``precision[i]`` is correct accepted over accepted at ``thresholds[i]``.
+        The last element is 1, with no query accepted.
+
+    recall : ndarray of shape (n_thresholds + 1,)
+        ``recall[i]`` at ``thresholds[i]``, non-increasing. The last element
+        is 0.
+
+    thresholds : ndarray of shape (n_thresholds,)
+        The distinct values of ``y_score``, increasing. As in
+        :func:`sklearn.metrics.precision_recall_curve`, no intermediate point
+        is dropped.
+
+    Warns
+    -----
+    UndefinedMetricWarning
+        With ``recall="matches"`` when no prediction is correct: recall is
+        0 / 0. It is then set to 0 at every threshold (precision is 0 too),
+        so the area under the curve is 0, where scikit-learn would set recall
+        to 1 and give an area of 0.5.
+
+    See Also
+    --------
+    sequential_pr_auc : Area under this curve.
+    recall_at_1 : Share of correct queries.
+    SequentialPRDisplay : Plot of this curve.
+
+    Examples
+    --------
+    >>> from skdroso.metrics import sequential_precision_recall_curve
+    >>> y_true = [0, 1, 2, 3]
+    >>> y_pred = [0, 2, 0, 3]
+    >>> y_score = [0.9, 0.8, 0.3, 0.8]
+    >>> precision, recall, thresholds = sequential_precision_recall_curve(
+    ...     y_true, y_pred, y_score, tolerance=1)
+    >>> precision
+    array([0.75, 1.  , 1.  , 1.  ])
+    >>> recall
+    array([1.        , 1.        , 0.33333333, 0.        ])
+    >>> thresholds
+    array([0.3, 0.8, 0.9])
+    >>> sequential_precision_recall_curve(
+    ...     y_true, y_pred, y_score, tolerance=1, recall="queries")[1]
+    array([0.75, 0.75, 0.25, 0.  ])
+    """
+    correct, confidence = _correct_and_confidence(y_true, y_pred, y_score, tolerance)
+    order = np.argsort(confidence, kind="mergesort")[::-1]
+    confidence, correct = confidence[order], correct[order]
+    # Last position of each run of equal confidences: ties enter together.
+    last = np.r_[np.flatnonzero(np.diff(confidence)), confidence.size - 1]
+    correct_accepted = np.cumsum(correct)[last]
+    precision = correct_accepted / (last + 1)
+    denominator = correct_accepted[-1] if recall == "matches" else confidence.size
+    if denominator == 0:
+        warnings.warn(
+            "No prediction is correct within the tolerance, so recall over correct "
+            "matches is undefined; it is set to 0 and the area under the curve is 0.",
+            UndefinedMetricWarning,
+            stacklevel=2,
+        )
+        recall_values = np.zeros_like(precision)
+    else:
+        recall_values = correct_accepted / denominator
+    return (
+        np.r_[precision[::-1], 1.0],
+        np.r_[recall_values[::-1], 0.0],
+        confidence[last][::-1],
+    )
+
+
+@validate_params(_CONSTRAINTS, prefer_skip_nested_validation=True)
+@_fill_doc()
+def sequential_pr_auc(y_true, y_pred, y_score, *, tolerance=0, recall="matches"):
+    """Area under the sequential precision-recall curve.
+
+    Computed as ``sklearn.metrics.auc(recall, precision)`` (trapezoids) over
+    :func:`sequential_precision_recall_curve`. With ``recall="matches"`` it
+    equals ``auc`` over ``sklearn.metrics.precision_recall_curve(correct,
+    y_score)``, the number VPR-Bench and the DrosoNet paper report.
+
+    Parameters
+    ----------
+    %(y_true)s
+
+    %(y_pred)s
+
+    %(y_score)s
+
+    %(tolerance)s
+
+    recall : {"matches", "queries"}, default="matches"
+        Recall convention, see :func:`sequential_precision_recall_curve`.
+        With ``"queries"`` the curve ends at recall :func:`recall_at_1`, so
+        the area is at most recall@1: it rewards both a high share of correct
+        queries and confidences that rank them first.
+
+    Returns
+    -------
+    pr_auc : float
+        Area in [0, 1]; 0 when no prediction is correct.
+
+    Notes
+    -----
+    The curve ends at (recall 0, precision 1), as scikit-learn's does. With
+    ``"matches"`` a model whose confidences are all equal therefore scores
+    ``(1 + precision) / 2``, however low its precision: compare it with
+    :func:`recall_at_1`, or use ``"queries"``.
+
+    Examples
+    --------
+    >>> from skdroso.metrics import sequential_pr_auc
+    >>> y_true, y_pred, y_score = [0, 1, 2, 3], [0, 2, 0, 3], [0.9, 0.8, 0.3, 0.8]
+    >>> round(sequential_pr_auc(y_true, y_pred, y_score), 4)
+    0.9167
+    >>> round(sequential_pr_auc(y_true, y_pred, y_score, recall="queries"), 4)
+    0.4583
+    >>> sequential_pr_auc(y_true, y_pred, y_score, tolerance=1)
+    1.0
+    """
+    precision, recall_values, _ = sequential_precision_recall_curve(
+        y_true, y_pred, y_score, tolerance=tolerance, recall=recall
+    )
+    return float(auc(recall_values, precision))
+
+
+@validate_params(
+    {key: _CONSTRAINTS[key] for key in ("y_true", "y_pred", "tolerance")},
+    prefer_skip_nested_validation=True,
+)
+@_fill_doc()
+def recall_at_1(y_true, y_pred, *, tolerance=0):
+    """Share of queries whose best match is within ``tolerance`` places.
+
+    Parameters
+    ----------
+    %(y_true)s
+
+    %(y_pred)s
+
+    %(tolerance)s
+
+    Returns
+    -------
+    recall : float
+        Correct queries over all queries, in [0, 1].
+
+    Examples
+    --------
+    >>> from skdroso.metrics import recall_at_1
+    >>> recall_at_1([0, 1, 2, 3], [0, 2, 0, 3])
+    0.5
+    >>> recall_at_1([0, 1, 2, 3], [0, 2, 0, 3], tolerance=1)
+    0.75
+    """
+    return float(np.mean(_correct_predictions(y_true, y_pred, tolerance)))

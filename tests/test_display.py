@@ -1,0 +1,91 @@
+"""Tests of SequentialPRDisplay."""
+
+import sys
+
+import numpy as np
+import pytest
+from sklearn.linear_model import LogisticRegression
+
+from skdroso.metrics import (
+    SequentialPRDisplay,
+    sequential_pr_auc,
+    sequential_precision_recall_curve,
+)
+from skdroso.metrics._scorer import _predict_with_confidence
+
+matplotlib = pytest.importorskip("matplotlib")
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+@pytest.fixture
+def fitted():
+    rng = np.random.default_rng(0)
+    reference = rng.normal(size=(10, 5))
+    query = reference + 0.9 * rng.normal(size=reference.shape)
+    places = np.arange(10)
+    yield LogisticRegression().fit(reference, places), query, places
+    plt.close("all")
+
+
+@pytest.mark.parametrize("recall", ["matches", "queries"])
+def test_from_estimator_and_from_predictions_agree(fitted, recall):
+    model, X, y = fitted
+    by_model = SequentialPRDisplay.from_estimator(
+        model, X, y, tolerance=1, recall=recall
+    )
+    y_pred, confidence = _predict_with_confidence(model, X)
+    by_values = SequentialPRDisplay.from_predictions(
+        y, y_pred, confidence, tolerance=1, recall=recall, name="LogisticRegression"
+    )
+    precision, recall_values, _ = sequential_precision_recall_curve(
+        y, y_pred, confidence, tolerance=1, recall=recall
+    )
+    for display in (by_model, by_values):
+        np.testing.assert_allclose(display.precision, precision)
+        np.testing.assert_allclose(display.recall, recall_values)
+        assert display.pr_auc == pytest.approx(
+            sequential_pr_auc(y, y_pred, confidence, tolerance=1, recall=recall)
+        )
+        np.testing.assert_allclose(display.line_.get_xdata(), recall_values)
+        np.testing.assert_allclose(display.line_.get_ydata(), precision)
+    assert by_model.line_.get_label() == by_values.line_.get_label()
+
+
+def test_legend_and_labels(fitted):
+    model, X, y = fitted
+    display = SequentialPRDisplay.from_estimator(
+        model, X, y, tolerance=2, recall="queries", name="DrosoNet"
+    )
+    legend = [text.get_text() for text in display.ax_.get_legend().get_texts()]
+    assert legend == [f"DrosoNet (AUC = {display.pr_auc:0.2f}, tolerance = 2)"]
+    assert display.ax_.get_xlabel() == "Recall (correct accepted / all queries)"
+    assert display.ax_.get_ylabel() == "Precision"
+    assert display.figure_ is display.ax_.figure
+    default = SequentialPRDisplay.from_estimator(model, X, y)
+    assert default.line_.get_label().startswith("LogisticRegression (AUC = ")
+    assert "correct matches" in default.ax_.get_xlabel()
+
+
+def test_plot_on_given_axes_with_kwargs():
+    _, ax = plt.subplots()
+    display = SequentialPRDisplay(
+        np.array([0.5, 1.0, 1.0]), np.array([1.0, 0.5, 0.0]), pr_auc=0.875
+    )
+    assert display.recall_convention == "matches" and display.tolerance is None
+    display.plot(ax=ax, name="model", color="red", linestyle="--")
+    assert display.ax_ is ax
+    assert display.line_.get_label() == "model (AUC = 0.88)"
+    assert display.line_.get_color() == "red"
+    assert display.line_.get_linestyle() == "--"
+    plt.close("all")
+
+
+def test_missing_matplotlib_gives_install_hint(monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
+    with pytest.raises(ImportError, match=r'pip install "skdroso\[plot\]"'):
+        SequentialPRDisplay.from_predictions([0, 1], [0, 1], [0.5, 0.7])
+    display = SequentialPRDisplay(np.array([1.0]), np.array([0.0]))
+    with pytest.raises(ImportError, match="SequentialPRDisplay.plot requires"):
+        display.plot()
