@@ -6,7 +6,7 @@ down, never a hidden skip.
 
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from skdroso import DrosoNetClassifier, FlyNetClassifier
+from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
 
 _STOCHASTIC_WEIGHTS = (
     "the softmax layer is trained by Adam over shuffled mini-batches, so a weight"
@@ -18,6 +18,7 @@ _STOCHASTIC_WEIGHTS = (
 ESTIMATORS = [
     DrosoNetClassifier(n_neurons=32, max_iter=10),
     FlyNetClassifier(max_iter=50),
+    VotingDrosoEnsemble(n_estimators=3),
 ]
 
 PER_ESTIMATOR_XFAIL_CHECKS = {
@@ -26,6 +27,11 @@ PER_ESTIMATOR_XFAIL_CHECKS = {
     },
     "FlyNetClassifier": {
         "check_sample_weight_equivalence_on_dense_data": _STOCHASTIC_WEIGHTS,
+    },
+    "VotingDrosoEnsemble": {
+        "check_sample_weight_equivalence_on_dense_data": (
+            "the members are stochastic DrosoNets: " + _STOCHASTIC_WEIGHTS
+        ),
     },
 }
 
@@ -43,7 +49,11 @@ def test_default_estimators_pass_check_estimator():
     """The defaults themselves, not only the small settings, pass the checks."""
     from sklearn.utils.estimator_checks import check_estimator
 
-    for estimator in (DrosoNetClassifier(), FlyNetClassifier()):
+    for estimator in (
+        DrosoNetClassifier(),
+        FlyNetClassifier(),
+        VotingDrosoEnsemble(n_estimators=3),
+    ):
         check_estimator(
             estimator, expected_failed_checks=_expected_failed_checks(estimator)
         )

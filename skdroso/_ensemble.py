@@ -1,0 +1,347 @@
+"""VotingDrosoEnsemble: many DrosoNets trained in parallel, combined by the range vote."""
+
+from numbers import Integral, Real
+
+import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin, _fit_context, clone
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import HasMethods, Interval
+from sklearn.utils.parallel import Parallel, delayed
+from sklearn.utils.validation import (
+    _check_sample_weight,
+    check_is_fitted,
+    check_memory,
+    get_tags,
+    validate_data,
+)
+
+from ._base import VersionedStateMixin, check_place_targets, chunk_slices, fill_doc
+from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
+from ._encoding import _splitmix64
+from ._inference import FlyStack
+from ._vote import range_vote, resolve_vote_range
+
+_SEED_MAX = np.iinfo(np.int32).max
+
+
+def member_seeds(random_state, n_members):
+    """Seeds of the first ``n_members`` members, independent of ``n_members``.
+
+    One integer is drawn from ``random_state``; member ``k`` gets
+    ``splitmix64(base + k)`` (wrapping integer arithmetic), so the seeds of an
+    ensemble of 16 are the first 16 seeds of an ensemble of 64.
+
+    Parameters
+    ----------
+    random_state : int, RandomState instance or None
+    n_members : int
+
+    Returns
+    -------
+    seeds : list of int
+        Non-negative seeds below ``2**31 - 1``.
+
+    Examples
+    --------
+    >>> from skdroso._ensemble import member_seeds
+    >>> member_seeds(0, 4)[:2] == member_seeds(0, 2)
+    True
+    """
+    base = np.uint64(check_random_state(random_state).randint(_SEED_MAX))
+    with np.errstate(over="ignore"):
+        mixed = _splitmix64(base + np.arange(n_members, dtype=np.uint64))
+    return [int(s) for s in mixed % np.uint64(_SEED_MAX)]
+
+
+def _seeded_member(estimator, seed):
+    """A clone of ``estimator`` whose every ``random_state`` comes from ``seed``."""
+    member = clone(estimator)
+    keys = sorted(
+        key
+        for key in member.get_params(deep=True)
+        if key == "random_state" or key.endswith("__random_state")
+    )
+    rng = np.random.RandomState(seed)
+    member.set_params(**{key: int(rng.randint(_SEED_MAX)) for key in keys})
+    return member
+
+
+def _fit_member(member, X, y, sample_weight):
+    if sample_weight is None:
+        return member.fit(X, y)
+    return member.fit(X, y, sample_weight=sample_weight)
+
+
+@fill_doc
+class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
+    """Ensemble of DrosoNets combined by the range-limited vote (Arcanjo et al., 2022).
+
+    ``n_estimators`` copies of ``estimator``, each with its own seed (so its
+    own projection, initial weights and sample order), are trained on the same
+    reference traversal. To predict, each member's best place ``p`` opens a
+    window of ``vote_range`` places either side; the member's softmax scores
+    inside the window are summed over members, and the place with the highest
+    sum wins.
+
+    Parameters
+    ----------
+    estimator : classifier with ``predict_proba``, default=None
+        Base member, cloned for every member; ``None`` means
+        ``DrosoNetClassifier()``. Fly classifiers (DrosoNet and FlyNet) use a
+        fast path that encodes all members in one call; any other classifier
+        with ``predict_proba`` works through its own methods.
+
+    n_estimators : int, default=64
+        Number of members.
+
+    vote_range : int, float or None, default=0.5
+        Half-width ``r`` of each member's window: an int is a number of places;
+        a float in (0, 1] is that fraction of the number of places, rounded down
+        (the paper's 0.5 gives ``r = 500`` for 1000 places); ``None`` sums the
+        full score vectors (an unbounded soft vote).
+
+    {n_jobs}
+
+    {random_state}
+
+    verbose : int, default=0
+        Verbosity of the parallel fit (joblib's progress messages).
+
+    memory : str, joblib.Memory or None, default=None
+        Cache of member fits, keyed by the member's parameters (its seed
+        included) and the data. With a cache, refitting with another
+        ``vote_range``, or with fewer or more members, reuses the members
+        already trained: a grid search over ``vote_range`` and
+        ``n_estimators`` costs about one fit of the largest ensemble.
+
+    Attributes
+    ----------
+    estimators_ : list of classifiers
+        The fitted members.
+
+    classes_ : ndarray of shape (n_classes,)
+        Place labels, sorted; adjacency in the vote is adjacency in this array.
+
+    n_features_in_ : int
+        Number of pixels per image seen during fit.
+
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Names of features seen during fit, when ``X`` has string column names.
+
+    seeds_ : list of int
+        Seed of each member: member ``k`` depends only on ``random_state`` and
+        ``k``, never on ``n_estimators``, ``n_jobs`` or the joblib backend.
+
+    vote_range_ : int
+        The resolved window half-width in places.
+
+    See Also
+    --------
+    DrosoNetClassifier : The default member.
+    skdroso.metrics.make_sequential_pr_scorer : Score it for a grid search.
+
+    Notes
+    -----
+    ``decision_function`` returns ``f / n_estimators`` (with two classes, the
+    1-D difference of the second and first column); ``predict_proba`` is ``f``
+    normalised to sum to 1; ``predict`` is ``classes_[argmax(f)]``, the lowest
+    index winning ties. Place labels should be frame indices, so that sorted
+    labels are neighbouring places.
+
+    References
+    ----------
+    .. [1] B. Arcanjo, B. Ferrarini, M. Milford, K. D. McDonald-Maier and
+       S. Ehsan, "An Efficient and Scalable Collection of Fly-inspired Voting
+       Units for Visual Place Recognition in Changing Environments", IEEE
+       Robotics and Automation Letters, 2022.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso import VotingDrosoEnsemble
+    >>> rng = np.random.RandomState(0)
+    >>> X = rng.rand(30, 256)
+    >>> y = np.arange(30)
+    >>> ensemble = VotingDrosoEnsemble(n_estimators=8, random_state=0).fit(X, y)
+    >>> ensemble.predict(X[:5] + 0.05 * rng.rand(5, 256))
+    array([0, 1, 2, 3, 4])
+    >>> ensemble.vote_range_
+    15
+    """
+
+    _parameter_constraints = {
+        "estimator": [HasMethods(["fit", "predict_proba"]), None],
+        "n_estimators": [Interval(Integral, 1, None, closed="left")],
+        "vote_range": [
+            Interval(Integral, 0, None, closed="left"),
+            Interval(Real, 0, 1, closed="right"),
+            None,
+        ],
+        "n_jobs": [Integral, None],
+        "random_state": ["random_state"],
+        "verbose": ["verbose"],
+        "memory": [None, str, HasMethods(["cache"])],
+    }
+    _derived_state = ("_cache",)
+
+    def __init__(
+        self,
+        estimator=None,
+        n_estimators=64,
+        vote_range=0.5,
+        n_jobs=None,
+        random_state=None,
+        verbose=0,
+        memory=None,
+    ):
+        self.estimator = estimator
+        self.n_estimators = n_estimators
+        self.vote_range = vote_range
+        self.n_jobs = n_jobs
+        self.random_state = random_state
+        self.verbose = verbose
+        self.memory = memory
+
+    def _base_estimator(self):
+        return DrosoNetClassifier() if self.estimator is None else self.estimator
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        base = get_tags(self._base_estimator())
+        tags.classifier_tags.poor_score = base.classifier_tags.poor_score
+        tags.input_tags.allow_nan = base.input_tags.allow_nan
+        return tags
+
+    @_fit_context(prefer_skip_nested_validation=False)
+    def fit(self, X, y, sample_weight=None):
+        """Train the members in parallel on the reference traversal.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            One flattened image per row.
+        y : array-like of shape (n_samples,)
+            Place of each image (frame indices, so that sorted labels are
+            neighbouring places).
+        sample_weight : array-like of shape (n_samples,), default=None
+            Passed to every member's ``fit``.
+
+        Returns
+        -------
+        self : object
+            Fitted ensemble.
+        """
+        X, y = validate_data(self, X, y, dtype=np.float32)
+        if sample_weight is not None:
+            sample_weight = _check_sample_weight(
+                sample_weight, X, dtype=np.float32, ensure_non_negative=True
+            )
+        classes, _ = check_place_targets(y)
+        seeds = member_seeds(self.random_state, self.n_estimators)
+        base = self._base_estimator()
+        fit_member = check_memory(self.memory).cache(_fit_member)
+        members = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
+            delayed(fit_member)(_seeded_member(base, seed), X, y, sample_weight)
+            for seed in seeds
+        )
+        for member in members:
+            if not np.array_equal(member.classes_, classes):
+                raise ValueError(
+                    f"A member of type {type(member).__name__} learned the classes"
+                    f" {member.classes_!r} instead of the {len(classes)} places in y;"
+                    " every member must see every place."
+                )
+        for member in members:
+            # the ensemble stacks all members; their own caches would be copies
+            if isinstance(member, _BaseFlyClassifier):
+                member._reset_derived_state()
+        self.estimators_ = members
+        self.classes_ = classes
+        self.seeds_ = seeds
+        self.vote_range_ = resolve_vote_range(self.vote_range, len(classes))
+        self._reset_derived_state()
+        return self
+
+    def _stack(self):
+        """The members' fast stacked inference, or None when they are not fly classifiers."""
+        if "stack" not in self._cache:
+            members = self.estimators_
+            stackable = all(isinstance(m, _BaseFlyClassifier) for m in members) and (
+                len(
+                    {
+                        (m.n_neurons, m.sampling_ratio, m.n_active_, m.quantize)
+                        for m in members
+                    }
+                )
+                == 1
+            )
+            self._cache["stack"] = FlyStack.from_classifiers(members) if stackable else None
+        return self._cache["stack"]
+
+    def _member_scores(self, X):
+        stack = self._stack()
+        if stack is not None:
+            return stack.proba(X)
+        return np.stack([m.predict_proba(X) for m in self.estimators_]).astype(
+            np.float32, copy=False
+        )
+
+    def _vote(self, X):
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float32, reset=False)
+        n_classes = len(self.classes_)
+        f = np.empty((len(X), n_classes), dtype=np.float32)
+        # scores of all members for a chunk of queries fit in working_memory
+        row_bytes = 8 * self.n_estimators * n_classes
+        for rows in chunk_slices(len(X), row_bytes):
+            f[rows] = range_vote(self._member_scores(X[rows]), self.vote_range_)
+        return f
+
+    def decision_function(self, X):
+        """Vote score ``f / n_estimators`` of every place.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Flattened query images.
+
+        Returns
+        -------
+        scores : ndarray of shape (n_samples, n_classes) or (n_samples,)
+            Columns in the order of ``classes_``; with two classes, the 1-D
+            difference of the second and first column.
+        """
+        f = self._vote(X) / self.n_estimators
+        if f.shape[1] == 2:
+            return f[:, 1] - f[:, 0]
+        return f
+
+    def predict_proba(self, X):
+        """Vote score ``f`` normalised to sum to 1 over the places.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Flattened query images.
+
+        Returns
+        -------
+        proba : ndarray of shape (n_samples, n_classes)
+        """
+        f = self._vote(X)
+        return f / f.sum(axis=1, keepdims=True)
+
+    def predict(self, X):
+        """Place of each query: ``classes_[argmax(f)]``, the lowest index on ties.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            Flattened query images.
+
+        Returns
+        -------
+        y_pred : ndarray of shape (n_samples,)
+        """
+        best = np.argmax(self._vote(X), axis=1)
+        return self.classes_[best]
