@@ -328,7 +328,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
         quantize="True",
         learning_rate="0.01",
         max_iter="30",
-        batch_size="32",
+        batch_size="None",
     )
 
     def __init__(
@@ -339,7 +339,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
         quantize=True,
         learning_rate=0.01,
         max_iter=30,
-        batch_size=32,
+        batch_size=None,
         alpha=0.0,
         random_state=None,
     ):

@@ -129,8 +129,12 @@ def test_corridor_subset(shared_data):
     )
     assert data.names_query == ["0000000.jpg", "0000001.jpg", "0000002.jpg"]
     assert data.X_reference[0].shape == (120, 160, 3)
-    rows = ImagePreprocessor().fit_transform(data.X_query)
+    rows = ImagePreprocessor(patch_normalization=None).fit_transform(data.X_query)
     assert rows.shape == (3, 2048) and 0 <= rows.min() <= rows.max() <= 1
+    normalised = ImagePreprocessor().fit_transform(data.X_query)
+    # default 8x8 patches: each patch has zero mean
+    patches = normalised.reshape(3, 4, 8, 8, 8).mean(axis=(2, 4))
+    np.testing.assert_allclose(patches, 0, atol=1e-5)
 
 
 def test_make_traversals_shapes_and_determinism():

@@ -20,6 +20,8 @@ RNG = np.random.default_rng(0)
 
 
 def _transform(images, **params):
+    # raw scaled pixels unless a test asks for patch normalisation
+    params.setdefault("patch_normalization", None)
     return ImagePreprocessor(**params).fit_transform(images)
 
 

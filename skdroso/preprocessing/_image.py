@@ -192,7 +192,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
         weights). If False, rows hold ``width * height * 3`` values, RGB
         interleaved per pixel; grey images are then replicated to 3 channels.
 
-    patch_normalization : int or None, default=None
+    patch_normalization : int or None, default=8
         Side ``P`` of the square patches for SeqSLAM-style patch
         normalisation. The resized image is cut into non-overlapping ``P x P``
         patches from the top-left corner; each patch (each channel of it) is
@@ -201,6 +201,12 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
         column are smaller and are normalised on their own. A flat patch
         becomes zeros. ``P`` at least the image size normalises the whole
         image. None keeps the scaled pixels.
+
+        The default, 8, differs from the design draft's ``None`` because it
+        measured better: on Nordland summer -> winter (places 1000-1999,
+        tolerance 1) a 64-member ensemble reaches recall@1 0.210 and PR-AUC
+        0.598 with 8x8 patches against 0.147 and 0.351 on raw pixels (see the
+        user guide, "Image preprocessing").
 
     interpolation : {"area", "linear", "nearest", "cubic"}, default="area"
         OpenCV interpolation of the resize: ``cv2.INTER_AREA`` (the paper's
@@ -273,7 +279,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
         self,
         size=(64, 32),
         grayscale=True,
-        patch_normalization=None,
+        patch_normalization=8,
         interpolation="area",
         dtype=np.float32,
         channel_order="rgb",
