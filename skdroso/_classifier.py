@@ -39,6 +39,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         "learning_rate": [Interval(Real, 0, None, closed="neither")],
         "max_iter": [Interval(Integral, 1, None, closed="left")],
         "batch_size": [Interval(Integral, 1, None, closed="left"), None],
+        "softmax_rows": [Interval(Integral, 1, None, closed="left")],
         "alpha": [Interval(Real, 0, None, closed="left")],
         "random_state": ["random_state"],
     }
@@ -97,6 +98,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
             learning_rate=self.learning_rate,
             max_iter=self.max_iter,
             batch_size=self.batch_size,
+            softmax_rows=self.softmax_rows,
             alpha=self.alpha,
             rng=rng,
         )
@@ -225,7 +227,15 @@ _COMMON_PARAMS = """n_neurons : int, default={n_neurons}
         Number of training epochs.
 
     batch_size : int or None, default={batch_size}
-        Images per Adam step; ``None`` trains on all images at each step.
+        Images per Adam step; ``None`` takes one full-batch step per epoch.
+
+    softmax_rows : int, default=1024
+        For full-batch steps: with at most this many training images the
+        gradient is exact; with more, its softmax part is estimated at each
+        step from this many randomly drawn images (its target part stays
+        exact), so a step costs ``softmax_rows * n_places * n_neurons`` and
+        training time grows linearly, not quadratically, with the number of
+        places. Ignored when ``batch_size`` is set.
 
     alpha : float, default=0.0
         L2 penalty on the weights.
@@ -340,6 +350,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
         learning_rate=0.01,
         max_iter=30,
         batch_size=None,
+        softmax_rows=1024,
         alpha=0.0,
         random_state=None,
     ):
@@ -350,6 +361,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
         self.learning_rate = learning_rate
         self.max_iter = max_iter
         self.batch_size = batch_size
+        self.softmax_rows = softmax_rows
         self.alpha = alpha
         self.random_state = random_state
 
@@ -408,6 +420,7 @@ class FlyNetClassifier(_BaseFlyClassifier):
         learning_rate=0.001,
         max_iter=200,
         batch_size=None,
+        softmax_rows=1024,
         alpha=0.0,
         random_state=None,
     ):
@@ -418,5 +431,6 @@ class FlyNetClassifier(_BaseFlyClassifier):
         self.learning_rate = learning_rate
         self.max_iter = max_iter
         self.batch_size = batch_size
+        self.softmax_rows = softmax_rows
         self.alpha = alpha
         self.random_state = random_state
