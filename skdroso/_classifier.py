@@ -217,8 +217,8 @@ _COMMON_PARAMS = """n_neurons : int, default={n_neurons}
         activations; ties go to the lower neuron index).
 
     quantize : bool, default={quantize}
-        Quantise the weights to int8 (symmetric, one float32 scale per place)
-        after training; predictions then use the quantised weights.
+        Quantise the weights to int8 after training (symmetric, one float32
+        scale for the layer); predictions then use the quantised weights.
 
     learning_rate : float, default={learning_rate}
         Step size of the Adam optimiser.
@@ -263,8 +263,9 @@ _ATTRIBUTES = """classes_ : ndarray of shape (n_classes,)
     weights_ : ndarray of shape (n_neurons, n_classes)
         Weights of the softmax layer: int8 when ``quantize=True``, else float32.
 
-    weight_scale_ : ndarray of shape (n_classes,) or None
-        Float32 scale of each int8 weight column; ``None`` without quantisation.
+    weight_scale_ : float32 ndarray of shape () or None
+        Scale of the int8 weights (``weights_ * weight_scale_`` are the float
+        weights); ``None`` without quantisation.
 
     intercept_ : ndarray of shape (n_classes,)
         Float32 bias of the softmax layer.

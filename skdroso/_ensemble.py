@@ -66,6 +66,15 @@ def _seeded_member(estimator, seed):
     return member
 
 
+def _without_classes(member):
+    """A shallow copy of a fitted member without its ``classes_``."""
+    copy = object.__new__(type(member))
+    copy.__dict__.update(
+        (key, value) for key, value in vars(member).items() if key != "classes_"
+    )
+    return copy
+
+
 def _fit_member(member, X, y, sample_weight):
     if sample_weight is None:
         return member.fit(X, y)
@@ -201,6 +210,19 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         self.random_state = random_state
         self.verbose = verbose
         self.memory = memory
+
+    def __getstate__(self):
+        state = super().__getstate__()
+        if "estimators_" in state:
+            # the members share the ensemble's classes_: store them once
+            state["estimators_"] = [_without_classes(m) for m in state["estimators_"]]
+        return state
+
+    def __setstate__(self, state):
+        super().__setstate__(state)
+        for member in getattr(self, "estimators_", ()):
+            if not hasattr(member, "classes_"):
+                member.classes_ = self.classes_
 
     def _base_estimator(self):
         return DrosoNetClassifier() if self.estimator is None else self.estimator

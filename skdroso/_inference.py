@@ -43,8 +43,8 @@ class FlyStack:
         Ones per code (the same for every member).
     weights : ndarray of shape (n_members, n_neurons, n_classes)
         int8 weights (quantised members) or float32 weights.
-    scale : ndarray of shape (n_members, n_classes) or None
-        Per-column scales of int8 weights; ``None`` for float weights.
+    scale : ndarray of shape (n_members,) or None
+        Scale of each member's int8 weights; ``None`` for float weights.
     bias : ndarray of shape (n_members, n_classes), float32
     """
 
@@ -108,8 +108,10 @@ class FlyStack:
         else:
             acc = np.empty((self.n_members, len(X), self.n_classes), np.float32)
             for m in range(self.n_members):
-                np.matmul(O[m].astype(np.float32), self.weights[m], out=acc[m])
-        acc *= self.scale[:, None, :]
+                # integer-valued float32 weights: BLAS sums them exactly
+                weights = self.weights[m].astype(np.float32)
+                np.matmul(O[m].astype(np.float32), weights, out=acc[m])
+        acc *= self.scale[:, None, None]
         acc += self.bias[:, None, :]
         return acc
 
