@@ -82,12 +82,12 @@ _shared_docs = {
     "random_state": """random_state : int, RandomState instance or None, default=None
         Seed of the projection, the initial weights and the order of the
         training samples. Pass an int for reproducible fits: the projection is
-        then the same on every machine and numpy version. See
-        :term:`Glossary <random_state>`.""",
+        then the same on every machine and numpy version. See the
+        ``random_state`` entry of scikit-learn's glossary.""",
     "n_jobs": """n_jobs : int, default=None
         Number of jobs to run in parallel. ``None`` means 1 unless in a
         :obj:`joblib.parallel_config` context. ``-1`` means using all
-        processors. See :term:`Glossary <n_jobs>`.""",
+        processors. See the ``n_jobs`` entry of scikit-learn's glossary.""",
 }
 
 

@@ -2,6 +2,7 @@
 
 from numbers import Integral, Real
 
+import joblib
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin, _fit_context, clone
 from sklearn.utils import check_random_state
@@ -75,7 +76,9 @@ def _without_classes(member):
     return copy
 
 
-def _fit_member(member, X, y, sample_weight):
+def _fit_member(member, X, y, sample_weight, data_key):
+    # data_key stands for (X, y, sample_weight) in the cache key: hashing
+    # the data once per ensemble fit, not once per member
     if sample_weight is None:
         return member.fit(X, y)
     return member.fit(X, y, sample_weight=sample_weight)
@@ -134,7 +137,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     n_features_in_ : int
         Number of pixels per image seen during fit.
 
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
         Names of features seen during fit, when ``X`` has string column names.
 
     seeds_ : list of int
@@ -261,9 +264,14 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         classes, _ = check_place_targets(y)
         seeds = member_seeds(self.random_state, self.n_estimators)
         base = self._base_estimator()
-        fit_member = check_memory(self.memory).cache(_fit_member)
+        memory = check_memory(self.memory)
+        if getattr(memory, "location", True) is None:
+            fit_member, data_key = _fit_member, None
+        else:
+            fit_member = memory.cache(_fit_member, ignore=["X", "y", "sample_weight"])
+            data_key = joblib.hash((X, y, sample_weight))
         members = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
-            delayed(fit_member)(_seeded_member(base, seed), X, y, sample_weight)
+            delayed(fit_member)(_seeded_member(base, seed), X, y, sample_weight, data_key)
             for seed in seeds
         )
         for member in members:

@@ -1,0 +1,327 @@
+"""Measurements behind the command line's tables: accuracy, speed and size of models.
+
+The functions return rows (dicts) and leave the printing to the caller, so that
+``python -m skdroso`` and the scripts in ``benchmarks/`` report the same
+numbers from one copy of the measuring code; :func:`markdown_table` formats
+the rows for both.
+"""
+
+import io
+import os
+import pickle
+import tempfile
+import time
+from importlib.util import find_spec
+
+import numpy as np
+from sklearn.pipeline import make_pipeline
+
+from ._classifier import DrosoNetClassifier, FlyNetClassifier
+from ._ensemble import VotingDrosoEnsemble
+from .metrics import recall_at_1, sequential_pr_auc
+from .metrics._scorer import _predict_with_confidence
+from .preprocessing import ImagePreprocessor
+
+#: Table "Inference times and memory usage comparison" of Arcanjo et al. (2022):
+#: prediction time per frame (ms), frames per second and memory size (MB) on a
+#: Ryzen 7 4000 CPU, 1000 places of 2048 pixels, 64 voting members.
+PAPER_RESOURCES = {
+    "FlyNet": {"paper_ms": 1.0, "paper_fps": 1000, "paper_mb": 0.26},
+    "DrosoNet": {"paper_ms": 1.0, "paper_fps": 1000, "paper_mb": 0.19},
+    "Voting": {"paper_ms": 30.0, "paper_fps": 33, "paper_mb": 12.16},
+}
+
+
+def fly_models(*, n_estimators=64, random_state=None, n_jobs=None, images=True):
+    """The three models the tables compare: FlyNet, DrosoNet and the voting ensemble.
+
+    Parameters
+    ----------
+    n_estimators : int, default=64
+        Members of the voting ensemble.
+
+    random_state : int or None, default=None
+        Seed of every model.
+
+    n_jobs : int or None, default=None
+        Parallel jobs of the ensemble's fit.
+
+    images : bool, default=True
+        Put each model behind an :class:`~skdroso.preprocessing.ImagePreprocessor`
+        so it takes images or image paths; False gives the bare models, which
+        take flat rows of pixels.
+
+    Returns
+    -------
+    models : dict of str to estimator
+        Unfitted models, keyed by a display name (``"Voting"`` carries the
+        number of members in parentheses).
+
+    Examples
+    --------
+    >>> from skdroso._bench import fly_models
+    >>> list(fly_models(n_estimators=4))
+    ['FlyNet', 'DrosoNet', 'Voting (4)']
+    """
+    models = {
+        "FlyNet": FlyNetClassifier(random_state=random_state),
+        "DrosoNet": DrosoNetClassifier(random_state=random_state),
+        f"Voting ({n_estimators})": VotingDrosoEnsemble(
+            n_estimators=n_estimators, random_state=random_state, n_jobs=n_jobs
+        ),
+    }
+    if images:
+        return {name: make_pipeline(ImagePreprocessor(), m) for name, m in models.items()}
+    return models
+
+
+def model_size(model):
+    """Bytes of the model file of ``model``, and which format measured it.
+
+    Parameters
+    ----------
+    model : fitted estimator
+
+    Returns
+    -------
+    n_bytes : int
+        Size of the file :func:`skdroso.io.save` writes, or of
+        ``pickle.dumps(model)`` where :mod:`skdroso.io` is not installed.
+
+    file_format : {"skdroso.io", "pickle"}
+        Which of the two was measured.
+    """
+    if find_spec("skdroso.io") is None:
+        buffer = io.BytesIO()
+        pickle.dump(model, buffer, protocol=pickle.HIGHEST_PROTOCOL)
+        return buffer.tell(), "pickle"
+    from . import io as model_io
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "model")
+        model_io.save(model, path)
+        return os.path.getsize(path), "skdroso.io"
+
+
+def _timed(function, *args):
+    start = time.perf_counter()
+    result = function(*args)
+    return result, time.perf_counter() - start
+
+
+def ms_per_frame(model, X, *, n_frames=15):
+    """Median time of ``model.predict`` on one frame at a time, in milliseconds.
+
+    Parameters
+    ----------
+    model : fitted estimator
+
+    X : sequence of images or array-like
+        Frames to predict; the first ``n_frames`` are timed, each once, after
+        one untimed call that builds any lazy cache.
+
+    n_frames : int, default=15
+        Number of frames timed.
+
+    Returns
+    -------
+    ms : float
+    """
+    model.predict(X[:1])
+    times = [_timed(model.predict, X[i:i + 1])[1] for i in range(min(n_frames, len(X)))]
+    return 1e3 * float(np.median(times))
+
+
+def _progress_or_silent(progress):
+    return progress if progress is not None else (lambda message: None)
+
+
+def _fit(name, model, X, y, say):
+    say(f"fitting {name} on {len(X)} places ...")
+    _, seconds = _timed(model.fit, X, y)
+    say(f"fitted {name} in {seconds:.2f} s")
+    return seconds
+
+
+def evaluate_models(models, data, *, tolerance, recall="matches", fit=True, progress=None):
+    """Fit (optionally) and score models on a reference and a query traversal.
+
+    Parameters
+    ----------
+    models : dict of str to estimator
+        Models keyed by display name, e.g. from :func:`fly_models`.
+
+    data : Bunch
+        ``X_reference``, ``y_reference``, ``X_query``, ``y_query``, as
+        returned by :func:`~skdroso.datasets.make_traversals` or
+        :func:`~skdroso.datasets.load_traversal_pair`.
+
+    tolerance : int
+        Frame tolerance of PR-AUC and recall@1, in places.
+
+    recall : {"matches", "queries"}, default="matches"
+        Recall convention of the PR curve.
+
+    fit : bool, default=True
+        Fit every model on the reference traversal first; False scores
+        models already fitted (their ``fit_s`` is None).
+
+    progress : callable or None, default=None
+        Called with a short message before and after each stage.
+
+    Returns
+    -------
+    rows : list of dict
+        One per model: ``method``, ``pr_auc``, ``recall_at_1``, ``fit_s``,
+        ``ms_per_frame`` (one frame at a time, median), ``size_bytes`` and
+        ``size_format`` (see :func:`model_size`).
+
+    predictions : dict of str to tuple
+        ``(y_pred, confidence)`` of the query traversal for each model, to
+        draw the PR curves.
+    """
+    say = _progress_or_silent(progress)
+    rows, predictions = [], {}
+    for name, model in models.items():
+        fit_s = _fit(name, model, data.X_reference, data.y_reference, say) if fit else None
+        say(f"scoring {name} on {len(data.X_query)} queries ...")
+        y_pred, confidence = _predict_with_confidence(model, data.X_query)
+        predictions[name] = (y_pred, confidence)
+        size, size_format = model_size(model)
+        rows.append({
+            "method": name,
+            "pr_auc": sequential_pr_auc(
+                data.y_query, y_pred, confidence, tolerance=tolerance, recall=recall
+            ),
+            "recall_at_1": recall_at_1(data.y_query, y_pred, tolerance=tolerance),
+            "fit_s": fit_s,
+            "ms_per_frame": ms_per_frame(model, data.X_query),
+            "size_bytes": size,
+            "size_format": size_format,
+        })
+    return rows, predictions
+
+
+def resource_rows(
+    n_places=1000, n_pixels=2048, *, n_estimators=64, random_state=0, n_jobs=None,
+    progress=None,
+):
+    """Time and size FlyNet, DrosoNet and the voting ensemble as the paper did.
+
+    The models are the bare classifiers (no image preprocessing) fitted on
+    ``n_places`` random rows of ``n_pixels`` pixels, one row per place, and
+    asked to predict the same rows with noise added.
+
+    Parameters
+    ----------
+    n_places : int, default=1000
+        Number of places (classes).
+
+    n_pixels : int, default=2048
+        Pixels per row (the paper's 64 x 32 images).
+
+    n_estimators : int, default=64
+        Members of the voting ensemble.
+
+    random_state : int, default=0
+        Seed of the rows and of the models.
+
+    n_jobs : int or None, default=None
+        Parallel jobs of the ensemble's fit (prediction is timed on one core).
+
+    progress : callable or None, default=None
+        Called with a short message before and after each fit.
+
+    Returns
+    -------
+    rows : list of dict
+        One per model: ``method``, ``fit_s``, ``ms_per_frame`` (one frame at a
+        time, median), ``ms_per_frame_batched`` (all rows in one call, divided
+        by their number), ``fps`` (frames per second one at a time),
+        ``size_mb`` (MB of 10**6 bytes), ``size_format``, and the paper's
+        ``paper_ms``, ``paper_fps`` and ``paper_mb``.
+
+    Examples
+    --------
+    >>> from skdroso._bench import resource_rows
+    >>> rows = resource_rows(20, 64, n_estimators=2)
+    >>> [row["method"] for row in rows]
+    ['FlyNet', 'DrosoNet', 'Voting (2)']
+    >>> rows[2]["paper_mb"]
+    12.16
+    """
+    say = _progress_or_silent(progress)
+    rng = np.random.default_rng(random_state)
+    X = rng.random((n_places, n_pixels), dtype=np.float32)
+    y = np.arange(n_places)
+    X_query = X + np.float32(0.05) * rng.standard_normal(X.shape, dtype=np.float32)
+    models = fly_models(
+        n_estimators=n_estimators, random_state=random_state, n_jobs=n_jobs, images=False
+    )
+    rows = []
+    for name, model in models.items():
+        fit_s = _fit(name, model, X, y, say)
+        single = ms_per_frame(model, X_query, n_frames=50)
+        _, batched = _timed(model.predict, X_query)
+        size, size_format = model_size(model)
+        rows.append({
+            "method": name,
+            "fit_s": fit_s,
+            "ms_per_frame": single,
+            "ms_per_frame_batched": 1e3 * batched / n_places,
+            "fps": 1e3 / single,
+            "size_mb": size / 1e6,
+            "size_format": size_format,
+            **PAPER_RESOURCES[name.split(" ")[0]],
+        })
+    return rows
+
+
+def markdown_table(rows, columns):
+    """Format rows as a markdown table, numbers right-aligned.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The values; a missing key or None prints as ``-``.
+
+    columns : list of (key, header, format)
+        Which values to show, under which header, with which format spec
+        (``""`` for ``str``).
+
+    Returns
+    -------
+    table : str
+        Lines joined by newlines, without a final newline.
+
+    Examples
+    --------
+    >>> from skdroso._bench import markdown_table
+    >>> print(markdown_table([{"method": "DrosoNet", "auc": 0.5}, {"method": "FlyNet"}],
+    ...                      [("method", "method", ""), ("auc", "PR-AUC", ".3f")]))
+    | method   | PR-AUC |
+    | -------- | -----: |
+    | DrosoNet |  0.500 |
+    | FlyNet   |      - |
+    """
+    cells = [
+        ["-" if row.get(key) is None else format(row[key], spec)
+         for key, _, spec in columns]
+        for row in rows
+    ]
+    headers = [header for _, header, _ in columns]
+    numeric = [bool(spec) for _, _, spec in columns]
+    widths = [max(len(text) for text in column) for column in zip(headers, *cells)]
+
+    def line(texts):
+        padded = (
+            text.rjust(width) if right else text.ljust(width)
+            for text, width, right in zip(texts, widths, numeric)
+        )
+        return "| " + " | ".join(padded) + " |"
+
+    rule = [
+        "-" * (width - 1) + ":" if right else "-" * width
+        for width, right in zip(widths, numeric)
+    ]
+    return "\n".join([line(headers), line(rule)] + [line(c) for c in cells])

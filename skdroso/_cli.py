@@ -1,0 +1,571 @@
+"""The ``skdroso`` command line: demo, evaluate, train, predict and bench.
+
+Every subcommand measures through :mod:`skdroso._bench` and prints one
+markdown table; this module only parses options, reads folders and formats.
+Errors a user can act on (a missing folder, an undecodable image, traversals
+that cannot be paired) print ``skdroso: error: <message>`` and exit with
+status 2, like argparse's own usage errors.
+"""
+
+import argparse
+import os
+import sys
+import textwrap
+import time
+from importlib.util import find_spec
+from pathlib import Path
+
+from sklearn.pipeline import Pipeline, make_pipeline
+from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
+
+from . import __version__
+from ._bench import evaluate_models, fly_models, markdown_table, resource_rows
+from ._ensemble import VotingDrosoEnsemble
+from .datasets import load_traversal, load_traversal_pair, make_traversals
+from .datasets._synthetic import CONDITION_PRESETS
+from .metrics._scorer import _predict_with_confidence
+from .preprocessing import ImagePreprocessor
+
+_RECALL = "matches"
+_EVALUATION_COLUMNS = [
+    ("method", "method", ""),
+    ("pr_auc", "PR-AUC", ".3f"),
+    ("recall_at_1", "recall@1", ".3f"),
+    ("fit_s", "fit (s)", ".2f"),
+    ("ms_per_frame", "ms/frame", ".2f"),
+    ("size_kb", "size (kB)", ".1f"),
+]
+_RESOURCE_COLUMNS = [
+    ("method", "method", ""),
+    ("fit_s", "fit (s)", ".2f"),
+    ("ms_per_frame", "ms/frame", ".2f"),
+    ("ms_per_frame_batched", "ms/frame batched", ".3f"),
+    ("fps", "FPS", ".0f"),
+    ("size_mb", "size (MB)", ".2f"),
+    ("paper_ms", "paper ms/frame", ".0f"),
+    ("paper_fps", "paper FPS", ".0f"),
+    ("paper_mb", "paper MB", ".2f"),
+]
+_MODEL_CHOICES = ("flynet", "drosonet", "ensemble")  # the order of fly_models
+_EPILOG = """\
+examples:
+  skdroso demo                                  # synthetic route, about 10 s
+  skdroso evaluate --reference ref/ --query query/ --tolerance 2
+  skdroso train --reference ref/ --out corridor.skdroso --model ensemble
+  skdroso predict --model corridor.skdroso query/ > places.tsv
+  skdroso bench --quick
+
+Run "skdroso COMMAND --help" for the options of each command. PR-AUC uses the
+"matches" recall convention of VPR-Bench and the paper (recall = correct
+accepted / all correct matches); a match is correct when |predicted - true|
+<= tolerance places (the paper's "within 3 frames" is --tolerance 1).
+"""
+
+
+class CommandError(Exception):
+    """A problem with the user's input, reported without a traceback."""
+
+
+def _count(minimum):
+    """An argparse type: an int of at least ``minimum``, with a message naming the bound."""
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got '{text}'") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def _n_jobs(text):
+    value = _count(-(2**31))(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError("0 jobs cannot run: use 1, or -1 for all cores")
+    return value
+
+
+def parse_places(text):
+    """Parse ``START:STOP`` (either may be left out) into a slice of places.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    places : slice
+
+    Examples
+    --------
+    >>> from skdroso._cli import parse_places
+    >>> parse_places("1000:2000"), parse_places(":50")
+    (slice(1000, 2000, None), slice(None, 50, None))
+    """
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        start, stop = (int(p) if p.strip() else None for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected START:STOP with integer positions, e.g. 1000:2000, got '{text}'"
+        ) from None
+    if start is not None and stop is not None and stop <= start:
+        raise argparse.ArgumentTypeError(
+            f"selects no place: STOP must exceed START in '{text}'"
+        )
+    return slice(start, stop)
+
+
+def _model_io():
+    if find_spec("skdroso.io") is None:
+        raise CommandError(
+            "model files need skdroso.io, which this installation of skdroso lacks."
+        )
+    from . import io as model_io
+
+    return model_io
+
+
+def _load_model(path):
+    if not Path(path).is_file():
+        raise CommandError(f"model file not found or not a file: '{path}'.")
+    model = _model_io().load(path)
+    if not isinstance(model, Pipeline):
+        # a bare classifier takes rows of pixels; the default preprocessing makes them
+        model = make_pipeline(ImagePreprocessor(), model)
+    return model
+
+
+def _display_name(model):
+    final = model[-1] if isinstance(model, Pipeline) else model
+    if isinstance(final, VotingDrosoEnsemble):
+        return f"Voting ({final.n_estimators})"
+    return type(final).__name__.removesuffix("Classifier")
+
+
+def _progress(args):
+    """A function that prints a stage message on stderr, silent with ``--quiet``."""
+    if args.quiet:
+        return lambda message: None
+    return lambda message: print(f"skdroso: {message}", file=sys.stderr, flush=True)
+
+
+def _out_path(args, name):
+    folder = Path(args.out_dir)
+    if folder.exists() and not folder.is_dir():
+        raise CommandError(f"--out-dir is not a folder: '{folder}'.")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / name
+
+
+def _plot_curves(y_true, predictions, *, tolerance, title, path):
+    """Draw the PR curves of all models into one PNG; None without matplotlib."""
+    if find_spec("matplotlib") is None:
+        return None
+    from matplotlib.figure import Figure
+
+    from .metrics import SequentialPRDisplay
+
+    figure = Figure(figsize=(6.4, 4.8))
+    ax = figure.subplots()
+    for name, (y_pred, confidence) in predictions.items():
+        SequentialPRDisplay.from_predictions(
+            y_true, y_pred, confidence, tolerance=tolerance, recall=_RECALL,
+            name=name, ax=ax,
+        )
+    ax.legend(loc="best")  # the display's lower left often hides the curves
+    ax.set_title(title)
+    figure.savefig(path, dpi=120, bbox_inches="tight")
+    return path
+
+
+def _models(args):
+    return fly_models(
+        n_estimators=args.n_estimators, random_state=args.random_state, n_jobs=args.n_jobs
+    )
+
+
+def _evaluate_and_report(args, models, data, *, fit, title, figure):
+    """Score the models, print the table with its conventions, draw the figure."""
+    tolerance = args.tolerance
+    rows, predictions = evaluate_models(
+        models, data, tolerance=tolerance, recall=_RECALL, fit=fit,
+        progress=_progress(args),
+    )
+    for row in rows:
+        row["size_kb"] = row["size_bytes"] / 1e3
+    size_format = rows[0]["size_format"]
+    print(
+        f'PR-AUC: area under the sequential PR curve, recall convention "{_RECALL}" '
+        "(VPR-Bench and the paper: recall = correct accepted / all correct matches); "
+        f"a match is correct when |predicted - true| <= {tolerance} place(s). "
+        "recall@1 uses the same tolerance.\n"
+        "ms/frame: predict on one image at a time (preprocessing included), median "
+        f"of 15 frames. size: bytes of the {size_format} "
+        f"{'file' if size_format == 'skdroso.io' else 'dump (skdroso.io not available)'}"
+        " of the fitted pipeline, in kB (1000 bytes).\n"
+    )
+    print(markdown_table(rows, _EVALUATION_COLUMNS))
+    written = _plot_curves(
+        data.y_query, predictions, tolerance=tolerance, title=title,
+        path=_out_path(args, figure),
+    )
+    if written is None:
+        print(
+            "\nmatplotlib is not installed: no figure written "
+            '(pip install "skdroso[plot]").'
+        )
+    else:
+        print(f"\nPR curves written to {written}")
+    return 0
+
+
+def _cmd_demo(args):
+    _progress(args)(f"making {args.n_places} synthetic places ...")
+    data = make_traversals(
+        args.n_places, conditions=args.conditions, tolerance=args.tolerance,
+        random_state=args.random_state,
+    )
+    print(
+        f"skdroso demo: {args.n_places} synthetic places (make_traversals, conditions "
+        f"'{args.conditions}', random_state {args.random_state}); each model is "
+        "ImagePreprocessor + classifier, trained on the reference traversal and "
+        "tested on the query traversal."
+    )
+    return _evaluate_and_report(
+        args, _models(args), data, fit=True,
+        title=f"skdroso demo: {args.n_places} synthetic places",
+        figure="skdroso_demo_pr.png",
+    )
+
+
+def _choose_pairing(args):
+    """The pairing to use and why: by name when every query name is a reference name."""
+    if args.pairing != "auto":
+        return args.pairing, "as asked"
+    _, ref_names = load_traversal(args.reference, return_paths=True)
+    _, query_names = load_traversal(args.query, return_paths=True)
+    known = set(ref_names)
+    unknown = [name for name in query_names if name not in known]
+    if not unknown:
+        return "name", "every query file name is a reference file name"
+    if len(ref_names) == len(query_names):
+        return "index", "file names differ, counts match"
+    raise CommandError(
+        f"cannot pair the query folder '{args.query}' with the reference folder "
+        f"'{args.reference}': {len(unknown)} query file name(s) are not reference "
+        f"names (e.g. '{unknown[0]}'), so pairing by name fails, and they hold "
+        f"{len(query_names)} and {len(ref_names)} images, so pairing by index fails."
+    )
+
+
+def _cmd_evaluate(args):
+    pairing, why = _choose_pairing(args)
+    _progress(args)(f"reading '{args.reference}' and '{args.query}' ...")
+    data = load_traversal_pair(
+        args.reference, args.query, pairing=pairing, places=args.places,
+        tolerance=args.tolerance,
+    )
+    print(
+        f"skdroso evaluate: {len(data.y_reference)} reference places from "
+        f"'{args.reference}', {len(data.y_query)} queries from '{args.query}'; "
+        f"paired by {pairing} ({why})."
+    )
+    if args.model is None:
+        models = _models(args)
+    else:
+        model = _load_model(args.model)
+        models = {_display_name(model): model}
+        print(f"model: {args.model} (loaded, not refitted)")
+    return _evaluate_and_report(
+        args, models, data, fit=args.model is None,
+        title=f"{Path(args.reference).name} -> {Path(args.query).name}",
+        figure="skdroso_evaluate_pr.png",
+    )
+
+
+def _cmd_train(args):
+    model_io = _model_io()
+    images, names = load_traversal(args.reference)
+    name, model = list(_models(args).items())[_MODEL_CHOICES.index(args.model)]
+    _progress(args)(f"fitting {name} on {len(images)} places from '{args.reference}' ...")
+    start = time.perf_counter()
+    model.fit(images, list(range(len(images))))
+    seconds = time.perf_counter() - start
+    model_io.save(model, args.out)
+    print(
+        f"{name} fitted on {len(images)} places ({names[0]} .. {names[-1]} = places "
+        f"0 .. {len(images) - 1}) in {seconds:.2f} s; saved to {args.out} "
+        f"({Path(args.out).stat().st_size} bytes)."
+    )
+    return 0
+
+
+def _cmd_predict(args):
+    model = _load_model(args.model)
+    images, names = load_traversal(args.folder)
+    places, confidence = _predict_with_confidence(model, images)
+    for name, place, score in zip(names, places, confidence):
+        print(f"{name}\t{place}\t{score:.6g}")
+    return 0
+
+
+def _cmd_bench(args):
+    quick = (200, 2048, 8) if args.quick else (1000, 2048, 64)
+    n_places, n_pixels, n_estimators = (
+        given if given is not None else default
+        for given, default in zip((args.n_places, args.n_pixels, args.n_estimators), quick)
+    )
+    rows = resource_rows(
+        n_places, n_pixels, n_estimators=n_estimators, random_state=args.random_state,
+        n_jobs=args.n_jobs, progress=_progress(args),
+    )
+    print(
+        f"skdroso bench: {n_places} places x {n_pixels} pixels of random rows, bare "
+        f"classifiers (no image preprocessing), {n_estimators} voting members. "
+        "ms/frame: predict one row at a time, median of 50; batched: all rows in one "
+        f"call, per row. size: {rows[0]['size_format']} bytes / 10**6.\n"
+        "paper: Arcanjo et al. (2022), table \"Inference times and memory usage "
+        "comparison\" (Ryzen 7 4000 CPU, 1000 places, 64 members).\n"
+    )
+    print(markdown_table(rows, _RESOURCE_COLUMNS))
+    return 0
+
+
+def _add_model_options(
+    parser, *, n_estimators=64, n_estimators_help="default 64, as in the paper",
+    random_state_help="Seed of every model (default 0).",
+):
+    parser.add_argument(
+        "--n-estimators", type=_count(1), default=n_estimators, metavar="N",
+        help=f"Members of the voting ensemble ({n_estimators_help}).",
+    )
+    parser.add_argument(
+        "--random-state", type=int, default=0, metavar="SEED", help=random_state_help
+    )
+    parser.add_argument(
+        "--n-jobs", type=_n_jobs, default=None, metavar="N",
+        help="Parallel jobs for the ensemble's fit (joblib; -1 = all cores; "
+        "default 1).",
+    )
+
+
+def _add_reference(parser):
+    parser.add_argument(
+        "--reference", required=True, metavar="DIR",
+        help="Folder of reference images, one per place, in route order (natural "
+        "sort of the file names: img2 before img10).",
+    )
+
+
+def _add_common(parser):
+    parser.add_argument(
+        "-q", "--quiet", action="store_true",
+        help="Do not print progress messages on stderr.",
+    )
+
+
+def _add_out_dir(parser, figure):
+    parser.add_argument(
+        "--out-dir", default=".", metavar="DIR",
+        help=f"Folder for the PR figure '{figure}' (created if missing; default: "
+        "the current folder). The figure needs matplotlib; without it, only the "
+        "table is printed.",
+    )
+
+
+def _subparser(subparsers, name, summary, description, func):
+    parser = subparsers.add_parser(
+        name, help=summary, description=textwrap.fill(description, 79), epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.set_defaults(func=func)
+    _add_common(parser)
+    return parser
+
+
+def build_parser():
+    """The argument parser of ``skdroso`` with its five subcommands.
+
+    Returns
+    -------
+    parser : argparse.ArgumentParser
+    """
+    parser = argparse.ArgumentParser(
+        prog="skdroso",
+        description=textwrap.fill(
+            "Fly-inspired visual place recognition: train and evaluate FlyNet, "
+            "DrosoNet and the voting ensemble of DrosoNets (Arcanjo et al., 2022) "
+            "on synthetic or real traversals.", 79,
+        ),
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"skdroso {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    demo = _subparser(
+        subparsers, "demo", "train and compare the three models on a synthetic route",
+        "Train FlyNet, DrosoNet and the voting ensemble on a synthetic reference "
+        "traversal (crops along a camera path over the photographs that ship with "
+        "scikit-learn), test them on the query traversal of the same places under "
+        "changed light, contrast, blur, noise and viewpoint, print a table (PR-AUC, "
+        "recall@1, fit time, ms per frame, model size) and draw the PR curves. With "
+        "the defaults it takes about 10 s on two cores.",
+        _cmd_demo,
+    )
+    demo.add_argument(
+        "--n-places", type=_count(2), default=200, metavar="N",
+        help="Number of places of the synthetic route (default 200).",
+    )
+    demo.add_argument(
+        "--conditions", choices=sorted(CONDITION_PRESETS), default="default",
+        help="How the query differs from the reference (default 'default'; see "
+        "skdroso.datasets.make_traversals).",
+    )
+    demo.add_argument(
+        "--tolerance", type=_count(0), default=1, metavar="N",
+        help="Frame tolerance in places: a match is correct when |predicted - true| "
+        "<= N (default 1, the paper's 'within 3 frames').",
+    )
+    _add_model_options(
+        demo,
+        random_state_help="Seed of the query's changes and of every model (default 0).",
+    )
+    _add_out_dir(demo, "skdroso_demo_pr.png")
+
+    evaluate = _subparser(
+        subparsers, "evaluate", "the demo's table for two folders of real images",
+        "Read a reference and a query folder of images (route order = natural sort "
+        "of the file names), pair the query images with reference places, train the "
+        "three models on the reference (or load one with --model), and print the "
+        "demo's table and PR figure for the query.",
+        _cmd_evaluate,
+    )
+    _add_reference(evaluate)
+    evaluate.add_argument(
+        "--query", required=True, metavar="DIR", help="Folder of query images."
+    )
+    evaluate.add_argument(
+        "--tolerance", type=_count(0), required=True, metavar="N",
+        help="Frame tolerance in places: a match is correct when |predicted - true| "
+        "<= N (the paper's 'within 3 frames' is 1; Corridor usually uses 2).",
+    )
+    evaluate.add_argument(
+        "--model", metavar="FILE",
+        help="Evaluate this model file (from 'skdroso train' or skdroso.io.save) "
+        "instead of training the three models.",
+    )
+    evaluate.add_argument(
+        "--pairing", choices=("auto", "name", "index"), default="auto",
+        help="How query images are matched to places: 'name' (same file name, e.g. "
+        "Nordland), 'index' (same position in route order, e.g. Corridor), or "
+        "'auto' (default): by name when every query file name is a reference file "
+        "name, else by index when the folders hold as many images. The choice is "
+        "printed.",
+    )
+    evaluate.add_argument(
+        "--places", type=parse_places, metavar="START:STOP",
+        help="Reference places to use, by position in route order, e.g. 1000:2000 "
+        "(either end may be left out); only the paired query images are used. "
+        "Default: all.",
+    )
+    _add_model_options(evaluate)
+    _add_out_dir(evaluate, "skdroso_evaluate_pr.png")
+
+    train = _subparser(
+        subparsers, "train", "fit a model on a reference folder and save it",
+        "Fit ImagePreprocessor + a model on the images of a reference folder, one "
+        "place per image, labelled by position in route order (0, 1, ...), and save "
+        "the pipeline with skdroso.io.save.",
+        _cmd_train,
+    )
+    _add_reference(train)
+    train.add_argument(
+        "--out", required=True, metavar="FILE", help="Model file to write."
+    )
+    train.add_argument(
+        "--model", choices=_MODEL_CHOICES, default="ensemble",
+        help="Which model to fit (default 'ensemble', the voting ensemble).",
+    )
+    _add_model_options(train)
+
+    predict = _subparser(
+        subparsers, "predict", "predict the place of every image of a folder",
+        "Load a model file and print one line per image of FOLDER, in route order: "
+        "file name, place (the position of the reference image it matches, as "
+        "labelled by 'skdroso train') and confidence (the best decision score), "
+        "separated by tabs.",
+        _cmd_predict,
+    )
+    predict.add_argument(
+        "--model", required=True, metavar="FILE", help="Model file to load."
+    )
+    predict.add_argument("folder", metavar="FOLDER", help="Folder of images to place.")
+
+    bench = _subparser(
+        subparsers, "bench", "time and size the three models beside the paper's figures",
+        "Fit FlyNet, DrosoNet and the voting ensemble on random rows (one per "
+        "place) and print fit time, prediction time per frame (one at a time and "
+        "batched), frames per second and model size, beside the paper's figures "
+        "(FlyNet 1 ms / 0.26 MB, DrosoNet 1 ms / 0.19 MB, Voting 30 ms / 12.16 MB). "
+        "The defaults (1000 places, 2048 pixels, 64 members) match the paper and "
+        "take about half a minute on two cores.",
+        _cmd_bench,
+    )
+    bench.add_argument(
+        "--quick", action="store_true",
+        help="Smaller defaults: 200 places, 8 members (a few seconds).",
+    )
+    bench.add_argument(
+        "--n-places", type=_count(2), metavar="N",
+        help="Number of places (default 1000; 200 with --quick).",
+    )
+    bench.add_argument(
+        "--n-pixels", type=_count(1), metavar="N",
+        help="Pixels per row (default 2048, a 64 x 32 image).",
+    )
+    _add_model_options(
+        bench, n_estimators=None, n_estimators_help="default 64; 8 with --quick",
+        random_state_help="Seed of the rows and of the models (default 0).",
+    )
+    return parser
+
+
+def main(argv=None):
+    """Run the ``skdroso`` command line.
+
+    Parameters
+    ----------
+    argv : list of str, default=None
+        The arguments after the program name; ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    status : int
+        0 on success, 2 for an error in the input (printed to stderr as
+        ``skdroso: error: <message>``), 1 when the reader of the output
+        closed it early, 130 when interrupted.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        # The matrices here are small (192 neurons x places): on a busy 2-core
+        # machine, BLAS threads made the demo 7x slower (72 s against 10 s).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return args.func(args)
+    except BrokenPipeError:
+        # the reader (e.g. ``head``) stopped early: not an error of the input
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except (CommandError, OSError, ValueError) as exc:
+        print(f"skdroso: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("skdroso: interrupted", file=sys.stderr)
+        return 130
