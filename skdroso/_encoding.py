@@ -205,10 +205,23 @@ def project(X, HT):
     Returns
     -------
     F : ndarray of shape (n_samples, n_neurons), float32
+
+    Raises
+    ------
+    ValueError
+        If a sum overflows float32 (pixels near ``3e38 / c``).
     """
     # HT @ X.T sums each neuron's pixels in index order for every sample alike,
     # so single images and batches give bit-identical activations.
-    return np.asarray(HT @ np.ascontiguousarray(X.T)).T
+    F = np.asarray(HT @ np.ascontiguousarray(X.T)).T
+    if not np.isfinite(F).all():
+        # an overflowed sum ties with others at inf: the code, and the place, would be wrong
+        raise ValueError(
+            "Pixel values are too large: a neuron's sum of pixels overflows float32"
+            f" (largest |pixel| is {np.abs(X).max():.3g}). Scale the images, for"
+            " example to [0, 1] as ImagePreprocessor does."
+        )
+    return F
 
 
 def binarize_top(F, k):

@@ -1,0 +1,237 @@
+"""VotingDrosoEnsemble: the vote, the stacked fast path, seeds, parallelism, caching."""
+
+import joblib
+import numpy as np
+import pytest
+from sklearn.linear_model import LogisticRegression
+from sklearn.model_selection import GridSearchCV
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import StandardScaler
+from sklearn.utils._param_validation import InvalidParameterError
+from test_vote import reference_vote
+
+from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
+from skdroso.model_selection import TraversalSplit
+
+N_PLACES, N_PIXELS = 40, 128  # the shape of the shared ``route`` fixture
+
+
+def small_member(**params):
+    return DrosoNetClassifier(n_neurons=16, **params)
+
+
+@pytest.fixture(scope="module")
+def ensemble(route):
+    X, y, _ = route
+    return VotingDrosoEnsemble(
+        small_member(), n_estimators=8, vote_range=3, random_state=0
+    ).fit(X, y)
+
+
+def member_scores(ens, X):
+    return np.stack([m.predict_proba(X) for m in ens.estimators_])
+
+
+def test_outputs_follow_the_vote_of_the_members(ensemble, route):
+    _, _, query = route
+    f = reference_vote(member_scores(ensemble, query), ensemble.vote_range_)
+    np.testing.assert_allclose(
+        ensemble.decision_function(query), f / ensemble.n_estimators, rtol=1e-5, atol=1e-7
+    )
+    np.testing.assert_allclose(
+        ensemble.predict_proba(query), f / f.sum(axis=1, keepdims=True), rtol=1e-5, atol=1e-7
+    )
+    np.testing.assert_array_equal(ensemble.predict(query), ensemble.classes_[np.argmax(f, axis=1)])
+    np.testing.assert_allclose(ensemble.predict_proba(query).sum(axis=1), 1, rtol=1e-6)
+
+
+def test_vote_range_resolved_at_fit(route):
+    X, y, _ = route
+    base = dict(estimator=small_member(max_iter=2), n_estimators=2, random_state=0)
+    assert VotingDrosoEnsemble(vote_range=0.5, **base).fit(X, y).vote_range_ == 20
+    assert VotingDrosoEnsemble(vote_range=None, **base).fit(X, y).vote_range_ == N_PLACES
+
+
+@pytest.mark.parametrize("member", [small_member(), FlyNetClassifier(max_iter=20)])
+def test_stacked_fast_path_equals_members_own_scores(member, route):
+    X, y, query = route
+    ens = VotingDrosoEnsemble(member, n_estimators=5, random_state=1).fit(X, y)
+    assert ens._stack() is not None
+    # int8 members: integer sums, bit-identical; float members: float64 sums
+    np.testing.assert_array_equal(ens._member_scores(query), member_scores(ens, query))
+
+
+@pytest.mark.parametrize("member", [small_member(), FlyNetClassifier(max_iter=20)])
+def test_single_frames_equal_the_batch_exactly(member, route):
+    X, y, query = route
+    ens = VotingDrosoEnsemble(member, n_estimators=4, vote_range=5, random_state=2).fit(X, y)
+    batch_scores = ens.decision_function(query)
+    batch_proba = ens.predict_proba(query)
+    for i in range(0, N_PLACES, 7):
+        frame = query[i : i + 1]
+        np.testing.assert_array_equal(ens.decision_function(frame), batch_scores[i : i + 1])
+        np.testing.assert_array_equal(ens.predict_proba(frame), batch_proba[i : i + 1])
+        np.testing.assert_array_equal(
+            ens.estimators_[0].predict_proba(frame),
+            ens.estimators_[0].predict_proba(query)[i : i + 1],
+        )
+
+
+def test_ensemble_of_16_is_the_first_16_members_of_64(route):
+    X, y, query = route
+    params = dict(estimator=small_member(max_iter=3), vote_range=4, random_state=7)
+    small = VotingDrosoEnsemble(n_estimators=16, **params).fit(X, y)
+    large = VotingDrosoEnsemble(n_estimators=64, **params).fit(X, y)
+    assert small.seeds_ == large.seeds_[:16]
+    for a, b in zip(small.estimators_, large.estimators_[:16]):
+        assert a.projection_seed_ == b.projection_seed_
+        np.testing.assert_array_equal(a.weights_, b.weights_)
+        np.testing.assert_array_equal(a.weight_scale_, b.weight_scale_)
+        np.testing.assert_array_equal(a.intercept_, b.intercept_)
+    assert len({m.projection_seed_ for m in large.estimators_}) == 64
+    truncated = VotingDrosoEnsemble(n_estimators=16, **params).fit(X[:2], y[:2])
+    truncated.estimators_ = large.estimators_[:16]
+    truncated.classes_ = large.classes_
+    truncated.vote_range_ = large.vote_range_
+    truncated._reset_derived_state()
+    np.testing.assert_array_equal(small.decision_function(query), truncated.decision_function(query))
+    np.testing.assert_array_equal(small.predict(query), truncated.predict(query))
+
+
+@pytest.mark.parametrize(
+    "n_jobs, backend",
+    [(2, "threading"), (-1, "threading"), (2, "loky"), (-1, "loky")],
+)
+def test_same_model_whatever_n_jobs_and_backend(ensemble, route, n_jobs, backend):
+    X, y, query = route
+    with joblib.parallel_config(backend=backend):
+        parallel = VotingDrosoEnsemble(
+            small_member(), n_estimators=8, vote_range=3, random_state=0, n_jobs=n_jobs
+        ).fit(X, y)
+    assert parallel.seeds_ == ensemble.seeds_
+    np.testing.assert_array_equal(parallel.predict(query), ensemble.predict(query))
+    np.testing.assert_array_equal(
+        parallel.decision_function(query), ensemble.decision_function(query)
+    )
+
+
+# LogisticRegression warns on one image per class; that is the normal VPR case
+_MANY_CLASSES = pytest.mark.filterwarnings("ignore:The number of unique classes:UserWarning")
+
+
+@_MANY_CLASSES
+@pytest.mark.parametrize(
+    "base",
+    [
+        LogisticRegression(max_iter=200),
+        make_pipeline(StandardScaler(), LogisticRegression(max_iter=200)),
+    ],
+    ids=["LogisticRegression", "Pipeline"],
+)
+def test_generic_base_estimator_votes_through_its_predict_proba(base, route):
+    X, y, query = route
+    ens = VotingDrosoEnsemble(base, n_estimators=3, vote_range=2, random_state=0).fit(X, y)
+    assert ens._stack() is None
+    f = reference_vote(member_scores(ens, query), 2)
+    np.testing.assert_allclose(ens.decision_function(query), f / 3, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(ens.predict(query), ens.classes_[np.argmax(f, axis=1)])
+
+
+class CountingDrosoNet(DrosoNetClassifier):
+    """A small DrosoNet that appends a line to ``log_file`` at every fit."""
+
+    def __init__(self, log_file=None, n_neurons=16, max_iter=5, random_state=None):
+        super().__init__(n_neurons=n_neurons, max_iter=max_iter, random_state=random_state)
+        self.log_file = log_file
+
+    def fit(self, X, y, sample_weight=None):
+        with open(self.log_file, "a") as log:
+            log.write(f"{self.random_state}\n")
+        return super().fit(X, y, sample_weight=sample_weight)
+
+
+def n_fits(log_file):
+    return len(log_file.read_text().splitlines()) if log_file.exists() else 0
+
+
+def test_memory_reuses_members_across_vote_range_and_n_estimators(tmp_path, route):
+    X, y, query = route
+    log = tmp_path / "fits.log"
+    memory = joblib.Memory(tmp_path / "cache", verbose=0)
+    params = dict(estimator=CountingDrosoNet(log_file=str(log)), random_state=0, memory=memory)
+    first = VotingDrosoEnsemble(n_estimators=6, vote_range=2, **params).fit(X, y)
+    assert n_fits(log) == 6
+    assert any((tmp_path / "cache").rglob("output.pkl"))
+    again = VotingDrosoEnsemble(n_estimators=6, vote_range=None, **params).fit(X, y)
+    fewer = VotingDrosoEnsemble(n_estimators=4, vote_range=2, **params).fit(X, y)
+    assert n_fits(log) == 6  # nothing retrained
+    np.testing.assert_array_equal(again.estimators_[0].weights_, first.estimators_[0].weights_)
+    more = VotingDrosoEnsemble(n_estimators=7, vote_range=2, **params).fit(X, y)
+    assert n_fits(log) == 7  # only the new member
+    uncached = VotingDrosoEnsemble(n_estimators=4, vote_range=2, **{**params, "memory": None})
+    uncached.fit(X, y)
+    np.testing.assert_array_equal(fewer.decision_function(query), uncached.decision_function(query))
+    np.testing.assert_array_equal(more.seeds_[:6], first.seeds_)
+
+
+def test_grid_search_with_memory_trains_each_member_once(tmp_path, route):
+    X, y, query = route
+    log = tmp_path / "fits.log"
+    ens = VotingDrosoEnsemble(
+        CountingDrosoNet(log_file=str(log)),
+        random_state=0,
+        memory=joblib.Memory(tmp_path / "cache", verbose=0),
+    )
+    search = GridSearchCV(
+        ens,
+        {"vote_range": [1, 5, None], "n_estimators": [2, 4]},
+        cv=TraversalSplit(n_reference=N_PLACES),
+        refit=False,
+    )
+    search.fit(np.vstack([X, query]), np.concatenate([y, y]))
+    assert len(search.cv_results_["params"]) == 6
+    assert n_fits(log) == 4  # the members of the largest ensemble, once each
+
+
+@pytest.mark.parametrize("vote_range", [-1, 1.5, "wide", 0.0])
+def test_invalid_vote_range_is_a_clear_parameter_error(vote_range, route):
+    X, y, _ = route
+    ens = VotingDrosoEnsemble(small_member(), n_estimators=2, vote_range=vote_range)
+    with pytest.raises(InvalidParameterError, match="'vote_range' parameter"):
+        ens.fit(X, y)
+
+
+class PlaceDroppingClassifier(LogisticRegression):
+    """Learns from every image but the first: it never sees place 0."""
+
+    def fit(self, X, y, sample_weight=None):
+        return super().fit(X[1:], y[1:])
+
+
+@_MANY_CLASSES
+def test_member_that_misses_a_place_fails_clearly(route):
+    X, y, _ = route
+    ens = VotingDrosoEnsemble(PlaceDroppingClassifier(), n_estimators=2)
+    with pytest.raises(ValueError, match="every member must see every place"):
+        ens.fit(X, y)
+
+
+def test_verbose_prints_progress(route, capfd):
+    X, y, _ = route
+    VotingDrosoEnsemble(small_member(max_iter=2), n_estimators=3, verbose=10).fit(X, y)
+    out, err = capfd.readouterr()
+    assert "Done" in out + err
+    VotingDrosoEnsemble(small_member(max_iter=2), n_estimators=3, verbose=0).fit(X, y)
+    out, err = capfd.readouterr()
+    assert out + err == ""
+
+
+def test_sample_weight_reaches_every_member(route):
+    X, y, _ = route
+    weights = np.ones(N_PLACES)
+    weights[0] = 0.0
+    params = dict(estimator=small_member(), n_estimators=2, random_state=0)
+    weighted = VotingDrosoEnsemble(**params).fit(X, y, sample_weight=weights)
+    plain = VotingDrosoEnsemble(**params).fit(X, y)
+    for a, b in zip(weighted.estimators_, plain.estimators_):
+        assert not np.array_equal(a.intercept_, b.intercept_)
