@@ -24,6 +24,7 @@ from ._encoding import (
     project,
     stack_projections,
 )
+from ._quantize import INT8_MAX as _INT8_MAX
 from ._softmax import softmax
 
 # below this many images, integer row sums beat a BLAS product per member
@@ -119,10 +120,13 @@ class FlyStack:
         n_samples = O.shape[1]
         acc = np.empty((self.n_members, n_samples, self.n_classes), np.float32)
         member = np.arange(self.n_members)[:, None]
+        # int16 sums are twice as fast as int32 and exact while they cannot overflow
+        exact16 = self.n_active * _INT8_MAX <= np.iinfo(np.int16).max
+        sum_dtype = np.int16 if exact16 else np.int32
         for i in range(n_samples):
             # every code has exactly n_active ones: gather those weight rows
             active = np.nonzero(O[:, i])[1].reshape(self.n_members, self.n_active)
-            acc[:, i] = self.weights[member, active].sum(axis=1, dtype=np.int32)
+            acc[:, i] = self.weights[member, active].sum(axis=1, dtype=sum_dtype)
         return acc
 
     def proba(self, X):
