@@ -248,7 +248,7 @@ _ATTRIBUTES = """classes_ : ndarray of shape (n_classes,)
     n_features_in_ : int
         Number of pixels per image seen during fit.
 
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
         Names of features seen during fit, when ``X`` has string column names.
 
     projection_seed_ : int

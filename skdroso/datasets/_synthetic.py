@@ -175,9 +175,9 @@ def make_traversals(
         keys below; keys left out of a dict mean no change. In the order they
         are applied:
 
-        ========== ======================================= ===== ==== ======= ====
-        key        meaning (neutral value)                 none  mild default hard
-        ========== ======================================= ===== ==== ======= ====
+        ========== ======================================== ===== ==== ======= ====
+        key        meaning (neutral value)                  none  mild default hard
+        ========== ======================================== ===== ==== ======= ====
         shift      viewpoint: crop offset, uniform in       0     1    2       3
                    [-shift, shift] output pixels (0)
         blur       Gaussian blur sigma, output pixels (0)   0     0.5  1       1.5
@@ -194,7 +194,7 @@ def make_traversals(
                    along a random direction per place (0)
         noise      std of Gaussian pixel noise, in [0, 1]   0     0.03 0.08    0.15
                    units (0)
-        ========== ======================================= ===== ==== ======= ====
+        ========== ======================================== ===== ==== ======= ====
 
     image_size : tuple of (int, int), default=(64, 32)
         ``(width, height)`` of the images, OpenCV's order as in

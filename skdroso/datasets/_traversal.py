@@ -208,7 +208,7 @@ def load_traversal_pair(
         Labels keep their position in the whole traversal (1000, ..., 1999).
 
     tolerance : int, default=0
-        Frame tolerance of the data set (|predicted - true| places that still
+        Frame tolerance of the data set (``|predicted - true|`` places that still
         count as correct), stored for the evaluation; nothing here uses it.
 
     return_paths : bool, default=False

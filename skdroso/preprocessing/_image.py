@@ -334,7 +334,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        rows : ndarray of shape (n_images, n_features_out_)
+        rows : ndarray of shape (n_images, `n_features_out_`)
             One row per image, in ``dtype``.
         """
         check_is_fitted(self)
