@@ -79,6 +79,10 @@ def check_place_targets(y):
 
 
 _shared_docs = {
+    "paper_reference": """.. [1] B. Arcanjo, B. Ferrarini, M. Milford, K. D. McDonald-Maier and
+       S. Ehsan, "An Efficient and Scalable Collection of Fly-inspired Voting
+       Units for Visual Place Recognition in Changing Environments", IEEE
+       Robotics and Automation Letters, 2022.""",
     "random_state": """random_state : int, RandomState instance or None, default=None
         Seed of the projection, the initial weights and the order of the
         training samples. Pass an int for reproducible fits: the projection is

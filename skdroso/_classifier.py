@@ -232,10 +232,14 @@ _COMMON_PARAMS = """n_neurons : int, default={n_neurons}
     softmax_rows : int, default=1024
         For full-batch steps: with at most this many training images the
         gradient is exact; with more, its softmax part is estimated at each
-        step from this many randomly drawn images (its target part stays
-        exact), so a step costs ``softmax_rows * n_places * n_neurons`` and
-        training time grows linearly, not quadratically, with the number of
-        places. Ignored when ``batch_size`` is set.
+        step (its target part stays exact): every image's own-place term
+        from a sampled normaliser, the other places' terms from one block of
+        at most this many images, the blocks cycling so that each image is
+        used once per pass. A step costs about ``(softmax_rows + 256) *
+        n_places * n_neurons``, so training time grows linearly, not
+        quadratically, with the number of places (see the "Scaling" page).
+        Set it to at least the number of images for the exact, quadratic
+        gradient. Ignored when ``batch_size`` is set.
 
     alpha : float, default=0.0
         L2 penalty on the weights.
@@ -317,10 +321,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
 
     References
     ----------
-    .. [1] B. Arcanjo, B. Ferrarini, M. Milford, K. D. McDonald-Maier and
-       S. Ehsan, "An Efficient and Scalable Collection of Fly-inspired Voting
-       Units for Visual Place Recognition in Changing Environments", IEEE
-       Robotics and Automation Letters, 2022.
+    {paper_reference}
 
     Examples
     --------

@@ -162,10 +162,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
 
     References
     ----------
-    .. [1] B. Arcanjo, B. Ferrarini, M. Milford, K. D. McDonald-Maier and
-       S. Ehsan, "An Efficient and Scalable Collection of Fly-inspired Voting
-       Units for Visual Place Recognition in Changing Environments", IEEE
-       Robotics and Automation Letters, 2022.
+    {paper_reference}
 
     Examples
     --------
