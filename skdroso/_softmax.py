@@ -6,13 +6,29 @@ shuffled mini-batches, as the paper's stochastic FC training. Everything random
 (initial weights, the order of samples) comes from the ``RandomState`` passed
 in, whose stream numpy keeps stable across versions.
 
-Cost: each epoch touches every (sample, class, neuron) triple once, that is
+Training runs BLAS on one thread: the products are small (a few hundred
+neurons), so threads gain little, while with several threads a busy machine
+slowed fits by more than ten times, and float sums could differ with the
+number of threads. One thread makes a fit bit-reproducible on any machine;
+ensembles get their parallelism from training members side by side.
+
+Cost: a mini-batch epoch touches every (sample, class, neuron) triple once,
 ``n_samples * n_classes * n_neurons`` multiply-adds for the forward pass and as
-many for the gradient, whatever the batch size.
+many for the gradient, whatever the batch size: quadratic in the number of
+places when each place is one image. A full-batch step is exact (the same
+quadratic cost) up to ``softmax_rows`` samples and costs about
+``(softmax_rows + 256) * n_classes * n_neurons`` above: linear (see
+:func:`train_softmax_layer` and ``docs/scaling.rst``).
 """
 
 import numpy as np
 import scipy.sparse as sp
+from threadpoolctl import threadpool_limits
+
+# rows of the softmax probabilities held at once by a full-batch step
+_BLOCK_ROWS = 1024
+# classes drawn to estimate each row's softmax normaliser above softmax_rows rows
+_NORMALISER_CLASSES = 256
 
 
 def softmax(logits):
@@ -92,12 +108,26 @@ def train_softmax_layer(
 
     - ``batch_size=None`` (full batch): one Adam step per epoch on the gradient
       of the mean loss over all samples. The gradient with respect to the
-      logits is ``w_i (P_i - Y_i) / n``; its target part ``O^T Y`` is computed
-      exactly (linear in the number of samples), and its softmax part
-      ``O^T P`` exactly when ``n_samples <= softmax_rows``, else estimated
-      without bias from ``softmax_rows`` rows drawn at each step, so a step
-      costs ``softmax_rows * n_classes * n_neurons``: linear, not quadratic,
-      in the number of places.
+      logits is ``w_i (P_i - Y_i) / n``; its target part ``O^T Y`` is always
+      exact (one sparse product, linear in the number of samples). Its
+      softmax part ``O^T P`` is exact when ``n_samples <= softmax_rows``
+      (computed ``_BLOCK_ROWS`` rows at a time, so no ``n x n`` temporary
+      even when ``softmax_rows`` is raised to get the exact gradient of many
+      places). With more samples it is estimated at linear cost in two parts:
+
+      - own-class terms ``P_{i, y_i} O_i``, the largest, for *every* row at
+        every step: the own logit is exact and the rest of the row's softmax
+        normaliser is estimated without bias from 256 classes drawn at
+        random (exact for the rows of the current block);
+      - the other classes' terms from one block of at most ``softmax_rows``
+        rows, scaled up to all rows. The blocks are a random partition of
+        the rows, drawn afresh for each pass and taken in turn, so every row
+        is used once per pass (sampling without replacement); at a fixed
+        ``W`` the steps of one pass average to the exact part.
+
+      A step then costs about ``(softmax_rows + 256) * n_classes *
+      n_neurons`` multiply-adds: linear, not quadratic, in the number of
+      places, and ``softmax_rows * n_classes`` floats of memory.
     - ``batch_size=k``: shuffled mini-batches of ``k`` samples per step.
 
     Parameters
@@ -142,15 +172,15 @@ def train_softmax_layer(
     else:
         steps = _mini_batch_steps(O, y_index, sample_weight, batch_size, rng)
     loss_curve = []
-    for _ in range(max_iter):
-        epoch_loss = 0.0
-        for gradient in steps(W, b):
-            grad_W, grad_b, loss = gradient
-            if alpha:
-                grad_W += alpha * W
-            optimizer.step([grad_W, grad_b])
-            epoch_loss += loss
-        loss_curve.append(epoch_loss)
+    with threadpool_limits(limits=1, user_api="blas"):
+        for _ in range(max_iter):
+            epoch_loss = 0.0
+            for grad_W, grad_b, loss in steps(W, b):
+                if alpha:
+                    grad_W += alpha * W
+                optimizer.step([grad_W, grad_b])
+                epoch_loss += loss
+            loss_curve.append(epoch_loss)
     return W, b, loss_curve
 
 
@@ -166,20 +196,95 @@ def _softmax_part(O_rows, y_rows, w_rows, W, b, scale):
 def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng):
     n_samples = len(O)
     target_W, target_b = _target_part(O, y_index, sample_weight / n_samples, n_classes)
+    n_blocks = -(-n_samples // softmax_rows)
+    pending = []  # blocks of the current pass over the samples, one per step
 
-    def steps(W, b):
-        if n_samples <= softmax_rows:
-            rows = slice(None)
-            scale = 1.0 / n_samples
-        else:
-            rows = np.sort(rng.permutation(n_samples)[:softmax_rows])
-            scale = 1.0 / softmax_rows
-        grad_W, grad_b, loss = _softmax_part(
-            O[rows], y_index[rows], sample_weight[rows], W, b, scale
+    def exact_steps(W, b):
+        grad_W, grad_b, loss = _blocked_softmax_part(
+            O, y_index, sample_weight, np.arange(n_samples), W, b, 1.0 / n_samples
         )
         yield grad_W - target_W, grad_b - target_b, loss
 
-    return steps
+    def estimated_steps(W, b):
+        if not pending:
+            order = rng.permutation(n_samples)
+            pending.extend(reversed(np.array_split(order, n_blocks)))
+        rows = np.sort(pending.pop())
+        own = _own_class_proba(O, y_index, W, b, rng)
+        cross_W, cross_b, own_rows, loss = _cross_part(
+            O[rows], y_index[rows], sample_weight[rows], W, b
+        )
+        own[rows] = own_rows  # exact where the block knows it
+        own_W, own_b = _target_part(O, y_index, own * sample_weight / n_samples, n_classes)
+        cross_W += own_W
+        cross_W -= target_W
+        yield cross_W, cross_b + own_b - target_b, loss
+
+    return exact_steps if n_blocks == 1 else estimated_steps
+
+
+def _cross_part(O_rows, y_rows, w_rows, W, b):
+    """Softmax part of a block's mean gradient without the own-class terms.
+
+    Returns the gradient (weighted by ``w / n_rows``), each row's exact
+    probability of its own class and the block's mean loss. The row
+    normalisation of the softmax is folded into the row weights, so the
+    ``(n_rows, n_classes)`` array is swept as few times as possible.
+    """
+    expd = O_rows @ W
+    expd += b
+    expd -= expd.max(axis=1, keepdims=True)
+    np.exp(expd, out=expd)
+    r = np.arange(len(y_rows))
+    total = expd.sum(axis=1)
+    own = expd[r, y_rows] / total
+    loss = float(-(w_rows * np.log(own + 1e-12)).sum()) / len(y_rows)
+    expd[r, y_rows] = 0.0
+    row_weight = (w_rows / (len(y_rows) * total)).astype(np.float32)
+    grad_W = (O_rows * row_weight[:, None]).T @ expd
+    return grad_W, row_weight @ expd, own.astype(np.float32), loss
+
+
+def _own_class_proba(O, y_index, W, b, rng):
+    """Every row's softmax probability of its own class, its normaliser estimated.
+
+    The own logit is exact; the other classes' share of the normaliser is
+    estimated without bias from ``_NORMALISER_CLASSES`` classes drawn at random
+    (all classes when there are no more), so the cost is linear in the number
+    of rows.
+    """
+    n_classes = W.shape[1]
+    drawn = np.sort(rng.permutation(n_classes)[:_NORMALISER_CLASSES])
+    own_logit = np.einsum("ij,ji->i", O, W[:, y_index]) + b[y_index]
+    logits = O @ W[:, drawn] + b[drawn]
+    is_own = y_index[:, None] == drawn
+    logits[is_own] = -np.inf
+    n_others = len(drawn) - is_own.sum(axis=1)
+    others = _logsumexp_rows(logits) + np.log((n_classes - 1) / n_others)
+    return np.exp(own_logit - np.logaddexp(own_logit, others)).astype(np.float32)
+
+
+def _logsumexp_rows(a):
+    top = a.max(axis=1, keepdims=True)
+    return np.log(np.exp(a - top).sum(axis=1)) + top[:, 0]
+
+
+def _blocked_softmax_part(O, y_index, sample_weight, rows, W, b, scale):
+    """:func:`_softmax_part` of ``rows``, at most ``_BLOCK_ROWS`` rows at a time.
+
+    The probabilities of a block are ``(block, n_classes)``, never
+    ``(n_samples, n_classes)``, so an exact gradient over many places needs no
+    quadratic temporary.
+    """
+    if len(rows) <= _BLOCK_ROWS:
+        rows = slice(None) if len(rows) == len(O) else rows
+        return _softmax_part(O[rows], y_index[rows], sample_weight[rows], W, b, scale)
+    grad_W, grad_b, loss = 0.0, 0.0, 0.0
+    for lo in range(0, len(rows), _BLOCK_ROWS):
+        block = rows[lo : lo + _BLOCK_ROWS]
+        part = _softmax_part(O[block], y_index[block], sample_weight[block], W, b, scale)
+        grad_W, grad_b, loss = grad_W + part[0], grad_b + part[1], loss + part[2]
+    return grad_W, grad_b, loss
 
 
 def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng):

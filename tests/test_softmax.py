@@ -1,0 +1,63 @@
+"""The full-batch trainer: exact gradient up to ``softmax_rows`` places, cycled blocks above."""
+
+import numpy as np
+import pytest
+
+from skdroso._softmax import _full_batch_steps, softmax
+
+
+def _codes(n_samples, n_neurons, seed=0):
+    rng = np.random.RandomState(seed)
+    return (rng.rand(n_samples, n_neurons) > 0.5).astype(np.float32)
+
+
+def _exact_gradient(O, y, n_classes, w, W, b):
+    """Gradient of ``mean_i w_i CE_i`` in float64, written from the formula."""
+    O64 = O.astype(np.float64)
+    P = softmax(O64 @ W + b)
+    P[np.arange(len(y)), y] -= 1.0
+    P *= (w / len(y))[:, None]
+    return O64.T @ P, P.sum(axis=0)
+
+
+def _layer(n_neurons, n_classes, seed=1):
+    rng = np.random.RandomState(seed)
+    W = rng.uniform(-0.5, 0.5, (n_neurons, n_classes)).astype(np.float32)
+    return W, rng.uniform(-0.5, 0.5, n_classes).astype(np.float32)
+
+
+@pytest.mark.parametrize("n_samples", [10, 1024])
+def test_full_batch_gradient_is_exact_up_to_softmax_rows(n_samples):
+    O, y = _codes(n_samples, 24), np.arange(n_samples)
+    w = np.random.RandomState(2).rand(n_samples).astype(np.float32)
+    W, b = _layer(24, n_samples)
+    steps = _full_batch_steps(O, y, n_samples, w, 1024, np.random.RandomState(0))
+    (grad_W, grad_b, _), = steps(W, b)
+    exact_W, exact_b = _exact_gradient(O, y, n_samples, w, W, b)
+    np.testing.assert_allclose(grad_W, exact_W, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(grad_b, exact_b, rtol=1e-4, atol=1e-7)
+
+
+def test_exact_gradient_over_many_rows_is_computed_in_blocks():
+    """softmax_rows >= n_samples is exact however many rows (no n x n temporary)."""
+    n = 2500
+    O, y = _codes(n, 8), np.arange(n)
+    w = np.ones(n, dtype=np.float32)
+    W, b = _layer(8, n)
+    (grad_W, grad_b, _), = _full_batch_steps(O, y, n, w, n, np.random.RandomState(0))(W, b)
+    exact_W, exact_b = _exact_gradient(O, y, n, w, W, b)
+    np.testing.assert_allclose(grad_W, exact_W, rtol=1e-3, atol=1e-6)
+    np.testing.assert_allclose(grad_b, exact_b, rtol=1e-3, atol=1e-6)
+
+
+def test_cycled_blocks_of_one_pass_average_to_the_exact_gradient():
+    """Above softmax_rows, one pass visits every row once: its steps average to exact."""
+    n, rows, n_classes = 48, 16, 40  # 3 blocks of 16 rows
+    O, y = _codes(n, 12), np.arange(n) % n_classes
+    w = np.random.RandomState(3).rand(n).astype(np.float32)
+    W, b = _layer(12, n_classes)
+    steps = _full_batch_steps(O, y, n_classes, w, rows, np.random.RandomState(0))
+    grads = [next(steps(W, b)) for _ in range(3)]
+    exact_W, exact_b = _exact_gradient(O, y, n_classes, w, W, b)
+    np.testing.assert_allclose(sum(g[0] for g in grads) / 3, exact_W, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(sum(g[1] for g in grads) / 3, exact_b, rtol=1e-4, atol=1e-6)
