@@ -108,13 +108,16 @@ def fill_doc(obj):
     return obj
 
 
-def chunk_slices(n_rows, row_bytes):
+def chunk_slices(n_rows, row_bytes, max_rows=None):
     """Slices of at most ``working_memory`` MiB worth of rows (at least one row each).
 
     The bound is scikit-learn's ``working_memory`` setting (see
     :func:`sklearn.config_context`), so users can cap the temporary memory of a
-    prediction with ``sklearn.config_context(working_memory=64)``.
+    prediction with ``sklearn.config_context(working_memory=64)``; ``max_rows``
+    caps the rows of a slice further.
     """
     budget = get_config()["working_memory"] * 2**20
     step = max(1, int(budget // max(1, row_bytes)))
+    if max_rows is not None:
+        step = min(step, max_rows)
     return gen_batches(n_rows, step)

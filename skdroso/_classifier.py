@@ -186,7 +186,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         if logits.shape[1] == 2:
             p = expit(logits[:, 1] - logits[:, 0])
             return np.column_stack([1 - p, p])
-        return softmax(logits)
+        return softmax(logits, copy=False)
 
     def predict(self, X):
         """Place of each image: the class of the highest logit.

@@ -258,7 +258,12 @@ def binarize_top(F, k):
     above = F > threshold
     at = F == threshold
     missing = k - above.sum(axis=1, keepdims=True)
-    return above | (at & (np.cumsum(at, axis=1) <= missing))
+    tied = (at.sum(axis=1, keepdims=True) > missing).ravel()
+    if tied.any():
+        # more values equal the threshold than places left: lowest indices first
+        rank = np.cumsum(at[tied], axis=1, dtype=np.int32)
+        at[tied] &= rank <= missing[tied]
+    return above | at
 
 
 def fly_encode(X, HT, k):

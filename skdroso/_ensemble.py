@@ -15,6 +15,7 @@ from sklearn.utils.validation import (
     get_tags,
     validate_data,
 )
+from threadpoolctl import threadpool_limits
 
 from ._base import VersionedStateMixin, check_place_targets, chunk_slices, fill_doc
 from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
@@ -23,6 +24,7 @@ from ._inference import FlyStack
 from ._vote import range_vote, resolve_vote_range
 
 _SEED_MAX = np.iinfo(np.int32).max
+_CHUNK_ROWS = 256
 
 
 def member_seeds(random_state, n_members):
@@ -159,6 +161,10 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     normalised to sum to 1; ``predict`` is ``classes_[argmax(f)]``, the lowest
     index winning ties. Place labels should be frame indices, so that sorted
     labels are neighbouring places.
+
+    ``n_jobs`` also shares a large prediction among threads: queries go in
+    chunks of 256, each chunk's results bit-identical to predicting its
+    queries one by one.
 
     References
     ----------
@@ -317,12 +323,22 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float32, reset=False)
         n_classes = len(self.classes_)
-        f = np.empty((len(X), n_classes), dtype=np.float32)
-        # scores of all members for a chunk of queries fit in working_memory
+        # member scores of a chunk fit in working_memory; chunks of a few hundred
+        # queries also keep them near the cache and give threads work to share
         row_bytes = 8 * self.n_estimators * n_classes
-        for rows in chunk_slices(len(X), row_bytes):
-            f[rows] = range_vote(self._member_scores(X[rows]), self.vote_range_)
-        return f
+        chunks = list(chunk_slices(len(X), row_bytes, max_rows=_CHUNK_ROWS))
+        if len(chunks) == 1:
+            return self._vote_rows(X)
+        # the work releases the GIL: threads share the chunks, each BLAS call
+        # on one thread so that threads and BLAS do not oversubscribe the cores
+        with threadpool_limits(limits=1, user_api="blas"):
+            parts = Parallel(n_jobs=self.n_jobs, prefer="threads")(
+                delayed(self._vote_rows)(X[rows]) for rows in chunks
+            )
+        return np.concatenate(parts)
+
+    def _vote_rows(self, X):
+        return range_vote(self._member_scores(X), self.vote_range_)
 
     def decision_function(self, X):
         """Vote score ``f / n_estimators`` of every place.

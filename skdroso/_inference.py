@@ -132,4 +132,5 @@ class FlyStack:
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
         logits = self.logits(X)
-        return softmax(logits.reshape(-1, self.n_classes)).reshape(logits.shape)
+        softmax(logits.reshape(-1, self.n_classes), copy=False)
+        return logits

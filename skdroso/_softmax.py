@@ -31,12 +31,16 @@ _BLOCK_ROWS = 1024
 _NORMALISER_CLASSES = 256
 
 
-def softmax(logits):
-    """Row-wise softmax, computed in place-safe float arithmetic.
+def softmax(logits, *, copy=True):
+    """Row-wise softmax.
 
     Parameters
     ----------
     logits : ndarray of shape (n_samples, n_classes)
+
+    copy : bool, default=True
+        False overwrites ``logits`` with the result (saves a temporary as
+        large as the input).
 
     Returns
     -------
@@ -51,7 +55,8 @@ def softmax(logits):
     array([[0.5 , 0.5 ],
            [0.25, 0.75]])
     """
-    shifted = logits - logits.max(axis=1, keepdims=True)
+    peak = logits.max(axis=1, keepdims=True)
+    shifted = logits - peak if copy else np.subtract(logits, peak, out=logits)
     np.exp(shifted, out=shifted)
     shifted /= shifted.sum(axis=1, keepdims=True)
     return shifted
@@ -186,7 +191,7 @@ def train_softmax_layer(
 
 def _softmax_part(O_rows, y_rows, w_rows, W, b, scale):
     """Gradient of ``scale * sum_i w_i * CE_i`` without its target part, and the loss."""
-    proba = softmax(O_rows @ W + b)
+    proba = softmax(O_rows @ W + b, copy=False)
     r = np.arange(len(y_rows))
     loss = scale * float(-(w_rows * np.log(proba[r, y_rows] + 1e-12)).sum())
     proba *= (scale * w_rows)[:, None]

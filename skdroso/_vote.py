@@ -78,10 +78,18 @@ def range_vote(scores, r):
     """
     n_members, n_queries, n_places = scores.shape
     best = np.argmax(scores, axis=2)  # (n_members, n_queries)
-    places = np.arange(n_places)
+    places = np.arange(n_places, dtype=np.intp)
     f = np.zeros((n_queries, n_places), dtype=scores.dtype)
+    if r >= n_places - 1:
+        # every window covers the whole route: the unbounded soft vote
+        return np.add.reduce(scores, axis=0, out=f)
+    inside = np.empty((min(_MEMBER_BLOCK, n_members), n_queries, n_places), dtype=bool)
+    kept = np.empty(inside.shape, dtype=scores.dtype)
     for lo in range(0, n_members, _MEMBER_BLOCK):
         block = slice(lo, lo + _MEMBER_BLOCK)
-        inside = np.abs(places - best[block, :, None]) <= r
-        f += np.where(inside, scores[block], 0).sum(axis=0)
+        m = len(scores[block])
+        np.less_equal(places, (best[block] + r)[:, :, None], out=inside[:m])
+        inside[:m] &= places >= (best[block] - r)[:, :, None]
+        np.multiply(scores[block], inside[:m], out=kept[:m])
+        f += kept[:m].sum(axis=0)
     return f

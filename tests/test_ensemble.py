@@ -235,3 +235,20 @@ def test_sample_weight_reaches_every_member(route):
     plain = VotingDrosoEnsemble(**params).fit(X, y)
     for a, b in zip(weighted.estimators_, plain.estimators_):
         assert not np.array_equal(a.intercept_, b.intercept_)
+
+
+def test_threaded_chunked_prediction_equals_one_by_one(route):
+    """Large predictions go in chunks shared by threads; the bits do not change."""
+    X, y, query = route
+    rng = np.random.RandomState(3)
+    many = (np.repeat(query, 15, axis=0) + 0.01 * rng.rand(600, X.shape[1])).astype(
+        np.float32
+    )
+    ensemble = VotingDrosoEnsemble(
+        DrosoNetClassifier(n_neurons=32), n_estimators=5, n_jobs=2, random_state=0
+    ).fit(X, y)
+    together = ensemble.decision_function(many)
+    ensemble.set_params(n_jobs=1)
+    for i in (0, 255, 256, 599):
+        np.testing.assert_array_equal(ensemble.decision_function(many[i : i + 1])[0], together[i])
+    np.testing.assert_array_equal(ensemble.decision_function(many), together)
