@@ -204,8 +204,8 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
 
         The default, 8, differs from the design draft's ``None`` because it
         measured better: on Nordland summer -> winter (places 1000-1999,
-        tolerance 1) a 64-member ensemble reaches recall@1 0.210 and PR-AUC
-        0.598 with 8x8 patches against 0.147 and 0.351 on raw pixels (see the
+        tolerance 1) a 64-member ensemble reaches recall@1 0.209 and PR-AUC
+        0.600 with 8x8 patches against 0.147 and 0.351 on raw pixels (see the
         user guide, "Image preprocessing").
 
     interpolation : {"area", "linear", "nearest", "cubic"}, default="area"
