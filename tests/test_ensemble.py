@@ -252,3 +252,20 @@ def test_threaded_chunked_prediction_equals_one_by_one(route):
     for i in (0, 255, 256, 599):
         np.testing.assert_array_equal(ensemble.decision_function(many[i : i + 1])[0], together[i])
     np.testing.assert_array_equal(ensemble.decision_function(many), together)
+
+
+def test_grid_search_with_traversal_split_and_scorer_picks_the_better_setting(route):
+    """Two neurons per member carry about one bit per image: clearly worse than 64."""
+    from skdroso.metrics import make_sequential_pr_scorer
+
+    X, y, query = route
+    search = GridSearchCV(
+        VotingDrosoEnsemble(DrosoNetClassifier(), n_estimators=4, random_state=0),
+        {"estimator__n_neurons": [2, 64]},
+        scoring=make_sequential_pr_scorer(tolerance=1, recall="queries"),
+        cv=TraversalSplit(n_reference=N_PLACES),
+        refit=False,
+    ).fit(np.vstack([X, query]), np.concatenate([y, y]))
+    poor, good = search.cv_results_["mean_test_score"]
+    assert search.best_params_ == {"estimator__n_neurons": 64}
+    assert good > 0.8 and poor < 0.5 * good
