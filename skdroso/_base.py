@@ -6,6 +6,7 @@ import numpy as np
 from sklearn import get_config
 from sklearn.utils import gen_batches
 from sklearn.utils.multiclass import type_of_target
+from sklearn.utils.validation import validate_data
 
 from ._version import __version__
 from .exceptions import InconsistentVersionWarning
@@ -121,3 +122,26 @@ def chunk_slices(n_rows, row_bytes, max_rows=None):
     if max_rows is not None:
         step = min(step, max_rows)
     return gen_batches(n_rows, step)
+
+
+def validate_rows(estimator, X):
+    """``validate_data(estimator, X, dtype=np.float32, reset=False)``, fast for ndarrays.
+
+    A non-empty, finite, two-dimensional float32 :class:`numpy.ndarray` of the
+    fitted width, for an estimator fitted without feature names, is exactly
+    what ``validate_data`` would return unchanged; such input (a robot's
+    frames) skips its per-call overhead, about 0.1 ms, which is a third of
+    DrosoNet's prediction time. Everything else goes through ``validate_data``
+    and gets its conversions, checks and messages.
+    """
+    if (
+        type(X) is np.ndarray
+        and X.dtype == np.float32
+        and X.ndim == 2
+        and X.shape[0] > 0
+        and X.shape[1] == estimator.n_features_in_
+        and not hasattr(estimator, "feature_names_in_")
+        and np.isfinite(X).all()
+    ):
+        return X
+    return validate_data(estimator, X, dtype=np.float32, reset=False)

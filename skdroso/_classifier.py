@@ -13,7 +13,13 @@ from sklearn.utils.validation import (
     validate_data,
 )
 
-from ._base import VersionedStateMixin, check_place_targets, chunk_slices, fill_doc
+from ._base import (
+    VersionedStateMixin,
+    check_place_targets,
+    chunk_slices,
+    fill_doc,
+    validate_rows,
+)
 from ._encoding import (
     fly_encode,
     fly_projection_indices,
@@ -125,7 +131,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
 
     def _validated(self, X):
         check_is_fitted(self)
-        return validate_data(self, X, dtype=np.float32, reset=False)
+        return validate_rows(self, X)
 
     def _logits(self, X):
         stack = self._stack()

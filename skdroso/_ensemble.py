@@ -17,7 +17,13 @@ from sklearn.utils.validation import (
 )
 from threadpoolctl import threadpool_limits
 
-from ._base import VersionedStateMixin, check_place_targets, chunk_slices, fill_doc
+from ._base import (
+    VersionedStateMixin,
+    check_place_targets,
+    chunk_slices,
+    fill_doc,
+    validate_rows,
+)
 from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
 from ._encoding import _splitmix64
 from ._inference import FlyStack
@@ -321,7 +327,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
 
     def _vote(self, X):
         check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float32, reset=False)
+        X = validate_rows(self, X)
         n_classes = len(self.classes_)
         # member scores of a chunk fit in working_memory; chunks of a few hundred
         # queries also keep them near the cache and give threads work to share

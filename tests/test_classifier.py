@@ -216,3 +216,29 @@ def test_binary_decision_function_is_1d_and_agrees_with_predict(model, route):
     np.testing.assert_array_equal(model.predict(query), model.classes_[(scores > 0).astype(int)])
     proba = model.predict_proba(query)
     np.testing.assert_array_equal(proba[:, 1] > proba[:, 0], scores > 0)
+
+
+@pytest.mark.parametrize(
+    "make_rows, message",
+    [
+        (lambda X: np.where(np.arange(X.shape[1]) == 3, np.nan, X[:2]), "NaN"),
+        (lambda X: np.where(np.arange(X.shape[1]) == 3, np.inf, X[:2]), "infinity"),
+        (lambda X: X[:2, :-1], "features"),
+        (lambda X: X[:0], "0 sample"),
+    ],
+)
+def test_float32_fast_path_keeps_every_input_check(route, make_rows, message):
+    """float32 ndarrays skip validate_data only when it would change nothing."""
+    X, y, _ = route
+    clf = DrosoNetClassifier(n_neurons=16, random_state=0).fit(X, y)
+    rows = np.ascontiguousarray(make_rows(X), dtype=np.float32)
+    with pytest.raises(ValueError, match=message):
+        clf.predict(rows)
+
+
+def test_float32_fast_path_equals_validated_input(route):
+    X, y, query = route
+    clf = DrosoNetClassifier(n_neurons=16, random_state=0).fit(X, y)
+    fast = clf.decision_function(query.astype(np.float32))
+    np.testing.assert_array_equal(fast, clf.decision_function(query.astype(np.float64)))
+    np.testing.assert_array_equal(fast, clf.decision_function(query.tolist()))
