@@ -335,6 +335,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         chunks = list(chunk_slices(len(X), row_bytes, max_rows=_CHUNK_ROWS))
         if len(chunks) == 1:
             return self._vote_rows(X)
+        self._stack()  # built once here, not by every thread
         # the work releases the GIL: threads share the chunks, each BLAS call
         # on one thread so that threads and BLAS do not oversubscribe the cores
         with threadpool_limits(limits=1, user_api="blas"):
