@@ -1,10 +1,11 @@
 """Training of the softmax fully connected layer on binary fly codes.
 
 The layer computes ``logits = O @ W + b`` and is trained by minimising the
-(sample-weighted) softmax cross-entropy with Adam (Kingma and Ba, 2015) over
-shuffled mini-batches, as the paper's stochastic FC training. Everything random
-(initial weights, the order of samples) comes from the ``RandomState`` passed
-in, whose stream numpy keeps stable across versions.
+(sample-weighted) softmax cross-entropy with Adam (Kingma and Ba, 2015), in
+full-batch steps (DrosoNet's default, measured best) or over shuffled
+mini-batches. Everything random (initial weights, the order of samples, the
+rows and classes drawn above ``softmax_rows`` samples) comes from the
+``RandomState`` passed in, whose stream numpy keeps stable across versions.
 
 Training runs BLAS on one thread: the products are small (a few hundred
 neurons), so threads gain little, while with several threads a busy machine
