@@ -121,7 +121,8 @@ def chunk_slices(n_rows, row_bytes, max_rows=None):
     step = max(1, int(budget // max(1, row_bytes)))
     if max_rows is not None:
         step = min(step, max_rows)
-    return gen_batches(n_rows, step)
+    # plain slices: gen_batches validates its parameters, 0.1 ms per call
+    return [slice(start, min(start + step, n_rows)) for start in range(0, n_rows, step)]
 
 
 def validate_rows(estimator, X):
