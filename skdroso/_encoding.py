@@ -214,6 +214,25 @@ def project(X, HT):
     # HT @ X.T sums each neuron's pixels in index order for every sample alike,
     # so single images and batches give bit-identical activations.
     F = np.asarray(HT @ np.ascontiguousarray(X.T)).T
+    check_activations(F, X)
+    return F
+
+
+def check_activations(F, X):
+    """Raise if an activation overflowed float32.
+
+    Parameters
+    ----------
+    F : ndarray of shape (n_samples, n_neurons)
+        Activations of the rows ``X``.
+    X : ndarray of shape (n_samples, n_features)
+        Finite pixel rows.
+
+    Raises
+    ------
+    ValueError
+        If a sum overflowed to infinity.
+    """
     if not np.isfinite(F).all():
         # an overflowed sum ties with others at inf: the code, and the place, would be wrong
         raise ValueError(
@@ -221,7 +240,6 @@ def project(X, HT):
             f" (largest |pixel| is {np.abs(X).max():.3g}). Scale the images, for"
             " example to [0, 1] as ImagePreprocessor does."
         )
-    return F
 
 
 def binarize_top(F, k):

@@ -4,17 +4,21 @@ A :class:`FlyStack` holds the projections and output layers of ``n_members``
 fly classifiers that share the input width and the classes, laid out so that a
 single call encodes every member and computes every member's logits:
 
-- the members' projections are stacked into one sparse matrix, so one sparse
-  product gives all activations;
+- the members' projections are stacked, so one call gives all activations:
+  the compiled kernel's lane layout (:mod:`skdroso._kernels`, 2 bytes per
+  connection) or, where the kernels did not build, one scipy sparse matrix;
 - the int8 weights are stacked into one ``(n_members, n_neurons, n_classes)``
-  array. For a few images the logits are integer sums of the rows selected by
-  the codes (no float copy of the weights is made); for a batch, one BLAS
-  product per member on the integer-valued float32 weights. Both give exactly
-  the same integers (see :mod:`skdroso._quantize`), so a frame gets the same
-  scores alone or in a batch.
+  array. The logits are integer sums of the rows selected by the codes: the
+  compiled kernel for any number of images; without it, numpy gathers for a
+  few images and one BLAS product per member on the integer-valued float32
+  weights for a batch. All give exactly the same integers (see
+  :mod:`skdroso._quantize`), so a frame gets the same scores alone or in a
+  batch, with or without the compiled kernels.
 
 A single DrosoNet is a stack of one member: there is one inference path.
 """
+
+from functools import partial
 
 import numpy as np
 
@@ -24,10 +28,12 @@ from ._encoding import (
     project,
     stack_projections,
 )
+from ._kernels import LaneProjection, code_sums
 from ._quantize import INT8_MAX as _INT8_MAX
 from ._softmax import softmax
 
-# below this many images, integer row sums beat a BLAS product per member
+# without the compiled kernels: below this many images, numpy's integer row
+# sums beat a BLAS product per member
 _GATHER_MAX_ROWS = 4
 
 
@@ -47,10 +53,22 @@ class FlyStack:
     scale : ndarray of shape (n_members,) or None
         Scale of each member's int8 weights; ``None`` for float weights.
     bias : ndarray of shape (n_members, n_classes), float32
+    compiled : bool or None, default=None
+        Run the compiled kernels of :mod:`skdroso._kernels`; ``None`` uses
+        them where they are installed and apply. False runs numpy and scipy
+        only (the reference the tests compare the kernels with).
     """
 
-    def __init__(self, indices, n_features, n_active, weights, scale, bias):
-        self.HT = stack_projections(indices, n_features)
+    def __init__(self, indices, n_features, n_active, weights, scale, bias, compiled=None):
+        supported = LaneProjection.supports(indices, n_features)
+        if compiled and not supported:
+            raise ValueError("The compiled kernels are not installed or do not apply here.")
+        self.compiled = supported if compiled is None else bool(compiled)
+        if self.compiled:
+            self._project = LaneProjection(indices, n_features)
+        else:
+            HT = stack_projections(indices, n_features)
+            self._project = partial(project, HT=HT)
         self.n_members, self.n_neurons, self.n_classes = weights.shape
         self.n_active = n_active
         self.weights = weights
@@ -58,7 +76,7 @@ class FlyStack:
         self.bias = bias
 
     @classmethod
-    def from_classifiers(cls, classifiers, indices=None):
+    def from_classifiers(cls, classifiers, indices=None, compiled=None):
         """Stack fitted fly classifiers that share input width, code and classes.
 
         Parameters
@@ -70,6 +88,8 @@ class FlyStack:
         indices : list of ndarray, default=None
             The members' projection indices when already at hand; rebuilt from
             the members' seeds (in one vectorised call) otherwise.
+        compiled : bool or None, default=None
+            See :class:`FlyStack`.
 
         Returns
         -------
@@ -89,22 +109,37 @@ class FlyStack:
         else:
             scale = np.stack([clf.weight_scale_ for clf in classifiers])
         bias = np.stack([clf.intercept_ for clf in classifiers])
-        return cls(list(indices), first.n_features_in_, first.n_active_, weights, scale, bias)
+        return cls(
+            list(indices),
+            first.n_features_in_,
+            first.n_active_,
+            weights,
+            scale,
+            bias,
+            compiled=compiled,
+        )
+
+    def _sample_codes(self, X):
+        # (n_samples, n_members, n_neurons), C-contiguous
+        F = self._project(X)  # (n_samples, n_members * n_neurons)
+        F = F.reshape(len(X) * self.n_members, self.n_neurons)
+        O = binarize_top(F, self.n_active)
+        return O.reshape(len(X), self.n_members, self.n_neurons)
 
     def codes(self, X):
         """Binary codes of every member, shape (n_members, n_samples, n_neurons)."""
-        F = project(X, self.HT)  # (n_samples, n_members * n_neurons)
-        F = F.reshape(len(X) * self.n_members, self.n_neurons)
-        O = binarize_top(F, self.n_active)
-        return O.reshape(len(X), self.n_members, self.n_neurons).transpose(1, 0, 2)
+        return self._sample_codes(X).transpose(1, 0, 2)
 
     def logits(self, X):
         """Logits of every member, shape (n_members, n_samples, n_classes), float32."""
-        O = self.codes(X)
+        codes = self._sample_codes(X)
+        O = codes.transpose(1, 0, 2)
         if self.scale is None:
             acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
             return acc + self.bias[:, None, :]
-        if len(X) <= _GATHER_MAX_ROWS:
+        if self.compiled:
+            acc = code_sums(self.weights, codes, self.n_active)
+        elif len(X) <= _GATHER_MAX_ROWS:
             acc = self._integer_sums(O)
         else:
             acc = np.empty((self.n_members, len(X), self.n_classes), np.float32)

@@ -1,0 +1,14 @@
+"""Build the optional compiled kernels; everything else is in pyproject.toml.
+
+Without a C compiler the build skips ``skdroso._ckernels`` (``optional=True``)
+and skdroso runs the same computations in numpy and scipy, with the same
+results; see skdroso/_kernels.py.
+"""
+
+from setuptools import Extension, setup
+
+setup(
+    ext_modules=[
+        Extension("skdroso._ckernels", sources=["skdroso/_ckernels.c"], optional=True)
+    ]
+)

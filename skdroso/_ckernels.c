@@ -1,0 +1,240 @@
+/*
+ * Compiled inner loops of fly inference: skdroso._ckernels.
+ *
+ * Three loops that numpy and scipy can only run with large temporaries or
+ * 8 bytes per projection entry; the Python side (skdroso/_kernels.py) builds
+ * the layouts, checks every array, and falls back to numpy and scipy where
+ * this module did not build. Both give the same bits:
+ *
+ * - project_one / project_many sum each neuron's pixels in the order of its
+ *   indices, starting from 0.0f, in float32: the same additions, in the same
+ *   order, as scipy's csr_matvec over the stacked projection (whose weights are
+ *   1.0f). No multiplication happens, so no compiler can contract one into an
+ *   FMA, and no -ffast-math is used.
+ * - code_sums adds int8 weight rows into int16 or int32 integers: exact in any
+ *   order (int16 only where no sum can overflow it).
+ *
+ * Layout of the projection ("lanes"): neurons in groups of LANES consecutive
+ * neurons; lanes[(g * c + j) * LANES + l] is the j-th pixel of neuron
+ * g * LANES + l. One frame then runs LANES independent sums at once.
+ *
+ * The buffers come through the buffer protocol (no numpy headers are needed to
+ * build), and the loops release the GIL so that threads can share a batch.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdint.h>
+
+#define LANES 8
+
+#if defined(_MSC_VER)
+#define restrict __restrict
+#endif
+
+/* AVX2 clones with run-time dispatch where the toolchain supports it (GCC on
+ * x86-64 Linux); plain portable code elsewhere. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define SKD_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define SKD_CLONES
+#endif
+
+/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
+SKD_CLONES
+static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_t n_features,
+                        const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
+                        float *restrict F)
+{
+    for (Py_ssize_t s = 0; s < n_samples; s++) {
+        const float *x = X + s * n_features;
+        float *f = F + s * n_groups * LANES;
+        for (Py_ssize_t g = 0; g < n_groups; g++) {
+            const uint16_t *ix = lanes + g * c * LANES;
+            float acc[LANES] = {0.0f};
+            for (Py_ssize_t j = 0; j < c; j++) {
+                for (int l = 0; l < LANES; l++) {
+                    acc[l] += x[ix[j * LANES + l]];
+                }
+            }
+            for (int l = 0; l < LANES; l++) {
+                f[g * LANES + l] = acc[l];
+            }
+        }
+    }
+}
+
+/* FT[i, s] = sum_j XT[pixel_j(i), s]: the same sums, vectorised over samples.
+ * No restrict here: with it, GCC 12 at -O3 reorders the loops and runs 3x slower. */
+SKD_CLONES
+static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *lanes,
+                         Py_ssize_t c, Py_ssize_t n_groups, float *FT)
+{
+    for (Py_ssize_t g = 0; g < n_groups; g++) {
+        for (int l = 0; l < LANES; l++) {
+            const uint16_t *ix = lanes + g * c * LANES + l;
+            float *y = FT + (g * LANES + l) * n_samples;
+            for (Py_ssize_t s = 0; s < n_samples; s++) {
+                y[s] = 0.0f;
+            }
+            for (Py_ssize_t j = 0; j < c; j++) {
+                const float *row = XT + (Py_ssize_t)ix[j * LANES] * n_samples;
+                for (Py_ssize_t s = 0; s < n_samples; s++) {
+                    y[s] += row[s];
+                }
+            }
+        }
+    }
+}
+
+/* out[m, s, k] = sum over j with codes[s, m, j] != 0 of W[m, j, k], with
+ * accumulators of type ACC: int16 when n_active * 127 cannot overflow it (twice
+ * the adds per instruction), int32 otherwise. */
+#define DEFINE_CODE_SUMS(NAME, ACC)                                                             \
+    SKD_CLONES                                                                                  \
+    static void NAME(const int8_t *restrict W, Py_ssize_t n_members, Py_ssize_t n_neurons,     \
+                     Py_ssize_t n_classes, const uint8_t *restrict codes, Py_ssize_t n_samples, \
+                     ACC *restrict acc, float *restrict out)                                    \
+    {                                                                                           \
+        for (Py_ssize_t m = 0; m < n_members; m++) {                                            \
+            /* member-major: one member's weights stay in cache over the samples */             \
+            const int8_t *Wm = W + m * n_neurons * n_classes;                                   \
+            for (Py_ssize_t s = 0; s < n_samples; s++) {                                        \
+                const uint8_t *code = codes + (s * n_members + m) * n_neurons;                  \
+                for (Py_ssize_t k = 0; k < n_classes; k++) {                                    \
+                    acc[k] = 0;                                                                 \
+                }                                                                               \
+                for (Py_ssize_t j = 0; j < n_neurons; j++) {                                    \
+                    if (code[j]) {                                                              \
+                        const int8_t *row = Wm + j * n_classes;                                 \
+                        for (Py_ssize_t k = 0; k < n_classes; k++) {                            \
+                            acc[k] += row[k];                                                   \
+                        }                                                                       \
+                    }                                                                           \
+                }                                                                               \
+                float *o = out + (m * n_samples + s) * n_classes;                               \
+                for (Py_ssize_t k = 0; k < n_classes; k++) {                                    \
+                    o[k] = (float)acc[k];                                                       \
+                }                                                                               \
+            }                                                                                   \
+        }                                                                                       \
+    }
+
+DEFINE_CODE_SUMS(code_sums16, int16_t)
+DEFINE_CODE_SUMS(code_sums32, int32_t)
+
+/* Raise ValueError unless buffer `buf` holds exactly `n` items of `size` bytes. */
+static int check_len(const Py_buffer *buf, Py_ssize_t n, Py_ssize_t size, const char *name)
+{
+    if (n < 0 || buf->len != n * size) {
+        PyErr_Format(PyExc_ValueError, "%s has %zd bytes, expected %zd", name, buf->len,
+                     n * size);
+        return -1;
+    }
+    return 0;
+}
+
+/* Parse (X, n_samples, n_features, lanes, c, n_groups, F), check the lengths and
+ * run the frame-by-frame (many == 0) or the batch kernel (X and F transposed). */
+static PyObject *run_projection(PyObject *args, int many)
+{
+    Py_buffer X, lanes, F;
+    Py_ssize_t n_samples, n_features, c, n_groups;
+    if (!PyArg_ParseTuple(args, "y*nny*nnw*", &X, &n_samples, &n_features, &lanes, &c,
+                          &n_groups, &F)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (check_len(&X, n_samples * n_features, sizeof(float), many ? "XT" : "X") == 0 &&
+        check_len(&lanes, n_groups * c * LANES, sizeof(uint16_t), "lanes") == 0 &&
+        check_len(&F, n_samples * n_groups * LANES, sizeof(float), many ? "FT" : "F") == 0) {
+        Py_BEGIN_ALLOW_THREADS
+        if (many) {
+            project_many(X.buf, n_samples, lanes.buf, c, n_groups, F.buf);
+        } else {
+            project_one(X.buf, n_samples, n_features, lanes.buf, c, n_groups, F.buf);
+        }
+        Py_END_ALLOW_THREADS
+        result = Py_None;
+        Py_INCREF(result);
+    }
+    PyBuffer_Release(&X);
+    PyBuffer_Release(&lanes);
+    PyBuffer_Release(&F);
+    return result;
+}
+
+static PyObject *py_project_one(PyObject *self, PyObject *args)
+{
+    return run_projection(args, 0);
+}
+
+static PyObject *py_project_many(PyObject *self, PyObject *args)
+{
+    return run_projection(args, 1);
+}
+
+static PyObject *py_code_sums(PyObject *self, PyObject *args)
+{
+    Py_buffer W, codes, out;
+    Py_ssize_t n_members, n_neurons, n_classes, n_samples, max_active;
+    if (!PyArg_ParseTuple(args, "y*nnny*nnw*", &W, &n_members, &n_neurons, &n_classes, &codes,
+                          &n_samples, &max_active, &out)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (check_len(&W, n_members * n_neurons * n_classes, 1, "W") == 0 &&
+        check_len(&codes, n_samples * n_members * n_neurons, 1, "codes") == 0 &&
+        check_len(&out, n_members * n_samples * n_classes, sizeof(float), "out") == 0) {
+        /* int16 is exact while no sum can leave [-32767, 32767] */
+        int narrow = max_active >= 0 && max_active <= INT16_MAX / 127;
+        void *acc = PyMem_RawMalloc((n_classes > 0 ? n_classes : 1) *
+                                    (narrow ? sizeof(int16_t) : sizeof(int32_t)));
+        if (acc == NULL) {
+            PyErr_NoMemory();
+        } else {
+            Py_BEGIN_ALLOW_THREADS
+            if (narrow) {
+                code_sums16(W.buf, n_members, n_neurons, n_classes, codes.buf, n_samples, acc,
+                            out.buf);
+            } else {
+                code_sums32(W.buf, n_members, n_neurons, n_classes, codes.buf, n_samples, acc,
+                            out.buf);
+            }
+            Py_END_ALLOW_THREADS
+            PyMem_RawFree(acc);
+            result = Py_None;
+            Py_INCREF(result);
+        }
+    }
+    PyBuffer_Release(&W);
+    PyBuffer_Release(&codes);
+    PyBuffer_Release(&out);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"project_one", py_project_one, METH_VARARGS,
+     "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
+    {"project_many", py_project_many, METH_VARARGS,
+     "project_many(XT, n_samples, n_features, lanes, c, n_groups, FT): activations of a batch,"
+     " transposed."},
+    {"code_sums", py_code_sums, METH_VARARGS,
+     "code_sums(W, n_members, n_neurons, n_classes, codes, n_samples, max_active, out):"
+     " integer logits; max_active bounds the ones of a code (int16 sums when exact)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "skdroso._ckernels",
+    "Compiled inner loops of fly inference (see skdroso/_kernels.py).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__ckernels(void)
+{
+    PyObject *m = PyModule_Create(&module);
+    if (m != NULL && PyModule_AddIntConstant(m, "LANES", LANES) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

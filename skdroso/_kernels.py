@@ -1,0 +1,157 @@
+"""The compiled inner loops of inference, with their layouts and checks.
+
+Two loops of prediction are memory-bound in numpy and scipy: the stacked
+projection (scipy streams 8 bytes per connection, an int32 index and a float32
+weight of 1) and the integer logits (numpy gathers the active weight rows into
+a temporary before summing them). ``skdroso._ckernels``, a small C extension
+with no build dependency beyond a C compiler, runs both on 2 bytes per
+connection and without temporaries.
+
+The extension is optional. Where it did not build (no compiler at install
+time), :class:`~skdroso._inference.FlyStack` runs the scipy product and the
+numpy sums instead. The two give the same bits, not merely close values:
+
+- a neuron's activation is the float32 sum of its pixels in the order of its
+  indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
+  exactly 1 performs the same additions);
+- logits are sums of int8 weights, exact in any order.
+
+``tests/test_kernels.py`` checks this equality on random and tied inputs.
+"""
+
+import numpy as np
+
+from ._encoding import check_activations
+
+try:
+    from . import _ckernels
+except ImportError:  # installed without a C compiler: numpy and scipy do the work
+    _ckernels = None
+
+#: Neurons summed side by side by the frame-by-frame kernel.
+LANES = 8 if _ckernels is None else _ckernels.LANES
+
+# up to this many rows, frame-by-frame sums beat the kernel vectorised over rows
+_ONE_MAX_ROWS = 4
+_UINT16_PIXELS = np.iinfo(np.uint16).max + 1
+
+
+def available():
+    """Whether the compiled kernels are installed.
+
+    Returns
+    -------
+    available : bool
+
+    Examples
+    --------
+    >>> from skdroso._kernels import available
+    >>> isinstance(available(), bool)
+    True
+    """
+    return _ckernels is not None
+
+
+class LaneProjection:
+    """Stacked fly projections in the layout of the compiled kernels.
+
+    Neurons are taken in groups of :data:`LANES`; ``lanes[g, j, l]`` is the
+    ``j``-th pixel of neuron ``g * LANES + l`` (uint16). The last group is
+    padded with neurons on pixel 0, whose activations are computed and dropped.
+
+    Parameters
+    ----------
+    indices_list : list of ndarray of shape (n_neurons_k, c)
+        Pixel indices per neuron, one array per projection, all with the same
+        number of connections ``c``, in summation order.
+    n_features : int
+        Number of input pixels, at most 65536.
+    """
+
+    def __init__(self, indices_list, n_features):
+        if not self.supports(indices_list, n_features):
+            raise ValueError(
+                "The compiled projection needs the compiled kernels, the same number of"
+                f" connections per neuron and at most {_UINT16_PIXELS} pixels."
+            )
+        indices = np.concatenate(indices_list)
+        self.n_neurons, self.c = indices.shape
+        self.n_features = n_features
+        n_groups = -(-self.n_neurons // LANES)
+        padded = np.zeros((n_groups * LANES, self.c), dtype=np.uint16)
+        padded[: self.n_neurons] = indices
+        self.lanes = np.ascontiguousarray(padded.reshape(n_groups, LANES, self.c).transpose(0, 2, 1))
+        self.n_groups = n_groups
+
+    @staticmethod
+    def supports(indices_list, n_features):
+        """Whether these projections can run on the compiled kernels."""
+        return (
+            available()
+            and n_features <= _UINT16_PIXELS
+            and len({ix.shape[1] for ix in indices_list}) == 1
+        )
+
+    def __call__(self, X):
+        """Activations ``F`` of float32 rows ``X``, shape (n_samples, n_neurons)."""
+        X = np.ascontiguousarray(X, dtype=np.float32)
+        n_samples = len(X)
+        width = self.n_groups * LANES
+        if n_samples <= _ONE_MAX_ROWS:
+            F = np.empty((n_samples, width), dtype=np.float32)
+            _ckernels.project_one(
+                X, n_samples, self.n_features, self.lanes, self.c, self.n_groups, F
+            )
+        else:
+            XT = np.ascontiguousarray(X.T)
+            FT = np.empty((width, n_samples), dtype=np.float32)
+            _ckernels.project_many(
+                XT, n_samples, self.n_features, self.lanes, self.c, self.n_groups, FT
+            )
+            F = FT.T
+        F = F[:, : self.n_neurons]
+        check_activations(F, X)
+        return F
+
+    @property
+    def nbytes(self):
+        """Bytes of the layout."""
+        return self.lanes.nbytes
+
+
+def code_sums(weights, codes, max_active):
+    """Integer logits ``codes @ weights`` of every member, as float32.
+
+    Parameters
+    ----------
+    weights : ndarray of shape (n_members, n_neurons, n_classes), int8
+    codes : ndarray of shape (n_samples, n_members, n_neurons), bool
+        C-contiguous binary codes.
+    max_active : int
+        Most ones in one code; up to 258 (``258 * 127 < 2**15``) the sums
+        run in int16, above in int32.
+
+    Returns
+    -------
+    sums : ndarray of shape (n_members, n_samples, n_classes), float32
+        Exact integer sums of the weight rows each code selects.
+    """
+    n_members, n_neurons, n_classes = weights.shape
+    n_samples = codes.shape[0]
+    if weights.dtype != np.int8 or codes.dtype != bool or codes.shape[1:] != (
+        n_members,
+        n_neurons,
+    ):
+        raise ValueError("code_sums needs int8 weights and boolean codes of matching shapes.")
+    out = np.empty((n_members, n_samples, n_classes), dtype=np.float32)
+    _ckernels.code_sums(
+        np.ascontiguousarray(weights),
+        n_members,
+        n_neurons,
+        n_classes,
+        np.ascontiguousarray(codes).view(np.uint8),
+        n_samples,
+        max_active,
+        out,
+    )
+    return out

@@ -1,0 +1,182 @@
+"""The compiled kernels give the bits of the numpy and scipy path, and check their input."""
+
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
+from skdroso._encoding import fly_projection_indices, project, stack_projections
+from skdroso._inference import FlyStack
+from skdroso._kernels import LaneProjection, available, code_sums
+
+needs_kernels = pytest.mark.skipif(
+    not available(), reason="skdroso._ckernels did not build (no C compiler at install)"
+)
+
+
+@pytest.mark.skipif(not os.environ.get("CI"), reason="only CI must have a C compiler")
+def test_kernels_build_in_ci():
+    # a broken C build would otherwise pass CI silently on the slow path
+    assert available()
+
+
+def _stack(rng, n_members, n_features, n_neurons, ratio, n_classes, n_active, quantized=True):
+    seeds = [int(s) for s in rng.integers(0, 2**31, n_members)]
+    indices = fly_projection_indices(n_features, n_neurons, ratio, seeds)
+    if quantized:
+        weights = rng.integers(-127, 128, (n_members, n_neurons, n_classes), dtype=np.int8)
+        scale = rng.uniform(0.01, 1, n_members).astype(np.float32)
+    else:
+        weights = rng.standard_normal((n_members, n_neurons, n_classes))
+        scale = None
+    bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
+    args = (list(indices), n_features, n_active, weights, scale, bias)
+    return FlyStack(*args, compiled=True), FlyStack(*args, compiled=False)
+
+
+@needs_kernels
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_members=st.integers(1, 5),
+    n_features=st.integers(1, 300),
+    n_neurons=st.integers(1, 40),
+    n_samples=st.integers(1, 12),
+    integer_pixels=st.booleans(),
+    quantized=st.booleans(),
+)
+def test_compiled_stack_matches_reference_bit_for_bit(
+    seed, n_members, n_features, n_neurons, n_samples, integer_pixels, quantized
+):
+    rng = np.random.default_rng(seed)
+    n_active = int(rng.integers(1, n_neurons + 1))
+    fast, reference = _stack(
+        rng, n_members, n_features, n_neurons, 0.3, int(rng.integers(2, 30)), n_active,
+        quantized,
+    )
+    if integer_pixels:
+        # few distinct values: activations tie, and the tie rule must agree
+        X = rng.integers(0, 3, (n_samples, n_features)).astype(np.float32)
+    else:
+        X = (rng.standard_normal((n_samples, n_features)) * 10.0 ** rng.integers(-3, 4)).astype(
+            np.float32
+        )
+    np.testing.assert_array_equal(fast.codes(X), reference.codes(X))
+    logits = fast.logits(X)
+    np.testing.assert_array_equal(logits, reference.logits(X))
+    # one row at a time (the frame-by-frame kernel) gives the batch's bits
+    for i in range(n_samples):
+        np.testing.assert_array_equal(fast.logits(X[i : i + 1])[:, 0], logits[:, i])
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_samples", [1, 4, 5, 37])
+def test_lane_projection_is_the_sparse_product(n_samples):
+    rng = np.random.default_rng(n_samples)
+    parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
+    X = rng.random((n_samples, 257), dtype=np.float32)
+    F = LaneProjection(list(parts), 257)(X)
+    assert F.shape == (n_samples, 63) and F.dtype == np.float32
+    np.testing.assert_array_equal(F, project(X, stack_projections(list(parts), 257)))
+
+
+@needs_kernels
+def test_lane_projection_memory_is_two_bytes_per_connection():
+    parts = fly_projection_indices(2048, 192, 0.1, list(range(64)))
+    lanes = LaneProjection(list(parts), 2048)
+    assert lanes.nbytes == 64 * 192 * 205 * 2
+    assert lanes.nbytes * 4 == stack_projections(list(parts), 2048).data.nbytes * 2
+
+
+@needs_kernels
+def test_lane_projection_rejects_overflow_like_the_reference():
+    parts = fly_projection_indices(50, 8, 0.5, [1])
+    X = np.full((1, 50), 3e37, dtype=np.float32)
+    with pytest.raises(ValueError, match="overflows float32"):
+        LaneProjection(list(parts), 50)(X)
+    with pytest.raises(ValueError, match="overflows float32"):
+        project(X, stack_projections(list(parts), 50))
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_active", [1, 258, 259, 600])
+def test_code_sums_exact_in_int16_and_int32(n_active):
+    # above 258 ones, int16 could overflow: the kernel switches to int32
+    rng = np.random.default_rng(n_active)
+    n_neurons = 600
+    weights = np.full((2, n_neurons, 3), 127, dtype=np.int8)
+    weights[1] = -127
+    codes = np.zeros((4, 2, n_neurons), dtype=bool)
+    for s in range(4):
+        for m in range(2):
+            codes[s, m, rng.choice(n_neurons, n_active, replace=False)] = True
+    sums = code_sums(weights, codes, n_active)
+    expected = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
+    np.testing.assert_array_equal(sums, expected.astype(np.float32))
+    assert sums[0, 0, 0] == 127 * n_active
+
+
+@needs_kernels
+def test_code_sums_rejects_mismatched_input():
+    weights = np.zeros((2, 5, 3), dtype=np.int8)
+    with pytest.raises(ValueError, match="int8 weights and boolean codes"):
+        code_sums(weights.astype(np.int16), np.zeros((1, 2, 5), bool), 2)
+    with pytest.raises(ValueError, match="int8 weights and boolean codes"):
+        code_sums(weights, np.zeros((1, 3, 5), bool), 2)
+
+
+@needs_kernels
+def test_raw_kernels_check_buffer_lengths():
+    from skdroso import _ckernels
+
+    X = np.zeros((2, 10), np.float32)
+    lanes = np.zeros((1, 3, _ckernels.LANES), np.uint16)
+    F = np.zeros((2, _ckernels.LANES), np.float32)
+    with pytest.raises(ValueError, match="X has 80 bytes, expected 120"):
+        _ckernels.project_one(X, 3, 10, lanes, 3, 1, F)
+    with pytest.raises(ValueError, match="FT has"):
+        _ckernels.project_many(X.T.copy(), 2, 10, lanes, 3, 1, np.zeros(3, np.float32))
+    with pytest.raises(ValueError, match="codes has"):
+        _ckernels.code_sums(np.zeros(6, np.int8), 1, 2, 3, np.zeros(3, np.uint8), 1, 1,
+                            np.zeros(3, np.float32))
+    with pytest.raises(TypeError):
+        _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
+
+
+def test_stack_falls_back_where_the_kernels_do_not_apply():
+    # more pixels than uint16 indices address: scipy's product, same answers
+    parts = fly_projection_indices(70000, 4, 0.001, [9])
+    args = (list(parts), 70000, 2, np.ones((1, 4, 3), np.int8), np.ones(1, np.float32),
+            np.zeros((1, 3), np.float32))
+    assert not FlyStack(*args).compiled
+    with pytest.raises(ValueError, match="not installed or do not apply"):
+        FlyStack(*args, compiled=True)
+
+
+@needs_kernels
+@pytest.mark.parametrize(
+    "estimator",
+    [
+        DrosoNetClassifier(n_neurons=37, max_iter=3, random_state=0),
+        FlyNetClassifier(max_iter=3, random_state=0),
+        VotingDrosoEnsemble(
+            DrosoNetClassifier(n_neurons=24, max_iter=3), n_estimators=5, random_state=0
+        ),
+    ],
+    ids=["DrosoNet", "FlyNet", "Voting"],
+)
+def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeypatch):
+    rng = np.random.default_rng(0)
+    X = rng.random((40, 120), dtype=np.float32)
+    y = np.arange(40)
+    estimator.fit(X, y)
+    X_query = X + np.float32(0.1) * rng.standard_normal(X.shape, dtype=np.float32)
+    fast = estimator.predict_proba(X_query)
+    assert estimator._stack().compiled
+    monkeypatch.setattr("skdroso._kernels._ckernels", None)
+    estimator._reset_derived_state()
+    assert not estimator._stack().compiled
+    np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)
