@@ -30,7 +30,7 @@ from ._inference import FlyStack
 from ._vote import range_vote, resolve_vote_range
 
 _SEED_MAX = np.iinfo(np.int32).max
-_CHUNK_ROWS = 256
+_CHUNK_ROWS = 128
 
 
 def member_seeds(random_state, n_members):
@@ -169,7 +169,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     labels are neighbouring places.
 
     ``n_jobs`` also shares a large prediction among threads: queries go in
-    chunks of 256, each chunk's results bit-identical to predicting its
+    chunks of 128, each chunk's results bit-identical to predicting its
     queries one by one.
 
     References
