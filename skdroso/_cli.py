@@ -21,6 +21,7 @@ from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 from . import __version__
 from ._bench import evaluate_models, fly_models, markdown_table, resource_rows
 from ._ensemble import VotingDrosoEnsemble
+from ._kernels import available as kernels_available
 from .datasets import load_traversal, load_traversal_pair, make_traversals
 from .datasets._synthetic import CONDITION_PRESETS
 from .metrics._scorer import _predict_with_confidence
@@ -333,6 +334,12 @@ def _cmd_bench(args):
         f"call, per row. size: {rows[0]['size_format']} bytes / 10**6.\n"
         "paper: Arcanjo et al. (2022), table \"Inference times and memory usage "
         "comparison\" (Ryzen 7 4000 CPU, 1000 places, 64 members).\n"
+        + (
+            "Compiled kernels in use.\n"
+            if kernels_available()
+            else "The compiled kernels did not build (no C compiler at install):"
+            " numpy and scipy run inference, slower, with the same results.\n"
+        )
     )
     print(markdown_table(rows, _RESOURCE_COLUMNS))
     return 0
