@@ -32,7 +32,9 @@ except ImportError:  # installed without a C compiler: numpy and scipy do the wo
 LANES = 8 if _ckernels is None else _ckernels.LANES
 
 # up to this many rows, frame-by-frame sums beat the kernel vectorised over rows
-_ONE_MAX_ROWS = 4
+# (measured for 64 x 192 neurons: 0.93 against 1.6 ms per row at 4 rows, equal
+# at 8, 0.83 against 0.45 at 16)
+_ONE_MAX_ROWS = 8
 _UINT16_PIXELS = np.iinfo(np.uint16).max + 1
 
 

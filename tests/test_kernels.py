@@ -44,7 +44,7 @@ def _stack(rng, n_members, n_features, n_neurons, ratio, n_classes, n_active, qu
     n_members=st.integers(1, 5),
     n_features=st.integers(1, 300),
     n_neurons=st.integers(1, 40),
-    n_samples=st.integers(1, 12),
+    n_samples=st.integers(1, 20),
     integer_pixels=st.booleans(),
     quantized=st.booleans(),
 )
@@ -73,7 +73,7 @@ def test_compiled_stack_matches_reference_bit_for_bit(
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_samples", [1, 4, 5, 37])
+@pytest.mark.parametrize("n_samples", [1, 8, 9, 37])
 def test_lane_projection_is_the_sparse_product(n_samples):
     rng = np.random.default_rng(n_samples)
     parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
