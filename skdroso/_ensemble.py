@@ -279,10 +279,20 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         else:
             fit_member = memory.cache(_fit_member, ignore=["X", "y", "sample_weight"])
             data_key = joblib.hash((X, y, sample_weight))
-        members = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
-            delayed(fit_member)(_seeded_member(base, seed), X, y, sample_weight, data_key)
-            for seed in seeds
+        jobs = [_seeded_member(base, seed) for seed in seeds]
+        members = [None] * len(jobs)
+        if data_key is not None:
+            # members already in the cache load here: no workers start for them
+            # (a grid over vote_range refits from the cache alone)
+            for k, member in enumerate(jobs):
+                if fit_member.check_call_in_cache(member, X, y, sample_weight, data_key):
+                    members[k] = fit_member(member, X, y, sample_weight, data_key)
+        todo = [k for k, member in enumerate(members) if member is None]
+        fitted = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(
+            delayed(fit_member)(jobs[k], X, y, sample_weight, data_key) for k in todo
         )
+        for k, member in zip(todo, fitted):
+            members[k] = member
         for member in members:
             if not np.array_equal(member.classes_, classes):
                 raise ValueError(
