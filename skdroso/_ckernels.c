@@ -13,6 +13,9 @@
  *   FMA, and no -ffast-math is used.
  * - code_sums adds int8 weight rows into int16 or int32 integers: exact in any
  *   order (int16 only where no sum can overflow it).
+ * - floyd_indices draws the projection's pixel indices with the integer
+ *   arithmetic of skdroso._encoding.fly_projection_indices (SplitMix64 of a
+ *   counter, Lemire's multiply-shift, Floyd's algorithm, ascending order).
  *
  * Layout of the projection ("lanes"): neurons in groups of LANES consecutive
  * neurons; lanes[(g * c + j) * LANES + l] is the j-th pixel of neuron
@@ -122,6 +125,65 @@ static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *
 DEFINE_CODE_SUMS(code_sums16, int16_t)
 DEFINE_CODE_SUMS(code_sums32, int32_t)
 
+/* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._encoding._splitmix64 */
+static inline uint64_t splitmix64(uint64_t z)
+{
+    z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);
+    z = (z ^ (z >> 27)) * UINT64_C(0x94D049BB133111EB);
+    return z ^ (z >> 31);
+}
+
+/* out[r, n, :] = the c distinct pixels of neuron n of seed r, ascending; `taken`
+ * holds n_features zero bytes and is left zeroed. */
+static void floyd_indices(const uint64_t *seeds, Py_ssize_t n_seeds, Py_ssize_t n_neurons,
+                          Py_ssize_t n_features, Py_ssize_t c, uint8_t *taken, int32_t *out)
+{
+    /* sorting by a scan of the taken pixels costs n_features per neuron,
+     * insertion sort about c * c / 4: take the cheaper */
+    int scan = (double)n_features <= (double)c * (double)c / 4.0;
+    for (Py_ssize_t r = 0; r < n_seeds; r++) {
+        uint64_t root = splitmix64(seeds[r] ^ UINT64_C(0x9E3779B97F4A7C15));
+        for (Py_ssize_t n = 0; n < n_neurons; n++) {
+            int32_t *picks = out + (r * n_neurons + n) * c;
+            uint64_t base = root + (uint64_t)n * (uint64_t)c;
+            for (Py_ssize_t step = 0; step < c; step++) {
+                uint64_t j = (uint64_t)(n_features - c + step);
+                uint64_t h = splitmix64(base + (uint64_t)step) >> 32;
+                uint64_t t = (h * (j + 1)) >> 32; /* uniform in [0, j] */
+                if (taken[t]) {
+                    t = j; /* Floyd: j itself is never taken yet */
+                }
+                taken[t] = 1;
+                picks[step] = (int32_t)t;
+            }
+            if (scan) {
+                Py_ssize_t k = 0;
+                /* k < c keeps the writes inside this neuron's row; when k reaches
+                 * c every taken pixel has been seen and cleared */
+                for (Py_ssize_t p = 0; p < n_features && k < c; p++) {
+                    /* branch-free: a tenth of the pixels are taken, at random */
+                    picks[k] = (int32_t)p;
+                    k += taken[p];
+                    taken[p] = 0;
+                }
+            } else {
+                for (Py_ssize_t a = 0; a < c; a++) {
+                    taken[picks[a]] = 0;
+                }
+                for (Py_ssize_t a = 1; a < c; a++) {
+                    int32_t v = picks[a];
+                    Py_ssize_t b = a - 1;
+                    while (b >= 0 && picks[b] > v) {
+                        picks[b + 1] = picks[b];
+                        b--;
+                    }
+                    picks[b + 1] = v;
+                }
+            }
+        }
+    }
+}
+
 /* Raise ValueError unless buffer `buf` holds exactly `n` items of `size` bytes. */
 static int check_len(const Py_buffer *buf, Py_ssize_t n, Py_ssize_t size, const char *name)
 {
@@ -212,6 +274,37 @@ static PyObject *py_code_sums(PyObject *self, PyObject *args)
     return result;
 }
 
+static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
+{
+    Py_buffer seeds, out;
+    Py_ssize_t n_seeds, n_neurons, n_features, c;
+    if (!PyArg_ParseTuple(args, "y*nnnnw*", &seeds, &n_seeds, &n_neurons, &n_features, &c,
+                          &out)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (n_features < 1 || c < 1 || c > n_features || n_features > INT32_MAX) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= c <= n_features < 2**31, got c=%zd,"
+                     " n_features=%zd", c, n_features);
+    } else if (check_len(&seeds, n_seeds, sizeof(uint64_t), "seeds") == 0 &&
+               check_len(&out, n_seeds * n_neurons * c, sizeof(int32_t), "out") == 0) {
+        uint8_t *taken = PyMem_RawCalloc(n_features, 1);
+        if (taken == NULL) {
+            PyErr_NoMemory();
+        } else {
+            Py_BEGIN_ALLOW_THREADS
+            floyd_indices(seeds.buf, n_seeds, n_neurons, n_features, c, taken, out.buf);
+            Py_END_ALLOW_THREADS
+            PyMem_RawFree(taken);
+            result = Py_None;
+            Py_INCREF(result);
+        }
+    }
+    PyBuffer_Release(&seeds);
+    PyBuffer_Release(&out);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
@@ -221,6 +314,8 @@ static PyMethodDef methods[] = {
     {"code_sums", py_code_sums, METH_VARARGS,
      "code_sums(W, n_members, n_neurons, n_classes, codes, n_samples, max_active, out):"
      " integer logits; max_active bounds the ones of a code (int16 sums when exact)."},
+    {"floyd_indices", py_floyd_indices, METH_VARARGS,
+     "floyd_indices(seeds, n_seeds, n_neurons, n_features, c, out): projection indices."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -27,6 +27,8 @@ index: among equal activations, the lower neuron index wins.
 import numpy as np
 import scipy.sparse as sp
 
+from . import _kernels
+
 _MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _FLOYD_BLOCK_ROWS = 1024
@@ -116,6 +118,16 @@ def fly_projection_indices(n_features, n_neurons, sampling_ratio, seeds):
     scalar = np.ndim(seeds) == 0
     seeds = np.atleast_1d(np.asarray(seeds, dtype=np.uint64))
     c = n_connections(n_features, sampling_ratio)
+    if _kernels.available():
+        indices = _kernels.floyd_indices(seeds, n_neurons, n_features, c)
+    else:
+        indices = _floyd_indices(seeds, n_neurons, n_features, c)
+    return indices[0] if scalar else indices
+
+
+def _floyd_indices(seeds, n_neurons, n_features, c):
+    # numpy implementation of fly_projection_indices, vectorised over neurons
+    # (the reference of the compiled kernel, and its fallback)
     n_rows = len(seeds) * n_neurons
     base = np.repeat(_splitmix64(seeds ^ _GOLDEN), n_neurons)
     with np.errstate(over="ignore"):
@@ -136,8 +148,7 @@ def fly_projection_indices(n_features, n_neurons, sampling_ratio, seeds):
             t[taken[t + offset]] = j
             taken[t + offset] = True
     draws.sort(axis=1)
-    indices = draws.astype(np.int32).reshape(len(seeds), n_neurons, c)
-    return indices[0] if scalar else indices
+    return draws.astype(np.int32).reshape(len(seeds), n_neurons, c)
 
 
 def fly_projection(n_features, n_neurons, sampling_ratio, seed):
@@ -199,8 +210,11 @@ def project(X, HT):
     ----------
     X : ndarray of shape (n_samples, n_features), float32
         Pixel rows.
-    HT : scipy.sparse.csr_matrix of shape (n_neurons, n_features)
-        Transposed projection, as returned by :func:`fly_projection`.
+    HT : scipy.sparse.csr_matrix of shape (n_neurons, n_features) or \
+            skdroso._kernels.LaneProjection
+        Transposed projection, as returned by :func:`fly_projection` or
+        :func:`stack_projections`, or the same projection in the layout of
+        the compiled kernel (same bits, see :mod:`skdroso._kernels`).
 
     Returns
     -------
@@ -213,7 +227,10 @@ def project(X, HT):
     """
     # HT @ X.T sums each neuron's pixels in index order for every sample alike,
     # so single images and batches give bit-identical activations.
-    F = np.asarray(HT @ np.ascontiguousarray(X.T)).T
+    if isinstance(HT, _kernels.LaneProjection):
+        F = HT(X)
+    else:
+        F = np.asarray(HT @ np.ascontiguousarray(X.T)).T
     check_activations(F, X)
     return F
 

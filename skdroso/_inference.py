@@ -18,8 +18,6 @@ single call encodes every member and computes every member's logits:
 A single DrosoNet is a stack of one member: there is one inference path.
 """
 
-from functools import partial
-
 import numpy as np
 
 from ._encoding import (
@@ -65,10 +63,9 @@ class FlyStack:
             raise ValueError("The compiled kernels are not installed or do not apply here.")
         self.compiled = supported if compiled is None else bool(compiled)
         if self.compiled:
-            self._project = LaneProjection(indices, n_features)
+            self._projection = LaneProjection(indices, n_features)
         else:
-            HT = stack_projections(indices, n_features)
-            self._project = partial(project, HT=HT)
+            self._projection = stack_projections(indices, n_features)
         self.n_members, self.n_neurons, self.n_classes = weights.shape
         self.n_active = n_active
         self.weights = weights
@@ -121,7 +118,7 @@ class FlyStack:
 
     def _sample_codes(self, X):
         # (n_samples, n_members, n_neurons), C-contiguous
-        F = self._project(X)  # (n_samples, n_members * n_neurons)
+        F = project(X, self._projection)  # (n_samples, n_members * n_neurons)
         F = F.reshape(len(X) * self.n_members, self.n_neurons)
         O = binarize_top(F, self.n_active)
         return O.reshape(len(X), self.n_members, self.n_neurons)

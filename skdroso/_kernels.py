@@ -5,7 +5,8 @@ projection (scipy streams 8 bytes per connection, an int32 index and a float32
 weight of 1) and the integer logits (numpy gathers the active weight rows into
 a temporary before summing them). ``skdroso._ckernels``, a small C extension
 with no build dependency beyond a C compiler, runs both on 2 bytes per
-connection and without temporaries.
+connection and without temporaries, and draws the projections' pixels (the
+first prediction after loading a model draws them for every member).
 
 The extension is optional. Where it did not build (no compiler at install
 time), :class:`~skdroso._inference.FlyStack` runs the scipy product and the
@@ -14,14 +15,13 @@ numpy sums instead. The two give the same bits, not merely close values:
 - a neuron's activation is the float32 sum of its pixels in the order of its
   indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
   exactly 1 performs the same additions);
-- logits are sums of int8 weights, exact in any order.
+- logits are sums of int8 weights, exact in any order;
+- the pixels are drawn with the same integer arithmetic.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs.
 """
 
 import numpy as np
-
-from ._encoding import check_activations
 
 try:
     from . import _ckernels
@@ -111,14 +111,32 @@ class LaneProjection:
                 XT, n_samples, self.n_features, self.lanes, self.c, self.n_groups, FT
             )
             F = FT.T
-        F = F[:, : self.n_neurons]
-        check_activations(F, X)
-        return F
+        return F[:, : self.n_neurons]
 
     @property
     def nbytes(self):
         """Bytes of the layout."""
         return self.lanes.nbytes
+
+
+def floyd_indices(seeds, n_neurons, n_features, c):
+    """Pixel indices of fly neurons, as :func:`skdroso._encoding.fly_projection_indices`.
+
+    Parameters
+    ----------
+    seeds : ndarray of shape (n_seeds,), uint64
+    n_neurons, n_features, c : int
+        Neurons per seed, pixels, connections per neuron (``1 <= c <= n_features``).
+
+    Returns
+    -------
+    indices : ndarray of shape (n_seeds, n_neurons, c), int32
+        The same integers as the numpy implementation, bit for bit.
+    """
+    seeds = np.ascontiguousarray(seeds, dtype=np.uint64)
+    out = np.empty((len(seeds), n_neurons, c), dtype=np.int32)
+    _ckernels.floyd_indices(seeds, len(seeds), n_neurons, n_features, c, out)
+    return out
 
 
 def code_sums(weights, codes, max_active):

@@ -8,9 +8,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
-from skdroso._encoding import fly_projection_indices, project, stack_projections
+from skdroso._encoding import (
+    _floyd_indices,
+    fly_projection_indices,
+    n_connections,
+    project,
+    stack_projections,
+)
 from skdroso._inference import FlyStack
-from skdroso._kernels import LaneProjection, available, code_sums
+from skdroso._kernels import LaneProjection, available, code_sums, floyd_indices
 
 needs_kernels = pytest.mark.skipif(
     not available(), reason="skdroso._ckernels did not build (no C compiler at install)"
@@ -78,7 +84,7 @@ def test_lane_projection_is_the_sparse_product(n_samples):
     rng = np.random.default_rng(n_samples)
     parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
     X = rng.random((n_samples, 257), dtype=np.float32)
-    F = LaneProjection(list(parts), 257)(X)
+    F = project(X, LaneProjection(list(parts), 257))
     assert F.shape == (n_samples, 63) and F.dtype == np.float32
     np.testing.assert_array_equal(F, project(X, stack_projections(list(parts), 257)))
 
@@ -96,7 +102,7 @@ def test_lane_projection_rejects_overflow_like_the_reference():
     parts = fly_projection_indices(50, 8, 0.5, [1])
     X = np.full((1, 50), 3e37, dtype=np.float32)
     with pytest.raises(ValueError, match="overflows float32"):
-        LaneProjection(list(parts), 50)(X)
+        project(X, LaneProjection(list(parts), 50))
     with pytest.raises(ValueError, match="overflows float32"):
         project(X, stack_projections(list(parts), 50))
 
@@ -146,6 +152,29 @@ def test_raw_kernels_check_buffer_lengths():
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
 
 
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seeds=st.lists(st.integers(0, 2**63 - 1), min_size=1, max_size=4),
+    n_neurons=st.integers(1, 30),
+    n_features=st.integers(1, 3000),
+    ratio=st.floats(0.0005, 1.0),
+)
+def test_compiled_floyd_draws_the_reference_pixels(seeds, n_neurons, n_features, ratio):
+    # both sorting strategies of the kernel (scan of the pixels, insertion sort)
+    seeds = np.array(seeds, dtype=np.uint64)
+    c = n_connections(n_features, ratio)
+    fast = floyd_indices(seeds, n_neurons, n_features, c)
+    assert fast.dtype == np.int32 and fast.shape == (len(seeds), n_neurons, c)
+    np.testing.assert_array_equal(fast, _floyd_indices(seeds, n_neurons, n_features, c))
+
+
+@needs_kernels
+def test_compiled_floyd_rejects_impossible_sizes():
+    with pytest.raises(ValueError, match="need 1 <= c <= n_features"):
+        floyd_indices(np.zeros(1, np.uint64), 3, 10, 11)
+
+
 def test_stack_falls_back_where_the_kernels_do_not_apply():
     # more pixels than uint16 indices address: scipy's product, same answers
     parts = fly_projection_indices(70000, 4, 0.001, [9])
@@ -178,5 +207,5 @@ def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeyp
     assert estimator._stack().compiled
     monkeypatch.setattr("skdroso._kernels._ckernels", None)
     estimator._reset_derived_state()
-    assert not estimator._stack().compiled
+    assert not estimator._stack().compiled  # and the pixels are drawn by numpy
     np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)
