@@ -13,6 +13,9 @@
  *   FMA, and no -ffast-math is used.
  * - code_sums adds int8 weight rows into int16 or int32 integers: exact in any
  *   order (int16 only where no sum can overflow it).
+ * - range_vote sums the members' scores inside their windows in the order of
+ *   skdroso._vote.range_vote: members in blocks, each block summed member by
+ *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
  *   arithmetic of skdroso._encoding.fly_projection_indices (SplitMix64 of a
  *   counter, Lemire's multiply-shift, Floyd's algorithm, ascending order).
@@ -34,10 +37,10 @@
 #define restrict __restrict
 #endif
 
-/* AVX2 clones with run-time dispatch where the toolchain supports it (GCC on
- * x86-64 Linux); plain portable code elsewhere. */
+/* AVX-512 and AVX2 clones with run-time dispatch where the toolchain supports
+ * it (GCC on x86-64 Linux); plain portable code elsewhere. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-#define SKD_CLONES __attribute__((target_clones("avx2", "default")))
+#define SKD_CLONES __attribute__((target_clones("avx512bw", "avx2", "default")))
 #else
 #define SKD_CLONES
 #endif
@@ -124,6 +127,46 @@ static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *
 
 DEFINE_CODE_SUMS(code_sums16, int16_t)
 DEFINE_CODE_SUMS(code_sums32, int32_t)
+
+/* f[q, :] = sum over blocks of (sum over members d of the block of s[d, q, :]
+ * inside [best_d - r, best_d + r]); best_d = first argmax of s[d, q, :], as numpy's
+ * (a NaN counts as the maximum). `block` holds n_places floats of scratch. */
+static void range_vote(const float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
+                       Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t members_per_block,
+                       float *block, float *f)
+{
+    for (Py_ssize_t q = 0; q < n_queries; q++) {
+        float *fq = f + q * n_places;
+        for (Py_ssize_t i = 0; i < n_places; i++) {
+            fq[i] = 0.0f;
+        }
+        for (Py_ssize_t lo = 0; lo < n_members; lo += members_per_block) {
+            Py_ssize_t hi = lo + members_per_block < n_members ? lo + members_per_block : n_members;
+            for (Py_ssize_t i = 0; i < n_places; i++) {
+                block[i] = 0.0f;
+            }
+            for (Py_ssize_t d = lo; d < hi; d++) {
+                const float *sd = scores + (d * n_queries + q) * n_places;
+                Py_ssize_t best = 0;
+                float top = sd[0];
+                for (Py_ssize_t i = 1; i < n_places && top == top; i++) {
+                    if (sd[i] > top || sd[i] != sd[i]) {
+                        top = sd[i];
+                        best = i;
+                    }
+                }
+                Py_ssize_t first = best - r > 0 ? best - r : 0;
+                Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
+                for (Py_ssize_t i = first; i <= last; i++) {
+                    block[i] += sd[i];
+                }
+            }
+            for (Py_ssize_t i = 0; i < n_places; i++) {
+                fq[i] += block[i];
+            }
+        }
+    }
+}
 
 /* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._encoding._splitmix64 */
 static inline uint64_t splitmix64(uint64_t z)
@@ -274,6 +317,37 @@ static PyObject *py_code_sums(PyObject *self, PyObject *args)
     return result;
 }
 
+static PyObject *py_range_vote(PyObject *self, PyObject *args)
+{
+    Py_buffer scores, f;
+    Py_ssize_t n_members, n_queries, n_places, r, members_per_block;
+    if (!PyArg_ParseTuple(args, "y*nnnnnw*", &scores, &n_members, &n_queries, &n_places, &r,
+                          &members_per_block, &f)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (n_places < 1 || r < 0 || members_per_block < 1) {
+        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0, members_per_block >= 1");
+    } else if (check_len(&scores, n_members * n_queries * n_places, sizeof(float), "scores") == 0 &&
+               check_len(&f, n_queries * n_places, sizeof(float), "f") == 0) {
+        float *block = PyMem_RawMalloc(n_places * sizeof(float));
+        if (block == NULL) {
+            PyErr_NoMemory();
+        } else {
+            Py_BEGIN_ALLOW_THREADS
+            range_vote(scores.buf, n_members, n_queries, n_places, r, members_per_block, block,
+                       f.buf);
+            Py_END_ALLOW_THREADS
+            PyMem_RawFree(block);
+            result = Py_None;
+            Py_INCREF(result);
+        }
+    }
+    PyBuffer_Release(&scores);
+    PyBuffer_Release(&f);
+    return result;
+}
+
 static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
 {
     Py_buffer seeds, out;
@@ -314,6 +388,8 @@ static PyMethodDef methods[] = {
     {"code_sums", py_code_sums, METH_VARARGS,
      "code_sums(W, n_members, n_neurons, n_classes, codes, n_samples, max_active, out):"
      " integer logits; max_active bounds the ones of a code (int16 sums when exact)."},
+    {"range_vote", py_range_vote, METH_VARARGS,
+     "range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f): the vote."},
     {"floyd_indices", py_floyd_indices, METH_VARARGS,
      "floyd_indices(seeds, n_seeds, n_neurons, n_features, c, out): projection indices."},
     {NULL, NULL, 0, NULL},

@@ -119,6 +119,29 @@ class LaneProjection:
         return self.lanes.nbytes
 
 
+def range_vote(scores, r, members_per_block):
+    """The range-limited vote of float32 scores, as :func:`skdroso._vote.range_vote`.
+
+    Parameters
+    ----------
+    scores : ndarray of shape (n_members, n_queries, n_places), float32
+    r : int
+        Window half-width, ``0 <= r``.
+    members_per_block : int
+        Members summed together before their sum joins the total (the block
+        size of the numpy implementation, whose float additions this repeats).
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places), float32
+    """
+    scores = np.ascontiguousarray(scores, dtype=np.float32)
+    n_members, n_queries, n_places = scores.shape
+    f = np.empty((n_queries, n_places), dtype=np.float32)
+    _ckernels.range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f)
+    return f
+
+
 def floyd_indices(seeds, n_neurons, n_features, c):
     """Pixel indices of fly neurons, as :func:`skdroso._encoding.fly_projection_indices`.
 

@@ -15,6 +15,8 @@ from numbers import Integral
 
 import numpy as np
 
+from . import _kernels
+
 # members per block of the window mask: the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places)
 _MEMBER_BLOCK = 8
@@ -77,10 +79,20 @@ def range_vote(scores, r):
     array([[0.1, 0.6, 0.3, 0.9]])
     """
     n_members, n_queries, n_places = scores.shape
+    unbounded = r >= n_places - 1
+    if scores.dtype == np.float32 and _kernels.available() and n_places > 0:
+        # the same additions in the same order, without the window masks
+        return _kernels.range_vote(scores, r, max(1, n_members) if unbounded else _MEMBER_BLOCK)
+    return _range_vote(scores, r, unbounded)
+
+
+def _range_vote(scores, r, unbounded):
+    # numpy implementation: the reference of the compiled kernel, and its fallback
+    n_members, n_queries, n_places = scores.shape
     best = np.argmax(scores, axis=2)  # (n_members, n_queries)
     places = np.arange(n_places, dtype=np.intp)
     f = np.zeros((n_queries, n_places), dtype=scores.dtype)
-    if r >= n_places - 1:
+    if unbounded:
         # every window covers the whole route: the unbounded soft vote
         return np.add.reduce(scores, axis=0, out=f)
     inside = np.empty((min(_MEMBER_BLOCK, n_members), n_queries, n_places), dtype=bool)

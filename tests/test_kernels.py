@@ -17,6 +17,7 @@ from skdroso._encoding import (
 )
 from skdroso._inference import FlyStack
 from skdroso._kernels import LaneProjection, available, code_sums, floyd_indices
+from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
 
 needs_kernels = pytest.mark.skipif(
     not available(), reason="skdroso._ckernels did not build (no C compiler at install)"
@@ -150,6 +151,10 @@ def test_raw_kernels_check_buffer_lengths():
                             np.zeros(3, np.float32))
     with pytest.raises(TypeError):
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
+    with pytest.raises(ValueError, match="scores has"):
+        _ckernels.range_vote(np.zeros(5, np.float32), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
+    with pytest.raises(ValueError, match="members_per_block >= 1"):
+        _ckernels.range_vote(np.zeros(6, np.float32), 1, 1, 6, 1, 0, np.zeros(6, np.float32))
 
 
 @needs_kernels
@@ -167,6 +172,38 @@ def test_compiled_floyd_draws_the_reference_pixels(seeds, n_neurons, n_features,
     fast = floyd_indices(seeds, n_neurons, n_features, c)
     assert fast.dtype == np.int32 and fast.shape == (len(seeds), n_neurons, c)
     np.testing.assert_array_equal(fast, _floyd_indices(seeds, n_neurons, n_features, c))
+
+
+@needs_kernels
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_members=st.integers(1, 20),
+    n_queries=st.integers(0, 5),
+    n_places=st.integers(1, 40),
+    r=st.integers(0, 45),
+    ties=st.booleans(),
+)
+def test_compiled_vote_adds_like_the_reference(seed, n_members, n_queries, n_places, r, ties):
+    rng = np.random.default_rng(seed)
+    if ties:
+        # equal maxima: both must open the window at the first one
+        scores = rng.integers(0, 3, (n_members, n_queries, n_places)).astype(np.float32) / 4
+    else:
+        scores = rng.dirichlet(np.ones(n_places), (n_members, n_queries)).astype(np.float32)
+    f = range_vote(scores, r)
+    assert f.dtype == np.float32
+    np.testing.assert_array_equal(f, _range_vote(scores, r, r >= n_places - 1))
+
+
+@needs_kernels
+def test_compiled_vote_blocks_members_like_the_reference():
+    # float sums depend on their order: 20 members span three blocks of 8
+    rng = np.random.default_rng(0)
+    scores = rng.random((20, 7, 300), dtype=np.float32) * 10.0 ** rng.integers(-8, 8, (20, 1, 1))
+    assert 20 > 2 * _MEMBER_BLOCK
+    for r in (0, 5, 298, 299, 10**6):
+        np.testing.assert_array_equal(range_vote(scores, r), _range_vote(scores, r, r >= 299))
 
 
 @needs_kernels
