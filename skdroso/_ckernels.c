@@ -1,8 +1,8 @@
 /*
- * Compiled inner loops of fly inference: skdroso._ckernels.
+ * Compiled inner loops of the fly models: skdroso._ckernels.
  *
- * Three loops that numpy and scipy can only run with large temporaries or
- * 8 bytes per projection entry; the Python side (skdroso/_kernels.py) builds
+ * Loops that numpy and scipy can only run with large temporaries or 8 bytes
+ * per projection entry; the Python side (skdroso/_kernels.py) builds
  * the layouts, checks every array, and falls back to numpy and scipy where
  * this module did not build. Both give the same bits:
  *

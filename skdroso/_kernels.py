@@ -1,21 +1,31 @@
-"""The compiled inner loops of inference, with their layouts and checks.
+"""The compiled inner loops of the fly models, with their layouts and checks.
 
-Two loops of prediction are memory-bound in numpy and scipy: the stacked
-projection (scipy streams 8 bytes per connection, an int32 index and a float32
-weight of 1) and the integer logits (numpy gathers the active weight rows into
-a temporary before summing them). ``skdroso._ckernels``, a small C extension
-with no build dependency beyond a C compiler, runs both on 2 bytes per
-connection and without temporaries, and draws the projections' pixels (the
-first prediction after loading a model draws them for every member).
+This module is a leaf: it imports nothing from skdroso, so that the encoding
+and the vote can dispatch to it.
+
+``skdroso._ckernels``, a small C extension with no build dependency beyond a
+C compiler, runs four loops that numpy and scipy can only run with large
+temporaries or twice the memory traffic:
+
+- the stacked projection (:class:`LaneProjection`): 2-byte pixel indices,
+  where scipy's sparse product streams an int32 index and a float32 weight of
+  1 per connection;
+- the integer logits (:func:`code_sums`): the int8 rows a code selects, added
+  without gathering them into a temporary first;
+- the range-limited vote (:func:`range_vote`): each member's window added in
+  place, without (members x queries x places) masks;
+- the projections' pixels (:func:`floyd_indices`), drawn for every member by
+  the first prediction after loading a model.
 
 The extension is optional. Where it did not build (no compiler at install
-time), :class:`~skdroso._inference.FlyStack` runs the scipy product and the
-numpy sums instead. The two give the same bits, not merely close values:
+time), skdroso runs the numpy and scipy implementations instead. The two give
+the same bits, not merely close values:
 
 - a neuron's activation is the float32 sum of its pixels in the order of its
   indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
   exactly 1 performs the same additions);
 - logits are sums of int8 weights, exact in any order;
+- the vote makes numpy's float additions in numpy's order;
 - the pixels are drawn with the same integer arithmetic.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs.
