@@ -37,10 +37,10 @@
 #define restrict __restrict
 #endif
 
-/* AVX-512 and AVX2 clones with run-time dispatch where the toolchain supports
- * it (GCC on x86-64 Linux); plain portable code elsewhere. */
+/* AVX2 clones with run-time dispatch where the toolchain supports it (GCC on
+ * x86-64 Linux); plain portable code elsewhere. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-#define SKD_CLONES __attribute__((target_clones("avx512bw", "avx2", "default")))
+#define SKD_CLONES __attribute__((target_clones("avx2", "default")))
 #else
 #define SKD_CLONES
 #endif
@@ -69,16 +69,18 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
     }
 }
 
-/* FT[i, s] = sum_j XT[pixel_j(i), s]: the same sums, vectorised over samples.
+/* F[s, i] = sum_j XT[pixel_j(i), s]: the same sums, vectorised over samples
+ * into `sums` (LANES x n_samples floats of scratch), then written row by row.
  * No restrict here: with it, GCC 12 at -O3 reorders the loops and runs 3x slower. */
 SKD_CLONES
 static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *lanes,
-                         Py_ssize_t c, Py_ssize_t n_groups, float *FT)
+                         Py_ssize_t c, Py_ssize_t n_groups, float *sums, float *F)
 {
+    Py_ssize_t width = n_groups * LANES;
     for (Py_ssize_t g = 0; g < n_groups; g++) {
         for (int l = 0; l < LANES; l++) {
             const uint16_t *ix = lanes + g * c * LANES + l;
-            float *y = FT + (g * LANES + l) * n_samples;
+            float *y = sums + l * n_samples;
             for (Py_ssize_t s = 0; s < n_samples; s++) {
                 y[s] = 0.0f;
             }
@@ -87,6 +89,12 @@ static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *
                 for (Py_ssize_t s = 0; s < n_samples; s++) {
                     y[s] += row[s];
                 }
+            }
+        }
+        /* the group's LANES activations are adjacent in every row of F */
+        for (Py_ssize_t s = 0; s < n_samples; s++) {
+            for (int l = 0; l < LANES; l++) {
+                F[s * width + g * LANES + l] = sums[l * n_samples + s];
             }
         }
     }
@@ -239,7 +247,7 @@ static int check_len(const Py_buffer *buf, Py_ssize_t n, Py_ssize_t size, const 
 }
 
 /* Parse (X, n_samples, n_features, lanes, c, n_groups, F), check the lengths and
- * run the frame-by-frame (many == 0) or the batch kernel (X and F transposed). */
+ * run the frame-by-frame (many == 0) or the batch kernel (X transposed). */
 static PyObject *run_projection(PyObject *args, int many)
 {
     Py_buffer X, lanes, F;
@@ -251,16 +259,24 @@ static PyObject *run_projection(PyObject *args, int many)
     PyObject *result = NULL;
     if (check_len(&X, n_samples * n_features, sizeof(float), many ? "XT" : "X") == 0 &&
         check_len(&lanes, n_groups * c * LANES, sizeof(uint16_t), "lanes") == 0 &&
-        check_len(&F, n_samples * n_groups * LANES, sizeof(float), many ? "FT" : "F") == 0) {
-        Py_BEGIN_ALLOW_THREADS
-        if (many) {
-            project_many(X.buf, n_samples, lanes.buf, c, n_groups, F.buf);
+        check_len(&F, n_samples * n_groups * LANES, sizeof(float), "F") == 0) {
+        float *sums = many ? PyMem_RawMalloc((n_samples > 0 ? n_samples : 1) * LANES *
+                                             sizeof(float))
+                           : NULL;
+        if (many && sums == NULL) {
+            PyErr_NoMemory();
         } else {
-            project_one(X.buf, n_samples, n_features, lanes.buf, c, n_groups, F.buf);
+            Py_BEGIN_ALLOW_THREADS
+            if (many) {
+                project_many(X.buf, n_samples, lanes.buf, c, n_groups, sums, F.buf);
+            } else {
+                project_one(X.buf, n_samples, n_features, lanes.buf, c, n_groups, F.buf);
+            }
+            Py_END_ALLOW_THREADS
+            result = Py_None;
+            Py_INCREF(result);
         }
-        Py_END_ALLOW_THREADS
-        result = Py_None;
-        Py_INCREF(result);
+        PyMem_RawFree(sums);
     }
     PyBuffer_Release(&X);
     PyBuffer_Release(&lanes);
@@ -383,8 +399,8 @@ static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
     {"project_many", py_project_many, METH_VARARGS,
-     "project_many(XT, n_samples, n_features, lanes, c, n_groups, FT): activations of a batch,"
-     " transposed."},
+     "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
+     " from its transposed pixels."},
     {"code_sums", py_code_sums, METH_VARARGS,
      "code_sums(W, n_members, n_neurons, n_classes, codes, n_samples, max_active, out):"
      " integer logits; max_active bounds the ones of a code (int16 sums when exact)."},

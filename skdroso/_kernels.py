@@ -109,18 +109,16 @@ class LaneProjection:
         X = np.ascontiguousarray(X, dtype=np.float32)
         n_samples = len(X)
         width = self.n_groups * LANES
+        F = np.empty((n_samples, width), dtype=np.float32)
         if n_samples <= _ONE_MAX_ROWS:
-            F = np.empty((n_samples, width), dtype=np.float32)
             _ckernels.project_one(
                 X, n_samples, self.n_features, self.lanes, self.c, self.n_groups, F
             )
         else:
-            XT = np.ascontiguousarray(X.T)
-            FT = np.empty((width, n_samples), dtype=np.float32)
             _ckernels.project_many(
-                XT, n_samples, self.n_features, self.lanes, self.c, self.n_groups, FT
+                np.ascontiguousarray(X.T), n_samples, self.n_features, self.lanes, self.c,
+                self.n_groups, F,
             )
-            F = FT.T
         return F[:, : self.n_neurons]
 
     @property

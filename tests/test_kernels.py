@@ -144,7 +144,7 @@ def test_raw_kernels_check_buffer_lengths():
     F = np.zeros((2, _ckernels.LANES), np.float32)
     with pytest.raises(ValueError, match="X has 80 bytes, expected 120"):
         _ckernels.project_one(X, 3, 10, lanes, 3, 1, F)
-    with pytest.raises(ValueError, match="FT has"):
+    with pytest.raises(ValueError, match="F has"):
         _ckernels.project_many(X.T.copy(), 2, 10, lanes, 3, 1, np.zeros(3, np.float32))
     with pytest.raises(ValueError, match="codes has"):
         _ckernels.code_sums(np.zeros(6, np.int8), 1, 2, 3, np.zeros(3, np.uint8), 1, 1,
