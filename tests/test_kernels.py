@@ -24,9 +24,13 @@ needs_kernels = pytest.mark.skipif(
 )
 
 
-@pytest.mark.skipif(not os.environ.get("CI"), reason="only CI must have a C compiler")
+@pytest.mark.skipif(
+    not (os.environ.get("CI") or os.environ.get("SKDROSO_REQUIRE_KERNELS")),
+    reason="only CI (.ci/run sets SKDROSO_REQUIRE_KERNELS) must have a C compiler",
+)
 def test_kernels_build_in_ci():
-    # a broken C build would otherwise pass CI silently on the slow path
+    # the build is optional: a C file that stopped compiling would otherwise
+    # pass CI silently on the slow path
     assert available()
 
 
