@@ -4,7 +4,6 @@ import warnings
 
 import numpy as np
 from sklearn import get_config
-from sklearn.utils import gen_batches
 from sklearn.utils.multiclass import type_of_target
 from sklearn.utils.validation import validate_data
 
