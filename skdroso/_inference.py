@@ -8,10 +8,9 @@ single call encodes every member and computes every member's logits:
   the compiled kernel's lane layout (:mod:`skdroso._kernels`, 2 bytes per
   connection) or, where the kernels did not build, one scipy sparse matrix;
 - the int8 weights are stacked into one ``(n_members, n_neurons, n_classes)``
-  array. The logits are integer sums of the rows selected by the codes: the
-  compiled kernel for any number of images; without it, numpy gathers for a
-  few images and one BLAS product per member on the integer-valued float32
-  weights for a batch. All give exactly the same integers (see
+  array. The logits are integer sums of the rows selected by the codes: for a
+  few images the compiled kernel (or, without it, numpy gathers), for a batch
+  one BLAS product per member on the integer-valued float32 weights. All give exactly the same integers (see
   :mod:`skdroso._quantize`), so a frame gets the same scores alone or in a
   batch, with or without the compiled kernels.
 
@@ -30,8 +29,12 @@ from ._kernels import LaneProjection, code_sums
 from ._quantize import INT8_MAX as _INT8_MAX
 from ._softmax import softmax
 
-# without the compiled kernels: below this many images, numpy's integer row
-# sums beat a BLAS product per member
+# Integer logits: below _KERNEL_ROWS images the compiled row sums are fastest
+# (0.36 ms per image for 64 members of 1000 places, whatever the number of
+# images); from there on one BLAS product per member is (0.35 ms per image at
+# 32 images, 0.24 at 128). Without the kernels, numpy's gathered row sums beat
+# BLAS up to _GATHER_MAX_ROWS images.
+_KERNEL_ROWS = 32
 _GATHER_MAX_ROWS = 4
 
 
@@ -130,22 +133,27 @@ class FlyStack:
     def logits(self, X):
         """Logits of every member, shape (n_members, n_samples, n_classes), float32."""
         codes = self._sample_codes(X)
-        O = codes.transpose(1, 0, 2)
         if self.scale is None:
+            O = codes.transpose(1, 0, 2)
             acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
             return acc + self.bias[:, None, :]
-        if self.compiled:
-            acc = code_sums(self.weights, codes, self.n_active)
-        elif len(X) <= _GATHER_MAX_ROWS:
-            acc = self._integer_sums(O)
-        else:
-            acc = np.empty((self.n_members, len(X), self.n_classes), np.float32)
-            for m in range(self.n_members):
-                # integer-valued float32 weights: BLAS sums them exactly
-                weights = self.weights[m].astype(np.float32)
-                np.matmul(O[m].astype(np.float32), weights, out=acc[m])
+        acc = self._code_sums(codes)
         acc *= self.scale[:, None, None]
         acc += self.bias[:, None, :]
+        return acc
+
+    def _code_sums(self, codes):
+        """Integer sums ``codes @ weights`` of int8 members, float32 (members, samples, classes)."""
+        if self.compiled and len(codes) < _KERNEL_ROWS:
+            return code_sums(self.weights, codes, self.n_active)
+        O = codes.transpose(1, 0, 2)
+        if not self.compiled and len(codes) <= _GATHER_MAX_ROWS:
+            return self._integer_sums(O)
+        acc = np.empty((self.n_members, len(codes), self.n_classes), np.float32)
+        for m in range(self.n_members):
+            # integer-valued float32 weights: BLAS sums them exactly
+            weights = self.weights[m].astype(np.float32)
+            np.matmul(O[m].astype(np.float32), weights, out=acc[m])
         return acc
 
     def _integer_sums(self, O):

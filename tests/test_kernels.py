@@ -120,8 +120,8 @@ def test_code_sums_exact_in_int16_and_int32(n_active):
     n_neurons = 600
     weights = np.full((2, n_neurons, 3), 127, dtype=np.int8)
     weights[1] = -127
-    codes = np.zeros((4, 2, n_neurons), dtype=bool)
-    for s in range(4):
+    codes = np.zeros((40, 2, n_neurons), dtype=bool)  # batches too: FlyStack uses BLAS there
+    for s in range(40):
         for m in range(2):
             codes[s, m, rng.choice(n_neurons, n_active, replace=False)] = True
     sums = code_sums(weights, codes, n_active)

@@ -1,0 +1,122 @@
+"""Where the ensemble's prediction time goes, with and without the compiled kernels.
+
+Fits a 64-member ensemble on 1000 random rows of 2048 pixels (as
+``bench_resources.py``) and times each stage of its stacked prediction, one
+frame at a time and in chunks of 128 queries (the chunk the ensemble's threads
+share), once with the compiled kernels of ``skdroso._ckernels`` and once with
+the numpy and scipy implementations they replace. Both paths give the same
+bits (checked here too); the ratio column is numpy time / kernel time,
+measured in the same run. One thread; medians over the frames (or chunks).
+
+    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_stages.py
+"""
+
+import argparse
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from _common import header, markdown_table
+from skdroso import VotingDrosoEnsemble
+from skdroso._encoding import binarize_top, project
+from skdroso._inference import FlyStack
+from skdroso._kernels import available
+from skdroso._softmax import softmax
+from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
+
+STAGES = ("projection", "binarisation", "logits", "scale and bias", "softmax", "vote")
+
+
+def _stage_times(stack, X, r, n_rows, repeats):
+    """Median seconds per query of each stage over ``repeats`` calls of ``n_rows`` rows."""
+    times = {stage: [] for stage in STAGES}
+    times["total"] = []
+    unbounded = r >= stack.n_classes - 1
+    outputs = []
+    for i in range(repeats):
+        x = X[(i * n_rows) % len(X):][:n_rows]
+        start = t = time.perf_counter()
+
+        def lap(stage):
+            nonlocal t
+            now = time.perf_counter()
+            times[stage].append((now - t) / len(x))
+            t = now
+
+        F = project(x, stack._projection)
+        lap("projection")
+        O = binarize_top(F.reshape(-1, stack.n_neurons), stack.n_active)
+        codes = O.reshape(len(x), stack.n_members, stack.n_neurons)
+        lap("binarisation")
+        acc = stack._code_sums(codes)
+        lap("logits")
+        acc *= stack.scale[:, None, None]
+        acc += stack.bias[:, None, :]
+        lap("scale and bias")
+        softmax(acc.reshape(-1, stack.n_classes), copy=False)
+        lap("softmax")
+        if stack.compiled:
+            f = range_vote(acc, r)
+        else:
+            f = _range_vote(acc, r, unbounded)
+        lap("vote")
+        times["total"].append((time.perf_counter() - start) / len(x))
+        if i < 3:
+            outputs.append(f)
+    return {stage: float(np.median(v)) for stage, v in times.items()}, outputs
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-places", type=int, default=1000)
+    parser.add_argument("--n-pixels", type=int, default=2048)
+    parser.add_argument("--n-estimators", type=int, default=64)
+    parser.add_argument("--frames", type=int, default=200, help="single frames timed")
+    parser.add_argument("--chunks", type=int, default=15, help="chunks of 128 timed")
+    args = parser.parse_args(argv)
+    if not available():
+        raise SystemExit("skdroso._ckernels is not built: nothing to compare with.")
+
+    rng = np.random.default_rng(0)
+    X = rng.random((args.n_places, args.n_pixels), dtype=np.float32)
+    X_query = X + np.float32(0.05) * rng.standard_normal(X.shape, dtype=np.float32)
+    ensemble = VotingDrosoEnsemble(
+        n_estimators=args.n_estimators, random_state=0, n_jobs=2
+    ).fit(X, np.arange(args.n_places))
+    r = ensemble.vote_range_
+
+    rows = []
+    with threadpool_limits(limits=1, user_api="blas"):
+        for label, n_rows, repeats in (("one frame", 1, args.frames),
+                                       ("chunk of 128", 128, args.chunks)):
+            measured = {}
+            for compiled in (True, False):
+                stack = FlyStack.from_classifiers(ensemble.estimators_, compiled=compiled)
+                measured[compiled] = _stage_times(stack, X_query, r, n_rows, repeats)
+                del stack
+            for a, b in zip(measured[True][1], measured[False][1]):
+                np.testing.assert_array_equal(a, b)  # the same bits on both paths
+            for stage in (*STAGES, "total"):
+                fast, slow = measured[True][0][stage], measured[False][0][stage]
+                rows.append({
+                    "rows": label, "stage": stage, "kernels": 1e3 * fast,
+                    "numpy": 1e3 * slow, "ratio": slow / fast,
+                })
+
+    print(header())
+    print(
+        f"\n{args.n_estimators} members, {args.n_places} places, {args.n_pixels} pixels;"
+        f" vote range {r}; ms per query, medians of {args.frames} frames and"
+        f" {args.chunks} chunks; one thread. 'numpy': the numpy and scipy path"
+        f" (vote in blocks of {_MEMBER_BLOCK} members); the bits of both paths are"
+        " checked equal.\n"
+    )
+    print(markdown_table(rows, [
+        ("rows", "rows", ""), ("stage", "stage", ""), ("kernels", "kernels (ms)", ".3f"),
+        ("numpy", "numpy, scipy (ms)", ".3f"), ("ratio", "numpy / kernels", ".1f"),
+    ]))
+
+
+if __name__ == "__main__":
+    main()
