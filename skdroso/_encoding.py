@@ -20,7 +20,9 @@ Why codes are exact and reproducible
 ------------------------------------
 ``F`` is computed as a sparse product whose summation order per neuron is the
 order of the stored column indices, whatever the batch size, so encoding one
-image or a batch gives bit-identical codes. Ties in ``F`` are broken by neuron
+image or a batch gives bit-identical codes. The compiled kernels of
+:mod:`skdroso._kernels`, where installed, make the same additions in the same
+order (and draw the same pixels), so they give the same codes too. Ties in ``F`` are broken by neuron
 index: among equal activations, the lower neuron index wins.
 """
 

@@ -281,11 +281,12 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
             data_key = joblib.hash((X, y, sample_weight))
         jobs = [_seeded_member(base, seed) for seed in seeds]
         members = [None] * len(jobs)
-        if data_key is not None:
+        in_cache = getattr(fit_member, "check_call_in_cache", None)  # joblib.Memory's
+        if data_key is not None and in_cache is not None:
             # members already in the cache load here: no workers start for them
             # (a grid over vote_range refits from the cache alone)
             for k, member in enumerate(jobs):
-                if fit_member.check_call_in_cache(member, X, y, sample_weight, data_key):
+                if in_cache(member, X, y, sample_weight, data_key):
                     members[k] = fit_member(member, X, y, sample_weight, data_key)
         todo = [k for k, member in enumerate(members) if member is None]
         fitted = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)(

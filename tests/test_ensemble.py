@@ -174,6 +174,31 @@ def test_memory_reuses_members_across_vote_range_and_n_estimators(tmp_path, rout
     np.testing.assert_array_equal(more.seeds_[:6], first.seeds_)
 
 
+class _DictMemory:
+    """A memory in scikit-learn's duck-typed sense: only a ``cache`` method."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def cache(self, func, ignore=None):
+        def cached(*args, **kwargs):
+            self.calls += 1
+            return func(*args, **kwargs)
+
+        return cached
+
+
+def test_memory_without_joblib_api_still_fits(route):
+    # no check_call_in_cache: every member goes through the object's cache
+    X, y, query = route
+    memory = _DictMemory()
+    ens = VotingDrosoEnsemble(small_member(), n_estimators=3, random_state=0, memory=memory)
+    ens.fit(X, y)
+    plain = VotingDrosoEnsemble(small_member(), n_estimators=3, random_state=0).fit(X, y)
+    assert memory.calls == 3
+    np.testing.assert_array_equal(ens.decision_function(query), plain.decision_function(query))
+
+
 def test_grid_search_with_memory_trains_each_member_once(tmp_path, route):
     X, y, query = route
     log = tmp_path / "fits.log"
