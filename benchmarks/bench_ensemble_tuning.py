@@ -2,7 +2,8 @@
 
 Nordland summer -> winter, places 1000-1999, tolerance 1, ImagePreprocessor()
 (8 x 8 patches), random_state 0 and 1. The variants change only parameters the paper
-tunes or leaves open (members, neurons, vote range, the members' training);
+tunes or leaves open (members, neurons, vote range, the members' training and
+code);
 the library defaults are not changed by this script. 1-NN cosine is recomputed
 for reference; the bagging baseline is in bench_accuracy.py.
 
@@ -34,6 +35,8 @@ VARIANTS = {
     "64 x 192, members 100 epochs (lr 0.01)": ({}, {"max_iter": 100}),
     "64 x 192, members sampling_ratio 0.05": ({}, {"sampling_ratio": 0.05}),
     "64 x 192, members float (quantize=False)": ({}, {"quantize": False}),
+    "64 x 192, members L2 alpha=1e-4": ({}, {"alpha": 1e-4}),
+    "64 x 192, members binarize_ratio 0.35": ({}, {"binarize_ratio": 0.35}),
 }
 
 
