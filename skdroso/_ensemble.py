@@ -34,7 +34,7 @@ from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
 from ._encoding import _splitmix64
 from ._inference import FlyStack
 from ._progress import Progress
-from ._vote import candidate_vote, candidate_weights, resolve_vote_range
+from ._vote import candidate_vote, candidate_vote_bytes, candidate_weights, resolve_vote_range
 
 _SEED_MAX = np.iinfo(np.int32).max
 _CHUNK_ROWS = 128
@@ -337,6 +337,16 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         self : object
             Fitted ensemble.
         """
+        return self._fit(X, y, sample_weight)
+
+    def _fit(self, X, y, sample_weight, layout=None):
+        """The work of :meth:`fit`, its parameters validated by the caller's ``_fit_context``.
+
+        ``layout`` is whatever a subclass resolved from ``X`` before calling
+        (the regions of :class:`RegionDrosoEnsemble`), handed to the member
+        hooks :meth:`_n_members` and :meth:`_member_jobs`; the warnings name
+        the caller of the public ``fit``, two frames above this one.
+        """
         X, y = validate_data(self, X, y, dtype=np.float32)
         if sample_weight is not None:
             sample_weight = _check_sample_weight(
@@ -353,9 +363,9 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
                 "their frame index along the route, or set vote_range=None (a vote "
                 "without neighbours).",
                 UserWarning,
-                stacklevel=3,  # the caller of fit, above _fit_context's wrapper
+                stacklevel=4,  # the caller of fit: above fit and _fit_context's wrapper
             )
-        seeds = member_seeds(self.random_state, self._n_members())
+        seeds = member_seeds(self.random_state, self._n_members(layout))
         base = self._base_estimator()
         memory = check_memory(self.memory)
         if self.random_state is None and getattr(memory, "location", True) is not None:
@@ -364,14 +374,14 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
                 " seeds, so no cached member can ever be reused and the cache only"
                 " fills the disk. Set random_state to an int (or drop memory).",
                 UserWarning,
-                stacklevel=3,  # the caller of fit, above _fit_context's wrapper
+                stacklevel=4,  # the caller of fit: above fit and _fit_context's wrapper
             )
         if getattr(memory, "location", True) is None:
             fit_member, data_key = _fit_member, None
         else:
             fit_member = memory.cache(_fit_member, ignore=["X", "y", "sample_weight"])
             data_key = joblib.hash((X, y, sample_weight))
-        jobs = self._member_jobs(base, seeds)
+        jobs = self._member_jobs(base, seeds, layout)
         members = [None] * len(jobs)
         in_cache = getattr(fit_member, "check_call_in_cache", None)  # joblib.Memory's
         if data_key is not None and in_cache is not None:
@@ -401,6 +411,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
                     f" {member.classes_!r} instead of the {len(classes)} places in y;"
                     " every member must see every place."
                 )
+        members = self._fitted_members(members)
         for member in members:
             # the ensemble stacks all members; their own caches would be copies
             if isinstance(member, _BaseFlyClassifier):
@@ -514,13 +525,17 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         self._reset_derived_state()
         return self
 
-    def _n_members(self):
-        """Number of members to fit (a hook for subclasses)."""
+    def _n_members(self, layout=None):
+        """Number of members to fit (a hook for subclasses; ``layout`` as in :meth:`_fit`)."""
         return self.n_estimators
 
-    def _member_jobs(self, base, seeds):
+    def _member_jobs(self, base, seeds, layout=None):
         """The unfitted members, one per seed (a hook for subclasses)."""
         return [_seeded_member(base, seed) for seed in seeds]
+
+    def _fitted_members(self, members):
+        """The members to keep from the fitted jobs (a hook for subclasses)."""
+        return members
 
     def _stack(self):
         """The members' fast stacked inference, or None when they are not fly classifiers."""
@@ -550,9 +565,10 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         check_is_fitted(self)
         X = validate_rows(self, X)
         n_classes = len(self.classes_)
-        # member scores of a chunk fit in working_memory; chunks of a few hundred
-        # queries also keep them near the cache and give threads work to share
-        row_bytes = 8 * len(self.estimators_) * n_classes
+        # the vote of a chunk (member scores and temporaries) fits in working_memory;
+        # chunks of a few hundred queries also keep it near the cache and give
+        # threads work to share
+        row_bytes = candidate_vote_bytes(len(self.estimators_), n_classes, self.n_candidates)
         chunks = list(chunk_slices(len(X), row_bytes, max_rows=_CHUNK_ROWS))
         if len(chunks) == 1:
             return self._vote_rows(X)

@@ -16,7 +16,7 @@ each member on its own columns.
 from numbers import Integral, Real
 
 import numpy as np
-from sklearn.base import BaseEstimator, clone
+from sklearn.base import BaseEstimator, _fit_context, clone
 from sklearn.utils._available_if import available_if
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import _num_features
@@ -375,25 +375,17 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         shape = self._resolve_shape(n_features)
         return shape, region_boxes(self.regions, shape, self.overlap)
 
+    @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y, sample_weight=None):
-        self._validate_params()
         try:
             n_features = _num_features(X)
         except TypeError:
-            n_features = None  # not a matrix: validate_data will say so
-        if n_features is not None and isinstance(self.regions, (tuple, list)):
-            self._layout(n_features)  # a bad layout fails before anything is set
-        super().fit(X, y, sample_weight=sample_weight)
-        shape, boxes = self._layout(self.n_features_in_)
-        members = [wrapper.estimator_ for wrapper in self.estimators_]
-        for member in members:
-            if isinstance(member, _BaseFlyClassifier):
-                member._reset_derived_state()
-        self.estimators_ = members
-        self.image_shape_ = shape
-        self.regions_ = boxes
-        self.member_regions_ = np.arange(len(members)) % len(boxes)
-        self._reset_derived_state()
+            n_features = None  # not a matrix: validate_data in _fit says so
+        # the layout is resolved once, before anything is set: a bad one leaves no state
+        layout = None if n_features is None else self._layout(n_features)
+        self._fit(X, y, sample_weight, layout)
+        self.image_shape_, self.regions_ = layout
+        self.member_regions_ = np.arange(len(self.estimators_)) % len(self.regions_)
         return self
 
     if VotingDrosoEnsemble.fit.__doc__:  # None under python -OO
@@ -428,16 +420,20 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         """
         raise NotImplementedError  # never reached: available_if refuses first
 
-    def _n_members(self):
-        return len(self._layout(self.n_features_in_)[1]) * self.n_estimators_per_region
+    def _n_members(self, layout=None):
+        boxes = (layout or self._layout(self.n_features_in_))[1]
+        return len(boxes) * self.n_estimators_per_region
 
-    def _member_jobs(self, base, seeds):
-        shape, boxes = self._layout(self.n_features_in_)
+    def _member_jobs(self, base, seeds, layout=None):
+        shape, boxes = layout or self._layout(self.n_features_in_)
         columns = [region_pixels(box, shape) for box in boxes]
         return [
             _seeded_member(_RegionMember(base, columns[k % len(boxes)]), seed)
             for k, seed in enumerate(seeds)
         ]
+
+    def _fitted_members(self, members):
+        return [wrapper.estimator_ for wrapper in members]
 
     def _member_columns(self):
         if "columns" not in self._cache:
@@ -447,50 +443,78 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         return self._cache["columns"]
 
     def _stack(self):
-        """Groups ``(members, FlyStack)`` of stackable members, or None.
+        """The members' stacked inference (a :class:`_StackedGroups`), or None.
 
         Members with the same code size, connections and region size share
-        one stack, their projections mapped to columns of the whole image.
+        one :class:`~skdroso._inference.FlyStack`, their projections mapped
+        to columns of the whole image; together they answer ``proba`` for
+        every member, in order, as the base class's single stack does.
         """
         if "stack" not in self._cache:
             members = self.estimators_
-            if not all(isinstance(m, _BaseFlyClassifier) for m in members):
-                self._cache["stack"] = None
-                return None
-            columns = self._member_columns()
-            groups = {}
-            for k, m in enumerate(members):
-                key = (m.n_neurons, m.n_active_, m.quantize, m.n_features_in_, m.sampling_ratio)
-                groups.setdefault(key, []).append(k)
-            stacks = []
-            for (n_neurons, _, _, n_local, ratio), ks in groups.items():
-                local = fly_projection_indices(
-                    n_local, n_neurons, ratio, [members[k].projection_seed_ for k in ks]
-                )
-                indices = [
-                    columns[self.member_regions_[k]][ix].astype(np.int32)
-                    for k, ix in zip(ks, local)
-                ]
-                stack = FlyStack.from_classifiers(
-                    [members[k] for k in ks], indices, n_features=self.n_features_in_
-                )
-                stacks.append((np.array(ks), stack))
-            self._cache["stack"] = stacks
+            stack = None
+            if all(isinstance(m, _BaseFlyClassifier) for m in members):
+                columns = self._member_columns()
+                groups = {}
+                for k, m in enumerate(members):
+                    key = (m.n_neurons, m.n_active_, m.quantize, m.n_features_in_, m.sampling_ratio)
+                    groups.setdefault(key, []).append(k)
+                stacks = []
+                for (n_neurons, _, _, n_local, ratio), ks in groups.items():
+                    local = fly_projection_indices(
+                        n_local, n_neurons, ratio, [members[k].projection_seed_ for k in ks]
+                    )
+                    indices = [
+                        columns[self.member_regions_[k]][ix].astype(np.int32)
+                        for k, ix in zip(ks, local)
+                    ]
+                    group = FlyStack.from_classifiers(
+                        [members[k] for k in ks], indices, n_features=self.n_features_in_
+                    )
+                    stacks.append((np.array(ks), group))
+                stack = _StackedGroups(stacks, len(members))
+            self._cache["stack"] = stack
         return self._cache["stack"]
 
     def _member_scores(self, X):
-        stacks = self._stack()
-        if stacks is None:
-            columns = self._member_columns()
-            return np.stack(
-                [
-                    m.predict_proba(X[:, columns[region]])
-                    for m, region in zip(self.estimators_, self.member_regions_)
-                ]
-            ).astype(np.float32, copy=False)
-        if len(stacks) == 1:
-            return stacks[0][1].proba(X)
-        scores = np.empty((len(self.estimators_), len(X), len(self.classes_)), np.float32)
-        for ks, stack in stacks:
-            scores[ks] = stack.proba(X)
+        if self._stack() is not None:
+            return super()._member_scores(X)
+        columns = self._member_columns()
+        return np.stack(
+            [
+                m.predict_proba(X[:, columns[region]])
+                for m, region in zip(self.estimators_, self.member_regions_)
+            ]
+        ).astype(np.float32, copy=False)
+
+
+class _StackedGroups:
+    """Several :class:`~skdroso._inference.FlyStack` answering for all members, in order.
+
+    Parameters
+    ----------
+    groups : list of (ndarray of int, FlyStack)
+        The members of each stack (indices into the ensemble's members) and
+        the stack.
+    n_members : int
+        Members in all; every one is in exactly one group.
+    """
+
+    def __init__(self, groups, n_members):
+        self.groups = groups
+        self.n_members = n_members
+
+    @property
+    def compiled(self):
+        """Whether every group runs the compiled kernels."""
+        return all(stack.compiled for _, stack in self.groups)
+
+    def proba(self, X):
+        """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
+        if len(self.groups) == 1:
+            return self.groups[0][1].proba(X)
+        n_classes = self.groups[0][1].n_classes
+        scores = np.empty((self.n_members, len(X), n_classes), np.float32)
+        for members, stack in self.groups:
+            scores[members] = stack.proba(X)
         return scores

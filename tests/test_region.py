@@ -88,8 +88,9 @@ def test_members_are_droso_nets_fitted_on_their_regions(ensemble, route):
 
 def test_stacked_path_equals_members_on_their_own_columns(ensemble, route):
     X, _, query = route
-    stacks = ensemble._stack()
-    assert len(stacks) > 1  # regions of different sizes: several stacks
+    stack = ensemble._stack()
+    assert len(stack.groups) > 1  # regions of different sizes: several FlyStacks
+    assert stack.n_members == len(ensemble.estimators_)
     np.testing.assert_array_equal(ensemble._member_scores(query), own_scores(ensemble, query))
     f = reference_candidate_vote(own_scores(ensemble, query).astype(np.float64), 3, 2)
     np.testing.assert_array_equal(ensemble.predict(query), ensemble.classes_[np.argmax(f, 1)])
@@ -224,3 +225,41 @@ def test_region_ensemble_cannot_grow_and_says_so():
     with pytest.raises(AttributeError, match="partial_fit") as info:
         model.partial_fit
     assert "refit on all places" in str(info.value.__cause__ or info.value)
+
+
+def test_fit_validates_the_parameters_and_lays_out_the_regions_once(route, monkeypatch):
+    X, y, _ = route
+    calls = {"_validate_params": 0, "_layout": 0}
+    for name in calls:
+        original = getattr(RegionDrosoEnsemble, name)
+
+        def counted(self, *args, _original=original, _name=name):
+            calls[_name] += 1
+            return _original(self, *args)
+
+        monkeypatch.setattr(RegionDrosoEnsemble, name, counted)
+    model = make().fit(X, y)
+    assert calls == {"_validate_params": 1, "_layout": 1}
+    assert len(model.estimators_) == 6 * 2
+
+
+@pytest.mark.parametrize("case", ["memory without seed", "string labels"])
+def test_fit_warnings_point_at_the_callers_line(case, route, tmp_path):
+    X, y, _ = route
+    if case == "memory without seed":
+        model, match = make(random_state=None, memory=str(tmp_path)), "random_state=None"
+    else:
+        model, match, y = make(), "non-numeric labels", np.array([f"p{i}" for i in y])
+    with pytest.warns(UserWarning, match=match) as record:
+        model.fit(X, y)
+    assert [w.filename for w in record if match in str(w.message)] == [__file__]
+
+
+def test_the_stack_answers_for_every_member_in_order(ensemble, route):
+    # one contract with VotingDrosoEnsemble: _stack() has proba over all members
+    _, _, query = route
+    stack = ensemble._stack()
+    scores = stack.proba(query[:3])
+    assert scores.shape == (len(ensemble.estimators_), 3, len(ensemble.classes_))
+    assert sorted(np.concatenate([ks for ks, _ in stack.groups]).tolist()) == list(range(12))
+    np.testing.assert_array_equal(scores, own_scores(ensemble, query[:3]))
