@@ -226,15 +226,54 @@ def candidate_vote(scores, r, n_candidates=1):
     n_candidates = min(int(n_candidates), n_places)
     if n_candidates <= 1 or n_places == 0:
         return range_vote(scores, r)
-    places = top_candidates(scores, n_candidates)
     weights = candidate_weights(n_candidates).astype(scores.dtype)
     # the first candidates' windows are the paper's vote (w_1 = 1): the compiled
     # range vote adds them; the others' coverage is added place by place, the
     # members in order, so a query's f never depends on the rest of the batch
-    lower = np.maximum(places[..., 1:] - r, 0)
-    upper = np.minimum(places[..., 1:] + r, n_places - 1) + 1
-    coverage = _coverage(lower, upper, weights[1:], n_places)
-    coverage *= scores
     f = range_vote(scores, r)
-    f += np.add.reduce(coverage, axis=0)
+    # a block of members at a time: the temporaries (the scores masked for the
+    # next argmax, the coverage and its masks) are (block, n_queries, n_places),
+    # never copies of all the scores (candidate_vote_bytes counts them)
+    for lo in range(0, n_members, _MEMBER_BLOCK):
+        block = scores[lo : lo + _MEMBER_BLOCK]
+        places = top_candidates(block, n_candidates)[..., 1:]
+        lower = np.maximum(places - r, 0)
+        upper = np.minimum(places + r, n_places - 1) + 1
+        coverage = _coverage(lower, upper, weights[1:], n_places)
+        coverage *= block
+        f += np.add.reduce(coverage, axis=0)
+        del places, lower, upper, coverage  # freed before the next block's
     return f
+
+
+def candidate_vote_bytes(n_members, n_places, n_candidates=1, itemsize=4):
+    """Bytes per query that :func:`candidate_vote` holds, its input scores included.
+
+    The scores (``n_members * n_places`` values), the vote ``f``, and the
+    temporaries of one block of members: the range vote's window masks, or
+    for several candidates the masked copy of the block's scores, its
+    coverage and two boolean masks. Callers size their chunks of queries
+    with it (:func:`skdroso._base.chunk_slices`).
+
+    Parameters
+    ----------
+    n_members, n_places : int
+    n_candidates : int, default=1
+    itemsize : int, default=4
+        Bytes per score (4 for float32).
+
+    Returns
+    -------
+    n_bytes : int
+
+    Examples
+    --------
+    >>> from skdroso._vote import candidate_vote_bytes
+    >>> candidate_vote_bytes(64, 1000), candidate_vote_bytes(64, 1000, 3)
+    (300000, 340000)
+    """
+    block = min(_MEMBER_BLOCK, n_members) * n_places
+    temporaries = block * (1 + itemsize)  # the numpy range vote's masks
+    if min(n_candidates, n_places) > 1:
+        temporaries = max(temporaries, block * (2 * itemsize + 2))
+    return itemsize * (n_members + 1) * n_places + temporaries

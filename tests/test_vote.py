@@ -8,6 +8,7 @@ from hypothesis.extra.numpy import arrays
 
 from skdroso._vote import (
     candidate_vote,
+    candidate_vote_bytes,
     range_vote,
     resolve_vote_range,
     top_candidates,
@@ -188,3 +189,28 @@ def test_candidates_outside_every_window_get_exactly_zero():
                 covered[q, max(0, p - 1) : p + 2] = True
     assert np.all(f[~covered] == 0) and np.all(f[covered] > 0)
 
+
+
+def _peak_bytes(function, *args):
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        function(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("n_candidates", [1, 3, 10])
+def test_candidate_vote_holds_no_copy_of_the_scores(n_candidates):
+    # 64 members: the temporaries are those of a block of members (counted by
+    # candidate_vote_bytes), not copies and masks of all the scores (2.5 times
+    # their size before); numpy's ufunc buffers add a fixed 128 KiB
+    n_members, n_queries, n_places = 64, 8, 2000
+    scores = np.random.RandomState(0).dirichlet(np.ones(n_places), (n_members, n_queries))
+    scores = scores.astype(np.float32)
+    peak = _peak_bytes(candidate_vote, scores, 30, n_candidates)
+    counted = n_queries * candidate_vote_bytes(n_members, n_places, n_candidates)
+    assert peak <= counted - scores.nbytes + 2**17
+    assert peak < 0.4 * scores.nbytes
