@@ -174,6 +174,28 @@ def test_neighbouring_places_look_alike_and_default_is_hard():
     assert 0.3 < recall < 0.9
 
 
+def test_lateral_shift_has_the_parallax_of_a_ground_plane():
+    # the route driven to the side: the top third of the view (far away) is the
+    # reference's exactly, rows below the horizon move more the nearer they are
+    height = 32
+    reference = make_traversals(60, conditions="none", random_state=0).X_reference
+    side = make_traversals(60, conditions={"lateral": 6}, random_state=0)
+    np.testing.assert_array_equal(side.X_reference, reference)
+    horizon = (height - 1) // 3
+    np.testing.assert_array_equal(side.X_query[:, :horizon], reference[:, :horizon])
+    change = np.abs(side.X_query.astype(float) - reference).mean(axis=(0, 2, 3))
+    thirds = [change[a:b].mean() for a, b in ((0, 11), (11, 22), (22, 32))]
+    assert thirds[0] < 0.5 < thirds[1] < thirds[2]
+    # the bottom rows, moved by the whole shift, match the reference's rows
+    # 6 pixels up or down (on a lane the side is up or down), not their own
+    lane = side.X_query[5:25].astype(float), reference[5:25].astype(float)
+    own = np.abs(lane[0][:, -4:-1] - lane[1][:, -4:-1]).mean()
+    moved = min(np.abs(lane[0][:, -4:-1] - lane[1][:, a:b]).mean() for a, b in ((-10, -7), (-7, -4)))
+    assert moved < own
+    bigger = make_traversals(60, conditions={"lateral": 12}, random_state=0).X_query
+    assert np.abs(bigger[:, -8:].astype(float) - reference[:, -8:]).mean() > thirds[2]
+
+
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [

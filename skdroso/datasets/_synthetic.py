@@ -77,16 +77,67 @@ def _sideways(corners):
     return np.where(norm > 0, side / np.where(norm > 0, norm, 1), [[0.0, 1.0]])
 
 
-def _crops(panorama, corners, crop_shape, image_size):
+def _top_left(corners, panorama_shape, crop_shape):
+    """Integer top-left corners ``(x, y)`` of the crops, inside the panorama."""
     crop_h, crop_w = crop_shape
     top_left = np.rint(corners).astype(int)
-    top_left[:, 0] = top_left[:, 0].clip(0, panorama.shape[1] - crop_w)
-    top_left[:, 1] = top_left[:, 1].clip(0, panorama.shape[0] - crop_h)
+    top_left[:, 0] = top_left[:, 0].clip(0, panorama_shape[1] - crop_w)
+    top_left[:, 1] = top_left[:, 1].clip(0, panorama_shape[0] - crop_h)
+    return top_left
+
+
+def _crops(panorama, corners, crop_shape, image_size):
+    crop_h, crop_w = crop_shape
     return np.stack([
         cv2.resize(panorama[y:y + crop_h, x:x + crop_w], image_size,
                    interpolation=cv2.INTER_AREA)
-        for x, y in top_left
+        for x, y in _top_left(corners, panorama.shape, crop_shape)
     ])
+
+
+#: Row of the horizon, as a fraction of the image height from the top: the
+#: parallax of a lateral shift is 0 there and above (far away) and grows
+#: linearly to its full value at the bottom row (the ground next to the camera).
+_HORIZON = 1 / 3
+
+
+def _parallax(height):
+    """Share of the lateral shift each image row sees, shape (height,): 0 to 1."""
+    horizon = _HORIZON * (height - 1)
+    rows = np.arange(height, dtype=np.float64)
+    return np.clip((rows - horizon) / max(height - 1 - horizon, 1e-9), 0, 1)
+
+
+def _lateral_crops(panorama, corners, crop_shape, image_size, shifts):
+    """The crops of :func:`_crops`, each seen from ``shifts`` output pixels to the side.
+
+    ``shifts`` is ``(n, 2)``, ``(x, y)`` in output pixels. Every row of a crop
+    moves by ``_parallax(row)`` times its shift: the top of the view (far
+    away) stays, the bottom (near) moves by the whole shift, as the ground
+    does when a camera is driven to the side. The rows are moved in the
+    panorama's pixels (linear interpolation, the panorama mirrored at its
+    edges), then the crop is resized as the reference's, so rows that do not
+    move are the reference's exactly.
+    """
+    crop_h, crop_w = crop_shape
+    width, height = image_size
+    shifts = np.asarray(shifts) * [crop_w / width, crop_h / height]  # panorama pixels
+    pad = int(np.ceil(np.abs(shifts).max())) + 1
+    padded = cv2.copyMakeBorder(
+        np.ascontiguousarray(panorama), pad, pad, pad, pad, cv2.BORDER_REFLECT
+    )
+    share = _parallax(crop_h)[:, None]
+    cols, rows = np.meshgrid(np.arange(crop_w) + pad, np.arange(crop_h) + pad)
+    crops = []
+    for (x, y), (dx, dy) in zip(_top_left(corners, panorama.shape, crop_shape), shifts):
+        moved = cv2.remap(
+            padded,
+            (cols + x + share * dx).astype(np.float32),
+            (rows + y + share * dy).astype(np.float32),
+            cv2.INTER_LINEAR,
+        )
+        crops.append(cv2.resize(moved, image_size, interpolation=cv2.INTER_AREA))
+    return np.stack(crops)
 
 
 def _change_conditions(images, cond, rng):
@@ -189,11 +240,14 @@ def make_traversals(
         ========== ======================================== ===== ==== ======= ====
         shift      viewpoint: crop offset, uniform in       0     1    2       3
                    [-shift, shift] output pixels (0)
-        lateral    viewpoint: the same sideways offset of   0     0    0       0
-                   every query crop, perpendicular to the
-                   direction of travel (up or down on the
-                   lanes), in output pixels: the route
-                   driven one lane to the side (0)
+        lateral    viewpoint: the route driven to the side  0     0    0       0
+                   (perpendicular to the direction of
+                   travel: up or down on the lanes) by this
+                   many output pixels, with the parallax of
+                   a ground plane: the top third of the
+                   view (far away) stays, below it the
+                   shift grows to the full value at the
+                   bottom row (near) (0)
         blur       Gaussian blur sigma, output pixels (0)   0     0.5  1       1.5
         contrast   factor on the deviation from the         1     0.8  0.6     0.4
                    image mean (1)
@@ -255,8 +309,12 @@ def make_traversals(
     reference = _crops(panorama, corners, crop_shape, image_size)
     offsets = rng.uniform(-1, 1, corners.shape) * cond["shift"] * scale
     if cond["lateral"] > 0:
-        offsets += cond["lateral"] * scale * _sideways(corners)
-    query = _crops(panorama, corners + offsets, crop_shape, image_size)
+        query = _lateral_crops(
+            panorama, corners + offsets, crop_shape, image_size,
+            cond["lateral"] * _sideways(corners),
+        )
+    else:
+        query = _crops(panorama, corners + offsets, crop_shape, image_size)
     query = _change_conditions(query, cond, rng)
     labels = np.arange(n_places)
     return Bunch(
