@@ -564,12 +564,10 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     def _vote(self, X):
         check_is_fitted(self)
         X = validate_rows(self, X)
-        n_classes = len(self.classes_)
         # the vote of a chunk (member scores and temporaries) fits in working_memory;
         # chunks of a few hundred queries also keep it near the cache and give
         # threads work to share
-        row_bytes = candidate_vote_bytes(len(self.estimators_), n_classes, self.n_candidates)
-        chunks = list(chunk_slices(len(X), row_bytes, max_rows=_CHUNK_ROWS))
+        chunks = list(chunk_slices(len(X), self._vote_row_bytes(), max_rows=_CHUNK_ROWS))
         if len(chunks) == 1:
             return self._vote_rows(X)
         self._stack()  # built once here, not by every thread
@@ -582,6 +580,10 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
                 delayed(self._vote_rows)(X[rows]) for rows in chunks
             )
         return np.concatenate(parts)
+
+    def _vote_row_bytes(self):
+        """Bytes the vote of one query holds (a hook for subclasses)."""
+        return candidate_vote_bytes(len(self.estimators_), len(self.classes_), self.n_candidates)
 
     def _vote_rows(self, X):
         return candidate_vote(self._member_scores(X), self.vote_range_, self.n_candidates)

@@ -18,7 +18,7 @@ from numbers import Integral, Real
 import numpy as np
 from sklearn.base import BaseEstimator, _fit_context, clone
 from sklearn.utils._available_if import available_if
-from sklearn.utils._param_validation import Interval
+from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _num_features
 
 from ._base import fill_doc
@@ -26,6 +26,7 @@ from ._classifier import _BaseFlyClassifier
 from ._encoding import fly_projection_indices
 from ._ensemble import VotingDrosoEnsemble, _seeded_member
 from ._inference import FlyStack
+from ._vote import candidate_vote, candidate_vote_bytes, standardised_sum
 
 
 def _grid_cells(n_rows, n_cols, height, width):
@@ -226,6 +227,25 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         Places each member votes for, the ``j``-th with weight ``1 / j``
         (1 is the paper's vote).
 
+    region_norm : {"zscore"} or None, default="zscore"
+        How the regions' votes are combined. ``"zscore"``: each region's
+        vote (the multi-candidate vote of its members) is standardised over
+        the places of the query, ``(f - mean) / std``, and the regions'
+        standardised votes are summed (:func:`skdroso._vote.standardised_sum`):
+        a region counts by how far its best places stand out, not by the
+        scale of its scores. ``None``: one vote of all members, as
+        :class:`VotingDrosoEnsemble` (with one whole-image region and one
+        candidate, its bits). Either way a query's scores depend on that
+        query alone.
+
+    query_shifts : tuple of int, default=(0,)
+        Horizontal offsets, in pixels, at which every member also reads its
+        region of the query (the image moved left by the offset, its edge
+        columns repeated); each view votes as one more member. ``(-4, 0,
+        4)`` helps where the query is seen from a little to the side (the
+        Corridor data) and costs where it is not (Nordland), at three times
+        the time per frame; see :doc:`/user_guide/regions`.
+
     vote_range : int, float or None, default=0.5
         Half-width ``r`` of each candidate's window, as in
         :class:`VotingDrosoEnsemble`.
@@ -280,12 +300,21 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
     Notes
     -----
-    The vote and the scores are those of :class:`VotingDrosoEnsemble` (see
-    its Notes), over all ``n_regions * n_estimators_per_region`` members. A
-    region member's neurons each sum ``sampling_ratio`` of its region's
+    With ``region_norm=None`` the vote and the scores are those of
+    :class:`VotingDrosoEnsemble` (see its Notes), over all ``n_regions *
+    n_estimators_per_region`` members (times the number of
+    ``query_shifts``). With ``"zscore"``, region ``g``'s vote ``f^g`` becomes
+    ``z^g = (f^g - mean(f^g)) / std(f^g)`` over the places (0 for a flat
+    vote), ``f = sum_g z^g - min_i sum_g z^g_i``; ``decision_function`` is
+    ``f / n_regions`` (the mean standardised vote above the query's lowest),
+    ``predict_proba`` is ``f`` normalised to sum to 1 and ``predict`` its
+    argmax.
+
+    A region member's neurons each sum ``sampling_ratio`` of its region's
     pixels, so a small region's members are cheaper to encode; the logits
     cost the same per member. Time per frame and file size therefore grow
-    with the total number of members, as for the paper's ensemble.
+    with the total number of members, as for the paper's ensemble; each
+    query shift adds the time of all members again, not their size.
 
     References
     ----------
@@ -322,6 +351,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         "image_shape": [tuple, list, None],
         "overlap": [Interval(Real, 0, 1, closed="both")],
         "n_estimators_per_region": [Interval(Integral, 1, None, closed="left")],
+        "region_norm": [StrOptions({"zscore"}), None],
+        "query_shifts": [tuple, list],
     }
 
     def __init__(
@@ -332,6 +363,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         overlap=0.5,
         n_estimators_per_region=32,
         n_candidates=3,
+        region_norm="zscore",
+        query_shifts=(0,),
         vote_range=0.5,
         memory=None,
         n_jobs=None,
@@ -344,6 +377,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         self.overlap = overlap
         self.n_estimators_per_region = n_estimators_per_region
         self.n_candidates = n_candidates
+        self.region_norm = region_norm
+        self.query_shifts = query_shifts
         self.vote_range = vote_range
         self.memory = memory
         self.n_jobs = n_jobs
@@ -373,7 +408,20 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
     def _layout(self, n_features):
         shape = self._resolve_shape(n_features)
-        return shape, region_boxes(self.regions, shape, self.overlap)
+        boxes = region_boxes(self.regions, shape, self.overlap)
+        shifts = self.query_shifts
+        if not (
+            len(shifts) > 0
+            and all(isinstance(d, Integral) and not isinstance(d, bool) for d in shifts)
+            and len(set(shifts)) == len(shifts)
+            and all(abs(d) < max(shape[1], 1) for d in shifts)
+        ):
+            raise ValueError(
+                "query_shifts must be distinct ints, horizontal offsets in pixels smaller"
+                f" than the image width {shape[1]} (e.g. (0,) or (-4, 0, 4)); got"
+                f" {shifts!r}."
+            )
+        return shape, boxes
 
     @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y, sample_weight=None):
@@ -476,7 +524,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
             self._cache["stack"] = stack
         return self._cache["stack"]
 
-    def _member_scores(self, X):
+    def _region_scores(self, X):
+        """Every member's scores on its region of ``X``, (n_members, n_samples, n_classes)."""
         if self._stack() is not None:
             return super()._member_scores(X)
         columns = self._member_columns()
@@ -486,6 +535,47 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
                 for m, region in zip(self.estimators_, self.member_regions_)
             ]
         ).astype(np.float32, copy=False)
+
+    def _shifted_columns(self, shift):
+        """Columns of ``X`` that make the image moved ``shift`` pixels left, edges repeated."""
+        height, width = self.image_shape_
+        cols = np.clip(np.arange(width) + shift, 0, width - 1)
+        return (np.arange(height)[:, None] * width + cols).ravel()
+
+    def _member_scores(self, X):
+        """Scores of every member at every query shift, shift by shift.
+
+        Shape ``(n_shifts * n_members, n_samples, n_classes)``: row
+        ``t * n_members + k`` is member ``k`` reading its region of the query
+        moved by ``query_shifts[t]`` pixels.
+        """
+        parts = [
+            self._region_scores(X if shift == 0 else X[:, self._shifted_columns(shift)])
+            for shift in self.query_shifts
+        ]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def _vote_rows(self, X):
+        scores = self._member_scores(X)
+        r, n = self.vote_range_, self.n_candidates
+        if self.region_norm is None:
+            return candidate_vote(scores, r, n)
+        regions = np.tile(self.member_regions_, len(self.query_shifts))
+        return standardised_sum(
+            [candidate_vote(scores[regions == g], r, n) for g in range(len(self.regions_))]
+        )
+
+    def _vote_row_bytes(self):
+        n_voters, n_classes = len(self.query_shifts) * len(self.estimators_), len(self.classes_)
+        copies = 4 * n_voters * n_classes  # the shifts joined, or a region's scores taken out
+        if len(self.query_shifts) == 1 and self.region_norm is None:
+            copies = 0
+        return candidate_vote_bytes(n_voters, n_classes, self.n_candidates) + copies
+
+    def _vote_scale(self):
+        if self.region_norm is None:
+            return super()._vote_scale() * len(self.query_shifts)
+        return float(len(self.regions_))  # decision_function: the mean standardised vote
 
 
 class _StackedGroups:

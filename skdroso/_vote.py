@@ -277,3 +277,39 @@ def candidate_vote_bytes(n_members, n_places, n_candidates=1, itemsize=4):
     if min(n_candidates, n_places) > 1:
         temporaries = max(temporaries, block * (2 * itemsize + 2))
     return itemsize * (n_members + 1) * n_places + temporaries
+
+
+def standardised_sum(votes):
+    """Sum of several votes, each standardised over the places, shifted to start at 0.
+
+    Every vote ``f^g`` (a region's, say) becomes ``z^g = (f^g - mean(f^g)) /
+    std(f^g)`` over the places of each query (0 where ``f^g`` is flat), so
+    that a vote counts by how far its places stand out, not by its scale; the
+    sum ``z = sum_g z^g`` is returned less its minimum over the places, so it
+    is non-negative with the same argmax. A query whose every vote is flat
+    gets ones: no place is preferred. Each query uses its own votes only.
+
+    Parameters
+    ----------
+    votes : list of ndarray of shape (n_queries, n_places)
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places), float32
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._vote import standardised_sum
+    >>> standardised_sum([np.array([[1.0, 2.0, 3.0]]), np.array([[0.0, 0.0, 10.0]])])
+    array([[0.       , 1.2247449, 4.5708103]], dtype=float32)
+    """
+    total = np.zeros(votes[0].shape, dtype=np.float64)
+    for f in votes:
+        f = f.astype(np.float64)
+        mean = f.mean(axis=1, keepdims=True)
+        std = f.std(axis=1, keepdims=True)
+        total += np.divide(f - mean, std, out=np.zeros_like(f), where=std > 0)
+    total -= total.min(axis=1, keepdims=True)
+    total[~total.any(axis=1)] = 1.0
+    return total.astype(np.float32)

@@ -3,6 +3,7 @@
 import joblib
 import numpy as np
 import pytest
+from sklearn.base import clone
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sklearn.linear_model import LogisticRegression
@@ -92,8 +93,61 @@ def test_stacked_path_equals_members_on_their_own_columns(ensemble, route):
     assert len(stack.groups) > 1  # regions of different sizes: several FlyStacks
     assert stack.n_members == len(ensemble.estimators_)
     np.testing.assert_array_equal(ensemble._member_scores(query), own_scores(ensemble, query))
+    plain = clone(ensemble).set_params(region_norm=None).fit(*route[:2])
     f = reference_candidate_vote(own_scores(ensemble, query).astype(np.float64), 3, 2)
-    np.testing.assert_array_equal(ensemble.predict(query), ensemble.classes_[np.argmax(f, 1)])
+    np.testing.assert_array_equal(plain.predict(query), ensemble.classes_[np.argmax(f, 1)])
+    np.testing.assert_allclose(plain.decision_function(query), f / (12 * 1.5), rtol=1e-5)
+
+
+def reference_standardised_vote(ens, scores):
+    """The region-normalised vote, one region, query and place at a time.
+
+    Region g's vote f^g (the candidate vote of its members); z^g_i = (f^g_i -
+    mean f^g) / std f^g over the places (0 for a flat vote); f = sum_g z^g
+    less its minimum; decision_function = f / n_regions.
+    """
+    n_regions, (n_voters, n_queries, n_places) = len(ens.regions_), scores.shape
+    regions = np.tile(ens.member_regions_, n_voters // len(ens.estimators_))
+    z = np.zeros((n_queries, n_places))
+    for g in range(n_regions):
+        f = reference_candidate_vote(scores[regions == g].astype(np.float64), ens.vote_range_,
+                                     ens.n_candidates)
+        for q in range(n_queries):
+            mean = sum(f[q]) / n_places
+            std = (sum((v - mean) ** 2 for v in f[q]) / n_places) ** 0.5
+            for i in range(n_places):
+                z[q, i] += (f[q, i] - mean) / std if std > 0 else 0.0
+    return (z - z.min(axis=1, keepdims=True)) / n_regions
+
+
+@pytest.mark.parametrize("shifts", [(0,), (-2, 0, 3)])
+def test_region_normalised_vote_equals_the_reference(ensemble, route, shifts):
+    X, y, query = route
+    model = clone(ensemble).set_params(query_shifts=shifts).fit(X, y)
+    scores = model._member_scores(query)
+    assert scores.shape[0] == len(shifts) * len(model.estimators_)
+    expected = reference_standardised_vote(model, scores)
+    np.testing.assert_allclose(model.decision_function(query), expected, rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(model.predict(query), model.classes_[np.argmax(expected, 1)])
+    proba = model.predict_proba(query)
+    np.testing.assert_allclose(proba.sum(axis=1), 1, rtol=1e-6)
+    assert np.all(proba >= 0)
+
+
+def test_query_shifts_read_the_region_moved_sideways(ensemble, route):
+    # member k at shift t sees its region of the query moved t pixels, edges repeated
+    X, y, query = route
+    model = clone(ensemble).set_params(query_shifts=(0, 2, -1)).fit(X, y)
+    scores = model._member_scores(query[:4])
+    images = query[:4].reshape(4, *SHAPE)
+    n = len(model.estimators_)
+    for t, shift in enumerate((0, 2, -1)):
+        moved = images[:, :, np.clip(np.arange(SHAPE[1]) + shift, 0, SHAPE[1] - 1)]
+        np.testing.assert_array_equal(
+            scores[t * n : (t + 1) * n], own_scores(model, moved.reshape(4, -1))
+        )
+    # a shifted view is not the unshifted one (the test would pass without shifts otherwise)
+    assert not np.array_equal(scores[:n], scores[n : 2 * n])
 
 
 def test_single_frames_equal_the_batch_exactly(ensemble, route):
@@ -105,7 +159,10 @@ def test_single_frames_equal_the_batch_exactly(ensemble, route):
 
 def test_whole_image_region_is_the_voting_ensemble_bit_for_bit(route):
     X, y, query = route
-    region = make(regions=(1, 1), image_shape=None, n_estimators_per_region=5, n_candidates=1)
+    region = make(
+        regions=(1, 1), image_shape=None, n_estimators_per_region=5, n_candidates=1,
+        region_norm=None,
+    )
     region.fit(X, y)
     voting = VotingDrosoEnsemble(small_member(), n_estimators=5, vote_range=3, random_state=0)
     voting.fit(X, y)
@@ -119,7 +176,8 @@ def test_more_candidates_change_the_vote_not_the_members(ensemble, route):
     for a, b in zip(one.estimators_, ensemble.estimators_):
         np.testing.assert_array_equal(a.weights_, b.weights_)
     assert not np.array_equal(one.decision_function(query), ensemble.decision_function(query))
-    assert np.all(ensemble.decision_function(query) <= 1 + 1e-6)
+    plain = clone(ensemble).set_params(region_norm=None).fit(X, y)
+    assert np.all(plain.decision_function(query) <= 1 + 1e-6)  # f / (n_members * W)
 
 
 def test_parallel_fit_gives_the_same_model(ensemble, route):
@@ -189,12 +247,23 @@ def test_bad_regions_are_clear_errors(regions, message, route):
         make(regions=regions).fit(X, y)
 
 
+@pytest.mark.parametrize("shifts", [(), (0, 0), (0.5,), (16,), (True,)])
+def test_bad_query_shifts_are_clear_errors(shifts, route):
+    X, y, _ = route
+    ens = make(query_shifts=shifts)
+    with pytest.raises(ValueError, match="query_shifts must be distinct ints"):
+        ens.fit(X, y)
+    assert not [key for key in vars(ens) if key.endswith("_")]  # nothing half-fitted
+
+
 def test_bad_parameter_types_are_parameter_errors(route):
     X, y, _ = route
     with pytest.raises(InvalidParameterError, match="'overlap' parameter"):
         make(overlap=2.0).fit(X, y)
     with pytest.raises(InvalidParameterError, match="'regions' parameter"):
         make(regions="bands").fit(X, y)
+    with pytest.raises(InvalidParameterError, match="'region_norm' parameter"):
+        make(region_norm="max").fit(X, y)
 
 
 @pytest.mark.parametrize(
