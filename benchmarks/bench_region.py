@@ -1,23 +1,34 @@
-"""Region members and multi-candidate voting: ablations and the final defaults.
+"""Region members, region normalisation and multi-candidate voting: ablations and defaults.
 
 Three data sets, default preprocessing (``ImagePreprocessor()``, 64 x 32):
 
-- Nordland summer -> winter, places 1000-1999, tolerance 1;
+- Nordland summer -> winter, places 1000-1999, tolerance 1 (``--sweep``: the
+  first ``--nordland-places`` of them, 300 by default, to keep the sweep's
+  fits short);
 - Corridor ref -> query, 111 places, tolerance 2;
 - synthetic: ``make_traversals(300, conditions={**default, "lateral": 4})``,
-  the query driven 4 output pixels to the side of the reference (an eighth
-  of the image height), tolerance 1.
+  the query driven 4 output pixels (an eighth of the image height) to the
+  side with the parallax of a ground plane: the top third of the view
+  stays, the bottom row moves by 4 pixels; tolerance 1.
 
-``--sweep``: every region layout of ``LAYOUTS`` with ``--members`` members
-per region (and fewer, from the same cache), every ``n_candidates`` of
-``CANDIDATES``, vote_range 0.5, seeds ``--seeds``. Every fit goes through a
-joblib cache of member fits (member ``k`` depends only on ``random_state``
-and ``k``), so the candidate and member sweeps cost one fit per layout.
+``--sweep``: every region layout of ``LAYOUTS`` with ``--per-region``
+members per region (the smaller counts from the cache of the largest),
+both ``region_norm`` values, every ``n_candidates`` of ``CANDIDATES``,
+vote_range 0.5, seeds ``--seeds``; medians over the seeds, with the lowest
+and highest. Every fit goes through a joblib cache of member fits (member
+``k`` depends only on ``random_state`` and ``k``), so everything but the
+layouts and the largest member count costs a vote, not a fit.
+
+``--lateral``: what region members buy under a lateral shift: the synthetic
+traversal with ``lateral`` 0, 4 and 8, ``VotingDrosoEnsemble`` against the
+default regions with as many members (``--per-region`` first value per
+region), both ``region_norm`` values; seeds ``--seeds``.
 
 ``--final``: the library defaults ``RegionDrosoEnsemble()`` against
 ``VotingDrosoEnsemble()`` (64 members; ``--no-baseline`` leaves it out) on
-the seeds ``--seeds``; ``--candidates`` adds the default members voting with
-every ``n_candidates`` of ``CANDIDATES`` (from a cache of the member fits).
+the seeds ``--seeds``, and the default members with ``region_norm=None``,
+with ``query_shifts=(-4, 0, 4)`` and (``--candidates``) every
+``n_candidates`` of ``CANDIDATES`` (votes over the cached member fits).
 
 ``--resources``: time per frame and file size of ``RegionDrosoEnsemble()``
 and ``VotingDrosoEnsemble()`` in one run, on 1000 random places of 2048
@@ -25,8 +36,9 @@ pixels (as bench_resources.py): ``--frames`` frames, one at a time, the two
 models in turn on each frame (both see the same load of a shared machine),
 ``--repeats`` fits; medians over all frames.
 
-    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --sweep
-    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
+    python benchmarks/bench_region.py --sweep --seeds 0 1 2 3 4
+    python benchmarks/bench_region.py --lateral --seeds 0 1 2 3 4
+    python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --resources --repeats 2
 """
 
@@ -37,8 +49,9 @@ import time
 import numpy as np
 from joblib import Memory
 
-from _common import SPREAD_COLUMNS, evaluate, header, load_dataset, markdown_table, mean_std_rows
+from _common import evaluate, header, load_dataset, markdown_table, mean_std_rows
 from skdroso import RegionDrosoEnsemble, VotingDrosoEnsemble
+from skdroso._region import region_boxes
 from skdroso._bench import model_size, ms_per_frame
 from skdroso.datasets import make_traversals
 from skdroso.datasets._synthetic import CONDITION_PRESETS
@@ -52,64 +65,133 @@ LAYOUTS = {
     "4 bands": ((4, 1), 0.0),
     "2 halves (left, right)": ((1, 2), 0.0),
     "2 x 2 grid": ((2, 2), 0.0),
+    "2 bands, overlap 0.5": ((2, 1), 0.5),
     "3 bands, overlap 0.5": ((3, 1), 0.5),
+    "3 bands, overlap 0.75": ((3, 1), 0.75),
     "2 x 2 grid, overlap 0.5": ((2, 2), 0.5),
     "whole + 2 bands": (((1, 1), (2, 1)), 0.0),
     "whole + 3 bands": (((1, 1), (3, 1)), 0.0),
 }
 CANDIDATES = (1, 2, 3, 5, 10)
+NORMS = {"zscore": "zscore", "none": None}
 KEYS = ("recall_at_1", "pr_auc_matches", "pr_auc_queries")
 LATERAL = 4
+SHIFTS = (-4, 0, 4)
 
 
-def synthetic():
+def synthetic(lateral=LATERAL):
     """The lateral-shift traversal, preprocessed like the real data."""
-    conditions = {**CONDITION_PRESETS["default"], "lateral": LATERAL}
+    conditions = {**CONDITION_PRESETS["default"], "lateral": lateral}
     data = make_traversals(300, conditions=conditions, random_state=0)
     pre = ImagePreprocessor()
     return (pre.fit_transform(data.X_reference), data.y_reference,
             pre.transform(data.X_query), data.y_query, data.tolerance)
 
 
-def datasets(names):
+def datasets(names, nordland_places=None):
     for name in names:
-        yield name, synthetic() if name == "synthetic" else load_dataset(name)
+        if name == "synthetic":
+            yield name, synthetic()
+            continue
+        data = load_dataset(name)
+        if name == "nordland" and nordland_places:
+            n = nordland_places  # the first places of 1000-1999, reference and query
+            data = (data[0][:n], data[1][:n], data[2][:n], data[3][:n], data[4])
+        yield name, data
+
+
+def median_rows(runs, keys):
+    """Median, lowest and highest of ``keys`` over runs: ``<key>`` and ``<key>_text``."""
+    out = {"n_runs": len(runs)}
+    for key in keys:
+        values = np.array([run[key] for run in runs], dtype=float)
+        out[key] = float(np.median(values))
+        out[f"{key}_text"] = (
+            f"{out[key]:.3f}" if len(runs) == 1
+            else f"{out[key]:.3f} ({values.min():.3f}-{values.max():.3f})"
+        )
+    return out
+
+
+MEDIAN_COLUMNS = [
+    ("recall_at_1_text", "recall@1 median (min-max)", ""),
+    ("pr_auc_matches_text", "PR-AUC (matches)", ""),
+    ("pr_auc_queries_text", "PR-AUC (queries)", ""),
+]
+
+
+def runs_of(make, data, seeds):
+    return [evaluate(make(seed), *data)[0] for seed in seeds]
 
 
 def sweep(args):
-    for name, data in datasets(args.data):
-        print(f"\n### {name}: layouts x members per region x candidates, "
-              f"seeds {args.seeds}, vote_range 0.5\n", flush=True)
+    for name, data in datasets(args.data, args.nordland_places):
+        places = len(np.unique(data[1]))
+        print(f"\n### {name} ({places} places): layouts x members per region x region_norm"
+              f" x candidates, seeds {args.seeds}, vote_range 0.5, medians\n", flush=True)
         rows = []
         with tempfile.TemporaryDirectory(prefix="skdroso-region-") as tmp:
             memory = Memory(tmp, verbose=0)
             for layout, (regions, overlap) in LAYOUTS.items():
                 for members in sorted(args.per_region, reverse=True):
-                    for n_candidates in CANDIDATES:
-                        runs, start = [], time.perf_counter()
-                        for seed in args.seeds:
-                            model = RegionDrosoEnsemble(
+                    for norm, region_norm in NORMS.items():
+                        row, start = {}, time.perf_counter()
+                        for n_candidates in CANDIDATES:
+                            runs = runs_of(lambda seed: RegionDrosoEnsemble(
                                 regions=regions, overlap=overlap,
                                 n_estimators_per_region=members, n_candidates=n_candidates,
-                                random_state=seed, n_jobs=2, memory=memory,
-                            )
-                            runs.append(evaluate(model, *data)[0])
-                        row = mean_std_rows(runs, KEYS)
-                        n_regions = len(model.regions_)
-                        row.update(layout=layout, per_region=members, n_candidates=n_candidates,
+                                region_norm=region_norm, random_state=seed, n_jobs=2,
+                                memory=memory,
+                            ), data, args.seeds)
+                            stats = median_rows(runs, KEYS)
+                            row[f"r{n_candidates}"] = stats["recall_at_1"]
+                            if n_candidates in (1, 3):
+                                row[f"pr{n_candidates}"] = stats["pr_auc_matches"]
+                                row[f"prq{n_candidates}"] = stats["pr_auc_queries"]
+                        n_regions = len(region_boxes(regions, (32, 64), overlap))
+                        row.update(layout=layout, per_region=members, norm=norm,
                                    members=n_regions * members)
                         rows.append(row)
-                        print(f"  {layout}, {members}/region ({n_regions * members}),"
-                              f" {n_candidates} cand.: recall@1 {row['recall_at_1_text']},"
-                              f" PR-AUC {row['pr_auc_matches_text']} /"
-                              f" {row['pr_auc_queries_text']}"
+                        print(f"  {layout}, {members}/region ({n_regions * members}), {norm}:"
+                              + "".join(f" r@1[{n}] {row[f'r{n}']:.3f}" for n in CANDIDATES)
+                              + f", PR-AUC[1] {row['pr1']:.3f}"
                               f" ({time.perf_counter() - start:.1f} s)", flush=True)
         print()
         print(markdown_table(rows, [
             ("layout", "regions", ""), ("per_region", "per region", "d"),
-            ("members", "members", "d"), ("n_candidates", "candidates", "d"),
-            *SPREAD_COLUMNS,
+            ("members", "members", "d"), ("norm", "region_norm", ""),
+            *[(f"r{n}", "r@1 n=1" if n == 1 else f"n={n}", ".3f") for n in CANDIDATES],
+            ("pr1", "PR-AUC n=1", ".3f"), ("pr3", "n=3", ".3f"),
+            ("prq1", "PRq n=1", ".3f"), ("prq3", "n=3", ".3f"),
         ]))
+
+
+def lateral(args):
+    members = args.per_region[0]
+    n_regions = len(region_boxes(RegionDrosoEnsemble().regions, (32, 64),
+                                 RegionDrosoEnsemble().overlap))
+    models = {
+        f"VotingDrosoEnsemble({n_regions * members})": lambda seed: VotingDrosoEnsemble(
+            n_estimators=n_regions * members, random_state=seed, n_jobs=2),
+    }
+    for norm, region_norm in NORMS.items():
+        models[f"Region ({members}/region), {norm}"] = (
+            lambda seed, region_norm=region_norm: RegionDrosoEnsemble(
+                n_estimators_per_region=members, region_norm=region_norm,
+                random_state=seed, n_jobs=2, memory=args.memory))
+    rows = []
+    for shift in (0, 4, 8):
+        data = synthetic(shift)
+        for label, make in models.items():
+            row = median_rows(runs_of(make, data, args.seeds), KEYS)
+            row.update(lateral=shift, method=label)
+            rows.append(row)
+            print(f"  lateral {shift}, {label}: {row['recall_at_1_text']},"
+                  f" {row['pr_auc_matches_text']}", flush=True)
+    print()
+    print(markdown_table(rows, [
+        ("lateral", "lateral", "d"), ("method", "method", ""), *MEDIAN_COLUMNS,
+    ]))
 
 
 def final(args, memory):
@@ -119,12 +201,16 @@ def final(args, memory):
     }
     if not args.baseline:
         del models["VotingDrosoEnsemble() (64 members)"]
-    # the defaults, and the default members with other n_candidates (from the cache)
+    # the defaults, then the default members voting otherwise (from the cache)
+    variants = {"RegionDrosoEnsemble()": {}, "region_norm=None": {"region_norm": None},
+                f"query_shifts={SHIFTS}": {"query_shifts": SHIFTS}}
     default = RegionDrosoEnsemble().n_candidates
-    for n in sorted(CANDIDATES if args.candidates else [default], key=lambda n: n != default):
-        label = "RegionDrosoEnsemble()" + ("" if n == default else f", n_candidates={n}")
-        models[label] = lambda seed, n=n: RegionDrosoEnsemble(
-            n_candidates=n, random_state=seed, n_jobs=2, memory=memory)
+    for n in CANDIDATES if args.candidates else ():
+        if n != default:
+            variants[f"n_candidates={n}"] = {"n_candidates": n}
+    for label, params in variants.items():
+        models[label] = lambda seed, params=params: RegionDrosoEnsemble(
+            random_state=seed, n_jobs=2, memory=memory, **params)
     for name, data in datasets(args.data):
         print(f"\n### {name}: defaults, seeds {args.seeds}\n", flush=True)
         rows = []
@@ -136,11 +222,12 @@ def final(args, memory):
                       f" {row['pr_auc_matches']:.3f} / {row['pr_auc_queries']:.3f}"
                       f" (fit {row['fit_s']:.1f} s)", flush=True)
                 runs.append(row)
-            rows.append({"method": label, **mean_std_rows(runs, (*KEYS, "fit_s"))})
+            rows.append({"method": label, **median_rows(runs, KEYS),
+                         **{f"mean_{k}": v for k, v in mean_std_rows(runs, KEYS).items()}})
         print()
         print(markdown_table(rows, [
-            ("method", "method", ""), *SPREAD_COLUMNS, ("fit_s", "fit (s, mean)", ".1f"),
-            ("n_runs", "runs", "d"),
+            ("method", "method", ""), *MEDIAN_COLUMNS,
+            ("mean_recall_at_1_text", "recall@1 mean ± std", ""), ("n_runs", "runs", "d"),
         ]))
 
 
@@ -187,10 +274,13 @@ def main():
     mode.add_argument("--sweep", action="store_true")
     mode.add_argument("--final", action="store_true")
     mode.add_argument("--resources", action="store_true")
+    mode.add_argument("--lateral", action="store_true")
     parser.add_argument("--data", nargs="+", default=["nordland", "corridor", "synthetic"],
                         choices=["nordland", "corridor", "synthetic"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--per-region", nargs="+", type=int, default=[16, 8])
+    parser.add_argument("--nordland-places", type=int, default=300,
+                        help="--sweep: the first places of Nordland 1000-1999 used")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--frames", type=int, default=300,
                         help="--resources: frames timed per model and repeat")
@@ -202,9 +292,13 @@ def main():
     print(header())
     if args.sweep:
         sweep(args)
-    elif args.final:
+    elif args.final or args.lateral:
         with tempfile.TemporaryDirectory(prefix="skdroso-region-") as tmp:
-            final(args, Memory(tmp, verbose=0))
+            if args.final:
+                final(args, Memory(tmp, verbose=0))
+            else:
+                args.memory = Memory(tmp, verbose=0)
+                lateral(args)
     else:
         resources(args)
 
