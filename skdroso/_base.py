@@ -1,4 +1,4 @@
-"""Pieces shared by skdroso's estimators: version stamps, targets, docstrings."""
+"""Pieces shared by skdroso's estimators: version stamps, targets, row blocks, growth."""
 
 import warnings
 
@@ -76,41 +76,6 @@ def check_place_targets(y):
             " at least 2 places to choose from."
         )
     return classes, y_index
-
-
-_shared_docs = {
-    "paper_reference": """.. [1] B. Arcanjo, B. Ferrarini, M. Milford, K. D. McDonald-Maier and
-       S. Ehsan, "An Efficient and Scalable Collection of Fly-inspired Voting
-       Units for Visual Place Recognition in Changing Environments", IEEE
-       Robotics and Automation Letters, 2022.""",
-    "random_state": """random_state : int, RandomState instance or None, default=None
-        Seed of the projection, the initial weights and the order of the
-        training samples. Pass an int for reproducible fits: the projection is
-        then the same on every machine and numpy version. See the
-        ``random_state`` entry of scikit-learn's glossary.""",
-    "n_jobs": """n_jobs : int, default=None
-        Number of jobs to run in parallel. ``None`` means 1 unless in a
-        :obj:`joblib.parallel_config` context. ``-1`` means using all
-        processors; 0 is refused. See the ``n_jobs`` entry of scikit-learn's
-        glossary. Not stored in model files (:mod:`skdroso.io`): a loaded
-        model runs with ``None`` until set again.""",
-}
-
-
-def fill_doc(obj):
-    """Substitute the shared parameter descriptions into ``obj.__doc__``.
-
-    A line holding only ``{name}`` (indented like a parameter) is replaced by
-    the shared description of ``name``. Under ``python -OO`` docstrings are
-    ``None`` and ``obj`` is returned unchanged.
-    """
-    doc = obj.__doc__
-    if doc is None:  # python -OO strips docstrings
-        return obj
-    for name, text in _shared_docs.items():
-        doc = doc.replace("{" + name + "}", text)
-    obj.__doc__ = doc
-    return obj
 
 
 def chunk_slices(n_rows, row_bytes, max_rows=None):

@@ -18,7 +18,6 @@ from ._base import (
     check_first_classes,
     check_place_targets,
     chunk_slices,
-    fill_doc,
     validate_growth,
     validate_rows,
 )
@@ -34,6 +33,7 @@ from ._encoding import (
 from ._inference import FlyStack
 from ._quantize import dequantize_int8, extend_int8, quantize_int8
 from ._softmax import log_normaliser, softmax, train_softmax_layer, unit_mean_weights
+from ._utils.docstrings import fill_doc
 
 _SEED_MAX = np.iinfo(np.int32).max
 
@@ -381,96 +381,91 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         return self.classes_[np.argmax(logits, axis=1)]
 
 
-_COMMON_PARAMS = """n_neurons : int, default={n_neurons}
-        Number of fly neurons (columns of the projection ``H``).
+# The entries DrosoNet and FlyNet share, written once; each class's docstring
+# names them in place and its signature gives the defaults (skdroso._utils.docstrings).
+_fly_doc = fill_doc.extend(
+    n_neurons="""\
+        n_neurons : int, default={default}
+            Number of fly neurons (columns of the projection ``H``).""",
+    sampling_ratio="""\
+        sampling_ratio : float, default={default}
+            Fraction of the pixels each neuron sums: every neuron connects to
+            exactly ``max(1, round(sampling_ratio * n_features))`` distinct pixels.""",
+    binarize_ratio="""\
+        binarize_ratio : float, default={default}
+            Fraction of the neurons set to 1 in each code (the highest
+            activations; ties go to the lower neuron index).""",
+    quantize="""\
+        quantize : bool, default={default}
+            Quantise the weights to int8 after training (symmetric, one float32
+            scale for the layer); predictions then use the quantised weights.""",
+    learning_rate="""\
+        learning_rate : float, default={default}
+            Step size of the Adam optimiser.""",
+    max_iter="""\
+        max_iter : int, default={default}
+            Number of training epochs.""",
+    batch_size="""\
+        batch_size : int or None, default={default}
+            Images per Adam step; ``None`` takes one full-batch step per epoch.""",
+    softmax_rows="""\
+        softmax_rows : int, default={default}
+            For full-batch steps: with at most this many training images the
+            gradient is exact; with more, its softmax part is estimated at each
+            step (its target part stays exact): every image's own-place term
+            from a sampled normaliser, the other places' terms from one block of
+            at most this many images, the blocks cycling so that each image is
+            used once per pass. A step costs about ``(softmax_rows + 256) *
+            n_places * n_neurons``, so training time grows linearly, not
+            quadratically, with the number of places (see the "Scaling" page).
+            Set it to at least the number of images for the exact, quadratic
+            gradient. Ignored when ``batch_size`` is set.""",
+    alpha="""\
+        alpha : float, default={default}
+            L2 penalty on the weights.""",
+    fly_attributes="""\
+        classes_ : ndarray of shape (n_classes,)
+            Place labels, sorted.
 
-    sampling_ratio : float, default=0.1
-        Fraction of the pixels each neuron sums: every neuron connects to
-        exactly ``max(1, round(sampling_ratio * n_features))`` distinct pixels.
+        n_features_in_ : int
+            Number of pixels per image seen during fit.
 
-    binarize_ratio : float, default=0.5
-        Fraction of the neurons set to 1 in each code (the highest
-        activations; ties go to the lower neuron index).
+        feature_names_in_ : ndarray of shape (`n_features_in_`,)
+            Names of features seen during fit, when ``X`` has string column names.
 
-    quantize : bool, default={quantize}
-        Quantise the weights to int8 after training (symmetric, one float32
-        scale for the layer); predictions then use the quantised weights.
+        projection_seed_ : int
+            Seed from which the projection ``H`` is rebuilt (it is not stored).
 
-    learning_rate : float, default={learning_rate}
-        Step size of the Adam optimiser.
+        n_connections_ : int
+            Pixels summed by each neuron.
 
-    max_iter : int, default={max_iter}
-        Number of training epochs.
+        n_active_ : int
+            Ones in each code.
 
-    batch_size : int or None, default={batch_size}
-        Images per Adam step; ``None`` takes one full-batch step per epoch.
+        weights_ : ndarray of shape (n_neurons, n_classes)
+            Weights of the softmax layer: int8 when ``quantize=True``, else float32.
 
-    softmax_rows : int, default=1024
-        For full-batch steps: with at most this many training images the
-        gradient is exact; with more, its softmax part is estimated at each
-        step (its target part stays exact): every image's own-place term
-        from a sampled normaliser, the other places' terms from one block of
-        at most this many images, the blocks cycling so that each image is
-        used once per pass. A step costs about ``(softmax_rows + 256) *
-        n_places * n_neurons``, so training time grows linearly, not
-        quadratically, with the number of places (see the "Scaling" page).
-        Set it to at least the number of images for the exact, quadratic
-        gradient. Ignored when ``batch_size`` is set.
+        weight_scale_ : float32 ndarray of shape () or None
+            Scale of the int8 weights (``weights_ * weight_scale_`` are the float
+            weights); ``None`` without quantisation.
 
-    alpha : float, default=0.0
-        L2 penalty on the weights.
+        intercept_ : ndarray of shape (n_classes,)
+            Float32 bias of the softmax layer.
 
-    {random_state}"""
+        loss_ : float
+            Mean cross-entropy of the last training epoch (before quantisation,
+            without the L2 penalty), weighted by ``sample_weight`` normalised to
+            mean 1: the same for any positive scale of the weights. After
+            :meth:`partial_fit`, that of the new places' training.
 
-_ATTRIBUTES = """classes_ : ndarray of shape (n_classes,)
-        Place labels, sorted.
-
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
-
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
-
-    projection_seed_ : int
-        Seed from which the projection ``H`` is rebuilt (it is not stored).
-
-    n_connections_ : int
-        Pixels summed by each neuron.
-
-    n_active_ : int
-        Ones in each code.
-
-    weights_ : ndarray of shape (n_neurons, n_classes)
-        Weights of the softmax layer: int8 when ``quantize=True``, else float32.
-
-    weight_scale_ : float32 ndarray of shape () or None
-        Scale of the int8 weights (``weights_ * weight_scale_`` are the float
-        weights); ``None`` without quantisation.
-
-    intercept_ : ndarray of shape (n_classes,)
-        Float32 bias of the softmax layer.
-
-    loss_ : float
-        Mean cross-entropy of the last training epoch (before quantisation,
-        without the L2 penalty), weighted by ``sample_weight`` normalised to
-        mean 1: the same for any positive scale of the weights. After
-        :meth:`partial_fit`, that of the new places' training.
-
-    n_iter_ : int
-        Number of epochs run by the last :meth:`fit` or :meth:`partial_fit`."""
-
-
-def _class_doc(template, **defaults):
-    params = _COMMON_PARAMS
-    for name, value in defaults.items():
-        params = params.replace("{" + name + "}", value)
-    return template.replace("{params}", params).replace("{attributes}", _ATTRIBUTES)
+        n_iter_ : int
+            Number of epochs run by the last :meth:`fit` or :meth:`partial_fit`.""",
+)
 
 
-@fill_doc
+@_fly_doc
 class DrosoNetClassifier(_BaseFlyClassifier):
-    __doc__ = _class_doc(
-        """DrosoNet: fly encoding and an int8 softmax layer (Arcanjo et al., 2022).
+    """DrosoNet: fly encoding and an int8 softmax layer (Arcanjo et al., 2022).
 
     Each image row is projected by a sparse binary matrix (every neuron sums a
     fixed number of random pixels), the top half of the activations become a
@@ -479,11 +474,29 @@ class DrosoNetClassifier(_BaseFlyClassifier):
 
     Parameters
     ----------
-    {params}
+    {n_neurons}
+
+    {sampling_ratio}
+
+    {binarize_ratio}
+
+    {quantize}
+
+    {learning_rate}
+
+    {max_iter}
+
+    {batch_size}
+
+    {softmax_rows}
+
+    {alpha}
+
+    {random_state}
 
     Attributes
     ----------
-    {attributes}
+    {fly_attributes}
 
     See Also
     --------
@@ -514,13 +527,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
     array([0, 1, 2, 3, 4])
     >>> clf.weights_.dtype, clf.weights_.shape
     (dtype('int8'), (192, 20))
-    """,
-        n_neurons="192",
-        quantize="True",
-        learning_rate="0.01",
-        max_iter="30",
-        batch_size="None",
-    )
+    """
 
     def __init__(
         self,
@@ -547,10 +554,9 @@ class DrosoNetClassifier(_BaseFlyClassifier):
         self.random_state = random_state
 
 
-@fill_doc
+@_fly_doc
 class FlyNetClassifier(_BaseFlyClassifier):
-    __doc__ = _class_doc(
-        """FlyNet baseline (Chancan et al., 2020): 64 fly neurons and a float layer.
+    """FlyNet baseline (Chancan et al., 2020): 64 fly neurons and a float layer.
 
     The same machinery as :class:`DrosoNetClassifier` with FlyNet's settings:
     64 neurons, 10% connections, 50% winner-take-all, and a float32 fully
@@ -559,11 +565,29 @@ class FlyNetClassifier(_BaseFlyClassifier):
 
     Parameters
     ----------
-    {params}
+    {n_neurons}
+
+    {sampling_ratio}
+
+    {binarize_ratio}
+
+    {quantize}
+
+    {learning_rate}
+
+    {max_iter}
+
+    {batch_size}
+
+    {softmax_rows}
+
+    {alpha}
+
+    {random_state}
 
     Attributes
     ----------
-    {attributes}
+    {fly_attributes}
 
     See Also
     --------
@@ -584,13 +608,7 @@ class FlyNetClassifier(_BaseFlyClassifier):
     >>> clf = FlyNetClassifier(random_state=0).fit(X, np.arange(20))
     >>> clf.weights_.dtype, clf.weights_.shape
     (dtype('float32'), (64, 20))
-    """,
-        n_neurons="64",
-        quantize="False",
-        learning_rate="0.001",
-        max_iter="200",
-        batch_size="None",
-    )
+    """
 
     def __init__(
         self,

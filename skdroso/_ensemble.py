@@ -25,7 +25,6 @@ from ._base import (
     check_first_classes,
     check_place_targets,
     chunk_slices,
-    fill_doc,
     validate_growth,
     validate_rows,
 )
@@ -34,6 +33,7 @@ from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
 from ._encoding import _splitmix64
 from ._inference import FlyStack
 from ._progress import Progress
+from ._utils.docstrings import fill_doc
 from ._vote import candidate_vote, candidate_weights, resolve_vote_range
 
 _SEED_MAX = np.iinfo(np.int32).max

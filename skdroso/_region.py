@@ -21,11 +21,11 @@ from sklearn.utils._available_if import available_if
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import _num_features
 
-from ._base import fill_doc
 from ._classifier import _BaseFlyClassifier
 from ._encoding import fly_projection_indices
 from ._ensemble import VotingDrosoEnsemble, _seeded_member
 from ._inference import FlyStack
+from ._utils.docstrings import fill_doc
 
 
 def _grid_cells(n_rows, n_cols, height, width):

@@ -10,7 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..preprocessing._image import _bgr_to_rgb
+from .._utils.images import bgr_to_rgb
 
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
 IMAGE_TYPE = "sensor_msgs/msg/Image"
@@ -98,7 +98,7 @@ def decode_image(msg, where):
     image = np.ascontiguousarray(rows).reshape(height, width, channels)
     if channels == 1:
         return image[:, :, 0]
-    return _bgr_to_rgb(image) if order == "bgr" else image
+    return bgr_to_rgb(image) if order == "bgr" else image
 
 
 def decode_compressed(msg, where):
@@ -111,7 +111,7 @@ def decode_compressed(msg, where):
             " and the other formats of cv2.imdecode are supported (compressedDepth"
             " images are not)."
         )
-    return _bgr_to_rgb(image)
+    return bgr_to_rgb(image)
 
 
 def stamp_name(msg, timestamp):

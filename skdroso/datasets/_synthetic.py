@@ -9,7 +9,7 @@ import numpy as np
 from sklearn.utils import Bunch, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 
-from ..preprocessing._image import _read_image
+from .._utils.images import read_image
 
 _NEUTRAL = {
     "gain": 1.0,
@@ -41,7 +41,7 @@ _N_LANES = 4
 def _panorama():
     """``china.jpg`` and ``flower.jpg`` side by side, float32 RGB in [0, 1]."""
     folder = files("sklearn.datasets") / "images"
-    images = [_read_image(folder / name) for name in ("china.jpg", "flower.jpg")]
+    images = [read_image(folder / name) for name in ("china.jpg", "flower.jpg")]
     height = min(image.shape[0] for image in images)
     strip = np.hstack([image[:height] for image in images])
     panorama = cv2.cvtColor(strip, cv2.COLOR_BGR2RGB).astype(np.float32) / 255

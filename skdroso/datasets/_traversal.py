@@ -10,7 +10,7 @@ import numpy as np
 from sklearn.utils import Bunch
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 
-from ..preprocessing._image import _bgr_to_rgb, _read_image
+from .._utils.images import bgr_to_rgb, read_image
 from ._frames import FrameSelection
 from ._rosbag import is_bag, read_bag
 from ._video import can_open, read_video
@@ -58,7 +58,7 @@ def _read_all(folder, names, return_paths):
     paths = [Path(folder) / name for name in names]
     if return_paths:
         return paths
-    return [_bgr_to_rgb(_read_image(path)) for path in paths]
+    return [bgr_to_rgb(read_image(path)) for path in paths]
 
 
 _FOLDER = [str, os.PathLike]

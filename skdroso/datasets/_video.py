@@ -4,7 +4,7 @@ from contextlib import contextmanager
 
 import cv2
 
-from ..preprocessing._image import _bgr_to_rgb
+from .._utils.images import bgr_to_rgb
 
 
 @contextmanager
@@ -73,7 +73,7 @@ def read_video(path, selection_factory):
                 ok, frame = capture.read()
                 if not ok:
                     break
-                frames.append(_bgr_to_rgb(frame))
+                frames.append(bgr_to_rgb(frame))
                 names.append(frame_name(index, fps))
             index += 1
     return selection.finish(frames, names)

@@ -6,7 +6,6 @@ The work per image is done by OpenCV (``cv2.imdecode``, ``cv2.cvtColor``,
 
 import os
 from numbers import Integral
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -17,6 +16,8 @@ from sklearn.utils._param_validation import (
     Options,
     StrOptions,
 )
+
+from .._utils.images import read_image
 
 _INTERPOLATIONS = {
     "area": cv2.INTER_AREA,
@@ -44,34 +45,6 @@ _SCALES = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 # A patch whose spread is this small relative to its magnitude is flat: what
 # is left is float32 rounding from the resize, not image content.
 _FLAT_RTOL = 1e-5
-
-
-def _read_image(path):
-    """Read an image file as OpenCV stores it (BGR or BGRA, any bit depth).
-
-    ``np.fromfile`` + ``cv2.imdecode`` instead of ``cv2.imread`` tells a
-    missing file from an undecodable one and reads non-ASCII paths everywhere.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"Image file not found or not a file: '{path}'.")
-    try:
-        buffer = np.fromfile(path, dtype=np.uint8)
-    except OSError as exc:
-        raise OSError(f"Image file cannot be read: '{path}' ({exc}).") from exc
-    image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED) if buffer.size else None
-    if image is None:
-        raise ValueError(f"Image file cannot be decoded by OpenCV: '{path}'.")
-    return image
-
-
-def _bgr_to_rgb(image):
-    """Return an image read by OpenCV in RGB(A) channel order."""
-    if image.ndim == 3 and image.shape[2] == 3:
-        return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-    if image.ndim == 3 and image.shape[2] == 4:
-        return cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
-    return image
 
 
 def _as_image_list(X):
@@ -142,7 +115,7 @@ def _to_float(image, index):
 def _load(item, index, channel_order):
     """Return image ``index`` of ``X`` as a float32 array and its channel order."""
     if isinstance(item, (str, os.PathLike)):
-        return _to_float(_read_image(item), index), "bgr"
+        return _to_float(read_image(item), index), "bgr"
     if isinstance(item, (bytes, bytearray)):
         raise TypeError(f"Image {index} is bytes: pass a str or pathlib.Path.")
     image = np.asarray(item)
