@@ -20,8 +20,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from skdroso._bench import markdown_table  # one table formatter for CLI and benchmarks
 from skdroso.datasets import load_traversal_pair
-from skdroso.metrics import recall_at_1, sequential_pr_auc
-from skdroso.metrics._scorer import _predict_with_confidence
+from skdroso.metrics import predict_with_confidence, recall_at_1, sequential_pr_auc
 from skdroso.preprocessing import ImagePreprocessor
 
 __all__ = [
@@ -168,7 +167,7 @@ def evaluate(model, X_ref, y_ref, X_q, y_q, tolerance, *, fit=True):
         start = time.perf_counter()
         model.fit(X_ref, y_ref)
         fit_s = time.perf_counter() - start
-    y_pred, confidence = _predict_with_confidence(model, X_q)
+    y_pred, confidence = predict_with_confidence(model, X_q)
     row = {
         "recall_at_1": recall_at_1(y_q, y_pred, tolerance=tolerance),
         "pr_auc_matches": sequential_pr_auc(

@@ -20,8 +20,13 @@ from sklearn.pipeline import make_pipeline
 
 from ._classifier import DrosoNetClassifier, FlyNetClassifier
 from ._ensemble import VotingDrosoEnsemble
-from .metrics import recall_at_1, recall_at_100_precision, recall_at_k, sequential_pr_auc
-from .metrics._scorer import _best_and_confidence, _place_scores
+from .metrics import (
+    predict_with_confidence,
+    recall_at_1,
+    recall_at_100_precision,
+    recall_at_k,
+    sequential_pr_auc,
+)
 from .preprocessing import ImagePreprocessor
 from .sequence import SequenceMatcher
 
@@ -282,8 +287,7 @@ def vpr_figures(model, X, y, *, tolerance, recall="matches", ks=(5, 10)):
     >>> figures["recall_at_1"], figures["recall_at_10"], figures["pr_auc"]
     (1.0, None, 1.0)
     """
-    scores = _place_scores(model, X)
-    y_pred, confidence = _best_and_confidence(model.classes_, scores)
+    y_pred, confidence, scores = predict_with_confidence(model, X, return_scores=True)
     figures = {"recall_at_1": recall_at_1(y, y_pred, tolerance=tolerance)}
     for k in ks:
         figures[f"recall_at_{k}"] = (

@@ -32,8 +32,7 @@ from ._progress import Progress, _is_terminal
 from .datasets import load_traversal, load_traversal_pair, make_traversals
 from .datasets._synthetic import CONDITION_PRESETS
 from .datasets._traversal import IMAGE_EXTENSIONS
-from .metrics import make_sequential_pr_scorer
-from .metrics._scorer import _predict_with_confidence
+from .metrics import make_sequential_pr_scorer, predict_with_confidence
 from .model_selection import TraversalSplit, refit_on_reference
 from .preprocessing import ImagePreprocessor
 from .sequence import SequenceMatcher
@@ -622,7 +621,7 @@ def _images_to_place(args):
 def _cmd_predict(args):
     model = _with_sequence(_load_model(args.model), args.sequence_length)
     images, names = _images_to_place(args)
-    places, confidence = _predict_with_confidence(model, images)
+    places, confidence = predict_with_confidence(model, images)
     for name, place, score in zip(names, places, confidence):
         print(f"{name}\t{place}\t{score:.6g}")
     return 0

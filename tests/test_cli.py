@@ -17,7 +17,7 @@ from skdroso import DrosoNetClassifier, FlyNetClassifier, io
 from skdroso._cli import main
 from skdroso.datasets import load_traversal, load_traversal_pair, make_traversals
 from skdroso.metrics import recall_at_1, sequential_pr_auc
-from skdroso.metrics._scorer import _predict_with_confidence
+from skdroso.metrics import predict_with_confidence
 
 TABLE_HEADER = "| method "
 
@@ -163,7 +163,7 @@ def test_train_fits_the_chosen_model_and_predict_prints_its_places(
     assert main(["predict", "--model", "m.skdroso", str(query)]) == 0
     lines = [line.split("\t") for line in capsys.readouterr().out.splitlines()]
     images, names = load_traversal(query)
-    places, confidence = _predict_with_confidence(model, images)
+    places, confidence = predict_with_confidence(model, images)
     np.testing.assert_array_equal(places, model.predict(images))
     assert [name for name, _, _ in lines] == names
     assert [int(place) for _, place, _ in lines] == places.tolist()
@@ -181,7 +181,7 @@ def test_evaluate_prints_the_scores_of_the_model(traversal, tmp_path, monkeypatc
                  str(tolerance), "--model", "m.skdroso", "-q"]) == 0
     (pr_auc, recall), = _table(capsys.readouterr().out).values()
     data = load_traversal_pair(ref, query, pairing="index", tolerance=tolerance)
-    y_pred, confidence = _predict_with_confidence(io.load(tmp_path / "m.skdroso"), data.X_query)
+    y_pred, confidence = predict_with_confidence(io.load(tmp_path / "m.skdroso"), data.X_query)
     expected_pr_auc = sequential_pr_auc(
         data.y_query, y_pred, confidence, tolerance=tolerance, recall="matches"
     )
@@ -199,7 +199,7 @@ def test_demo_prints_the_scores_of_its_models(tmp_path, monkeypatch, capsys):
     data = make_traversals(40, tolerance=1, random_state=0)
     model = fly_models(n_estimators=2, random_state=0)["DrosoNet"]
     model.fit(data.X_reference, data.y_reference)
-    y_pred, confidence = _predict_with_confidence(model, data.X_query)
+    y_pred, confidence = predict_with_confidence(model, data.X_query)
     expected = sequential_pr_auc(data.y_query, y_pred, confidence, tolerance=1, recall="matches")
     assert table["DrosoNet"] == (
         round(expected, 3), round(recall_at_1(data.y_query, y_pred, tolerance=1), 3)

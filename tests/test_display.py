@@ -8,10 +8,10 @@ from sklearn.linear_model import LogisticRegression
 
 from skdroso.metrics import (
     SequentialPRDisplay,
+    predict_with_confidence,
     sequential_pr_auc,
     sequential_precision_recall_curve,
 )
-from skdroso.metrics._scorer import _predict_with_confidence
 
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
@@ -34,7 +34,7 @@ def test_from_estimator_and_from_predictions_agree(fitted, recall):
     by_model = SequentialPRDisplay.from_estimator(
         model, X, y, tolerance=1, recall=recall
     )
-    y_pred, confidence = _predict_with_confidence(model, X)
+    y_pred, confidence = predict_with_confidence(model, X)
     by_values = SequentialPRDisplay.from_predictions(
         y, y_pred, confidence, tolerance=1, recall=recall, name="LogisticRegression"
     )
@@ -43,7 +43,8 @@ def test_from_estimator_and_from_predictions_agree(fitted, recall):
     )
     for display in (by_model, by_values):
         np.testing.assert_allclose(display.precision, precision)
-        np.testing.assert_allclose(display.recall, recall_values)
+        np.testing.assert_allclose(display.recall_values, recall_values)
+        assert display.recall == recall
         assert display.pr_auc == pytest.approx(
             sequential_pr_auc(y, y_pred, confidence, tolerance=1, recall=recall)
         )
@@ -72,7 +73,7 @@ def test_plot_on_given_axes_with_kwargs():
     display = SequentialPRDisplay(
         np.array([0.5, 1.0, 1.0]), np.array([1.0, 0.5, 0.0]), pr_auc=0.875
     )
-    assert display.recall_convention == "matches" and display.tolerance is None
+    assert display.recall == "matches" and display.tolerance is None
     display.plot(ax=ax, name="model", color="red", linestyle="--")
     assert display.ax_ is ax
     assert display.line_.get_label() == "model (AUC = 0.88)"
@@ -117,3 +118,64 @@ def test_two_recall_conventions_on_one_axes_label_each_curve():
     assert third.line_.get_label().endswith("recall over matches)")
     assert matches.line_.get_label().count("recall over") == 1
     plt.close(fig)
+
+
+# --- deprecated spellings (renamed in 0.1, removed in 0.3) ------------------------
+
+PRECISION, RECALL_VALUES = np.array([0.5, 1.0, 1.0]), np.array([1.0, 0.5, 0.0])
+
+
+def test_recall_names_the_convention_and_the_values_come_second():
+    display = SequentialPRDisplay(PRECISION, RECALL_VALUES, recall="queries", name="m")
+    assert display.recall == "queries" and display.name == "m"
+    assert display.recall_values is RECALL_VALUES
+    display.plot()
+    np.testing.assert_array_equal(display.line_.get_xdata(), RECALL_VALUES)
+    assert display.ax_.get_xlabel() == "Recall (correct accepted / all queries)"
+    assert display.line_.get_label() == "m"
+
+
+def test_values_as_recall_keyword_warn_and_still_plot():
+    with pytest.warns(FutureWarning, match="recall_values="):
+        display = SequentialPRDisplay(precision=PRECISION, recall=RECALL_VALUES)
+    assert display.recall == "matches"
+    np.testing.assert_array_equal(display.recall_values, RECALL_VALUES)
+    with pytest.warns(FutureWarning) as caught:
+        old = SequentialPRDisplay(
+            precision=PRECISION, recall=RECALL_VALUES, recall_convention="queries"
+        )
+    messages = " | ".join(str(w.message) for w in caught)
+    assert "recall_values=" in messages and "recall_convention= was renamed recall=" in messages
+    assert old.recall == "queries"
+    np.testing.assert_array_equal(old.plot().line_.get_xdata(), RECALL_VALUES)
+    with pytest.raises(TypeError, match="recall_values="):
+        SequentialPRDisplay(PRECISION, RECALL_VALUES, recall=RECALL_VALUES)
+
+
+@pytest.mark.parametrize("old, new, value", [
+    ("recall_convention", "recall", "queries"),
+    ("estimator_name", "name", "DrosoNet"),
+])
+def test_old_parameter_names_warn_and_give_the_same_display(old, new, value):
+    with pytest.warns(FutureWarning, match=f"{old}= was renamed {new}= in 0.1 .* removed in 0.3"):
+        display = SequentialPRDisplay(PRECISION, RECALL_VALUES, **{old: value})
+    assert getattr(display, new) == value
+    with pytest.warns(FutureWarning, match=f"SequentialPRDisplay.{old} is deprecated"):
+        assert getattr(display, old) == value
+    current = SequentialPRDisplay(PRECISION, RECALL_VALUES, **{new: value}).plot()
+    assert display.plot().line_.get_label() == current.line_.get_label()
+    assert display.ax_.get_xlabel() == current.ax_.get_xlabel()
+    with pytest.raises(TypeError, match=f"pass {new}= only"):
+        SequentialPRDisplay(PRECISION, RECALL_VALUES, **{old: value, new: value})
+
+
+def test_new_spellings_do_not_warn(recwarn):
+    SequentialPRDisplay(PRECISION, RECALL_VALUES, recall="matches", name="m").plot()
+    SequentialPRDisplay.from_predictions([0, 1], [0, 1], [0.5, 0.7], name="m")
+    assert not [w for w in recwarn if issubclass(w.category, FutureWarning)]
+
+
+def test_unknown_convention_is_refused_with_the_choices():
+    display = SequentialPRDisplay(PRECISION, RECALL_VALUES, recall="all")
+    with pytest.raises(ValueError, match='recall=.all. is not a recall convention.*"matches"'):
+        display.plot()

@@ -11,8 +11,12 @@ from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
-from skdroso.metrics import make_sequential_pr_scorer, recall_at_1, sequential_pr_auc
-from skdroso.metrics._scorer import _predict_with_confidence
+from skdroso.metrics import (
+    make_sequential_pr_scorer,
+    predict_with_confidence,
+    recall_at_1,
+    sequential_pr_auc,
+)
 from skdroso.model_selection import TraversalSplit
 
 N_PLACES = 12
@@ -71,7 +75,7 @@ class CountingLogisticRegression(LogisticRegression):
 def test_multiclass_place_and_confidence_are_predict_and_row_max(model, scores):
     X, y = stacked_traversals(noise=0.8)
     model.fit(X[:N_PLACES], y[:N_PLACES])
-    y_pred, confidence = _predict_with_confidence(model, X[N_PLACES:])
+    y_pred, confidence = predict_with_confidence(model, X[N_PLACES:])
     np.testing.assert_array_equal(y_pred, model.predict(X[N_PLACES:]))
     np.testing.assert_allclose(
         confidence, getattr(model, scores)(X[N_PLACES:]).max(axis=1)
@@ -85,7 +89,7 @@ def test_binary_decision_function_uses_margin():
     X = rng.normal(size=(40, 3))
     y = np.where(X[:, 0] + 0.5 * rng.normal(size=40) > 0, 7, 3)
     model = LogisticRegression().fit(X, y)
-    y_pred, confidence = _predict_with_confidence(model, X)
+    y_pred, confidence = predict_with_confidence(model, X)
     np.testing.assert_array_equal(y_pred, model.predict(X))
     np.testing.assert_allclose(confidence, np.abs(model.decision_function(X)))
     # |margin| ranks queries as the larger of the two probabilities does.
@@ -120,7 +124,7 @@ def test_scorer_values_on_pipeline_and_proba_model(recall):
         CentroidProbaClassifier(),
     ):
         model.fit(X_ref, y_ref)
-        y_pred, confidence = _predict_with_confidence(model, X_query)
+        y_pred, confidence = predict_with_confidence(model, X_query)
         scorer = make_sequential_pr_scorer(recall=recall)
         assert scorer(model, X_query, y_query) == pytest.approx(
             sequential_pr_auc(y_query, y_pred, confidence, recall=recall)
@@ -221,3 +225,52 @@ def test_grid_search_in_parallel():
 def test_make_scorer_rejects_bad_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_sequential_pr_scorer(**kwargs)
+
+
+def test_predict_with_confidence_returns_the_scores_it_ranked():
+    X, y = stacked_traversals(noise=0.8)
+    model = LogisticRegression().fit(X[:N_PLACES], y[:N_PLACES])
+    y_pred, confidence, scores = predict_with_confidence(
+        model, X[N_PLACES:], return_scores=True
+    )
+    np.testing.assert_allclose(scores, model.decision_function(X[N_PLACES:]))
+    np.testing.assert_array_equal(y_pred, model.classes_[scores.argmax(axis=1)])
+    np.testing.assert_array_equal(confidence, scores.max(axis=1))
+
+
+def test_predict_with_confidence_passes_predict_params():
+    class GroupedScores(LogisticRegression):
+        def decision_function(self, X, groups=None):
+            self.groups_seen_ = groups
+            return super().decision_function(X)
+
+    X, y = stacked_traversals()
+    model = GroupedScores().fit(X[:N_PLACES], y[:N_PLACES])
+    predict_with_confidence(model, X[N_PLACES:], groups=np.ones(N_PLACES))
+    np.testing.assert_array_equal(model.groups_seen_, np.ones(N_PLACES))
+
+
+def test_routing_gives_groups_to_the_splitter_not_to_a_plain_model():
+    """Issue 19: with routing on, groups= of cross_validate must not make the scorer raise."""
+    import sklearn
+    from sklearn.utils.metadata_routing import get_routing_for_object
+
+    X, y = stacked_traversals(noise=0.8)
+    groups = np.repeat(["reference", "query"], N_PLACES)
+    scoring = {
+        "pr_auc": make_sequential_pr_scorer(tolerance=1),
+        "r1": make_sequential_pr_scorer(metric="recall_at_1"),
+    }
+    plain = cross_validate(
+        LogisticRegression(), X, y, groups=groups, cv=TraversalSplit(), scoring=scoring
+    )
+    with sklearn.config_context(enable_metadata_routing=True):
+        routed = cross_validate(
+            LogisticRegression(), X, y, params={"groups": groups}, cv=TraversalSplit(),
+            scoring=scoring,
+        )
+        request = get_routing_for_object(scoring["pr_auc"]).score.requests
+    assert request == {"groups": False}
+    for key in ("test_pr_auc", "test_r1"):
+        np.testing.assert_allclose(routed[key], plain[key])
+    assert 0 < plain["test_r1"][0] < 1  # a real score, not a trivial one

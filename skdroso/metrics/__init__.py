@@ -1,7 +1,7 @@
-"""Evaluation of place recognition: precision-recall, recall@K, R@100P, scorer, display."""
+"""Evaluation of place recognition: confidence, precision-recall, recall@K, R@100P, scorer, display."""
 
 from ._display import SequentialPRDisplay
-from ._scorer import make_sequential_pr_scorer
+from ._scorer import make_sequential_pr_scorer, predict_with_confidence
 from ._sequential import (
     recall_at_1,
     recall_at_100_precision,
@@ -13,6 +13,7 @@ from ._sequential import (
 __all__ = [
     "SequentialPRDisplay",
     "make_sequential_pr_scorer",
+    "predict_with_confidence",
     "recall_at_1",
     "recall_at_100_precision",
     "recall_at_k",

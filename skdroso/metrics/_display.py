@@ -1,9 +1,12 @@
 """Plot of the sequential precision-recall curve."""
 
+import warnings
+
 from sklearn.metrics import auc
 
-from ._scorer import _predict_with_confidence
-from ._sequential import _fill_doc, sequential_precision_recall_curve
+from .._utils.deprecation import DEPRECATED, DEPRECATED_IN, REMOVED_IN, renamed
+from ._scorer import predict_with_confidence
+from ._sequential import _metric_doc, sequential_precision_recall_curve
 
 _RECALL_LABELS = {
     "matches": "Recall (correct accepted / all correct matches)",
@@ -34,12 +37,23 @@ def _label_conventions(ax):
             line.set_label(f"{label} ({note})")
     ax.set_xlabel(_MIXED_LABEL)
 
-_fill_plot_doc = _fill_doc(
-    ax="""ax : matplotlib Axes, default=None
-    Axes to draw on; a new figure when None.""",
-    kwargs="""**kwargs : dict
-    Passed to ``ax.plot``; they override the defaults, ``label`` too.""",
+_plot_doc = _metric_doc.extend(
+    ax="""\
+        ax : matplotlib Axes, default={default}
+            Axes to draw on; a new figure when None.""",
+    kwargs="""\
+        **kwargs : dict
+            Passed to ``ax.plot``; they override the defaults, ``label`` too.""",
 )
+
+
+def _warn_attribute(old, new):
+    warnings.warn(
+        f"SequentialPRDisplay.{old} is deprecated since {DEPRECATED_IN} and will be"
+        f" removed in {REMOVED_IN}; read SequentialPRDisplay.{new}.",
+        FutureWarning,
+        stacklevel=3,
+    )
 
 
 def _import_pyplot(caller_name):
@@ -53,6 +67,7 @@ def _import_pyplot(caller_name):
     return plt
 
 
+@_plot_doc
 class SequentialPRDisplay:
     """Sequential precision-recall curve, like ``PrecisionRecallDisplay``.
 
@@ -65,22 +80,31 @@ class SequentialPRDisplay:
         Precision values, as returned by
         :func:`sequential_precision_recall_curve`.
 
-    recall : ndarray
-        Recall values of the same points.
+    recall_values : ndarray
+        Recall values of the same points (the second array returned by
+        :func:`sequential_precision_recall_curve`).
 
-    pr_auc : float, default=None
+    pr_auc : float, default={default}
         Area under the curve, shown in the legend when given.
 
-    tolerance : int, default=None
+    tolerance : int, default={default}
         Frame tolerance of the curve, shown in the legend when given.
 
-    recall_convention : {"matches", "queries"}, default="matches"
-        Which recall the values are; it names the x axis. Where curves of
-        both conventions are drawn on one axes, the x axis says so and each
+    recall : {"matches", "queries"}, default={default}
+        Recall convention of the values, as everywhere in
+        :mod:`skdroso.metrics`; it names the x axis. Where curves of both
+        conventions are drawn on one axes, the x axis says so and each
         curve's label names its own convention.
 
-    estimator_name : str, default=None
+    name : str, default={default}
         Name in the legend.
+
+    recall_convention : {"matches", "queries"}
+        Deprecated old name of ``recall`` (renamed in 0.1, removed in 0.3).
+
+    estimator_name : str
+        Deprecated old name of ``name``, as in scikit-learn 1.8 (renamed in
+        0.1, removed in 0.3).
 
     Attributes
     ----------
@@ -96,6 +120,15 @@ class SequentialPRDisplay:
     See Also
     --------
     sequential_precision_recall_curve : The curve itself.
+    predict_with_confidence : The predictions and confidences it plots.
+
+    Notes
+    -----
+    Until 0.1 the values were passed as ``recall=`` and the convention as
+    ``recall_convention=``; ``recall`` now names the convention, as in the
+    metrics. ``SequentialPRDisplay(precision, values)`` is unchanged; an
+    array passed as ``recall=`` is still taken as the values, with a
+    :class:`FutureWarning`, until 0.3.
 
     Examples
     --------
@@ -109,37 +142,74 @@ class SequentialPRDisplay:
     'DrosoNet (AUC = 1.00, tolerance = 1)'
     >>> display.ax_.get_xlabel()
     'Recall (correct accepted / all correct matches)'
+    >>> display.recall, display.recall_values
+    ('matches', array([1.        , 1.        , 0.33333333, 0.        ]))
     """
 
     def __init__(
         self,
         precision,
-        recall,
+        recall_values=None,
         *,
         pr_auc=None,
         tolerance=None,
-        recall_convention="matches",
-        estimator_name=None,
+        recall="matches",
+        name=None,
+        recall_convention=DEPRECATED,
+        estimator_name=DEPRECATED,
     ):
+        if not isinstance(recall, str):  # the values, under their name before 0.1
+            if recall_values is not None:
+                raise TypeError(
+                    "SequentialPRDisplay: recall= names the recall convention"
+                    ' ("matches" or "queries"); pass the values as recall_values='
+                    " (or second, by position)."
+                )
+            warnings.warn(
+                "SequentialPRDisplay: the values as recall= are deprecated since"
+                f" {DEPRECATED_IN} and will be refused in {REMOVED_IN}: recall= names"
+                ' the convention ("matches" or "queries"), as in skdroso.metrics;'
+                " pass the values as recall_values= (or second, by position).",
+                FutureWarning,
+                stacklevel=2,
+            )
+            recall_values, recall = recall, "matches"
+        if recall_values is None:
+            raise TypeError("SequentialPRDisplay needs recall_values, the recall of each point.")
         self.precision = precision
-        self.recall = recall
+        self.recall_values = recall_values
         self.pr_auc = pr_auc
         self.tolerance = tolerance
-        self.recall_convention = recall_convention
-        self.estimator_name = estimator_name
+        self.recall = renamed(
+            "SequentialPRDisplay", "recall_convention", recall_convention, "recall",
+            recall, "matches",
+        )
+        self.name = renamed("SequentialPRDisplay", "estimator_name", estimator_name, "name", name)
 
-    @_fill_plot_doc
+    @property
+    def recall_convention(self):
+        """Deprecated: the recall convention, now :attr:`recall` (removed in 0.3)."""
+        _warn_attribute("recall_convention", "recall")
+        return self.recall
+
+    @property
+    def estimator_name(self):
+        """Deprecated: the name in the legend, now :attr:`name` (removed in 0.3)."""
+        _warn_attribute("estimator_name", "name")
+        return self.name
+
+    @_plot_doc
     def plot(self, ax=None, *, name=None, **kwargs):
         """Plot the curve.
 
         Parameters
         ----------
-        %(ax)s
+        {ax}
 
-        name : str, default=None
-            Name in the legend; ``estimator_name`` when None.
+        name : str, default={default}
+            Name in the legend; the display's ``name`` when None.
 
-        %(kwargs)s
+        {kwargs}
 
         Returns
         -------
@@ -149,7 +219,12 @@ class SequentialPRDisplay:
         plt = _import_pyplot(f"{type(self).__name__}.plot")
         if ax is None:
             _, ax = plt.subplots()
-        name = self.estimator_name if name is None else name
+        if self.recall not in _RECALL_LABELS:
+            raise ValueError(
+                f"SequentialPRDisplay: recall={self.recall!r} is not a recall convention;"
+                ' pass "matches" or "queries".'
+            )
+        name = self.name if name is None else name
         details = []
         if self.pr_auc is not None:
             details.append(f"AUC = {self.pr_auc:0.2f}")
@@ -160,8 +235,8 @@ class SequentialPRDisplay:
             label = f"{name} ({label})" if label else name
         # Straight segments, not steps: the drawn area is the trapezoidal AUC.
         line_kwargs = {"label": label or None, **kwargs}
-        (self.line_,) = ax.plot(self.recall, self.precision, **line_kwargs)
-        self.line_.set_gid(_GID + self.recall_convention)
+        (self.line_,) = ax.plot(self.recall_values, self.precision, **line_kwargs)
+        self.line_.set_gid(_GID + self.recall)
         ax.set(ylabel="Precision", xlim=(-0.01, 1.01), ylim=(-0.01, 1.01))
         _label_conventions(ax)
         if self.line_.get_label() and not self.line_.get_label().startswith("_"):
@@ -170,7 +245,7 @@ class SequentialPRDisplay:
         return self
 
     @classmethod
-    @_fill_plot_doc
+    @_plot_doc
     def from_estimator(
         cls, estimator, X, y, *, tolerance=0, recall="matches", name=None, ax=None,
         **kwargs,
@@ -192,23 +267,23 @@ class SequentialPRDisplay:
         y : array-like of shape (n_queries,)
             True place of each query.
 
-        %(tolerance)s
+        {tolerance}
 
-        %(recall)s
+        {recall}
 
         name : str, default=None
             Name in the legend; the estimator's class name when None.
 
-        %(ax)s
+        {ax}
 
-        %(kwargs)s
+        {kwargs}
 
         Returns
         -------
         display : SequentialPRDisplay
         """
         _import_pyplot(f"{cls.__name__}.from_estimator")
-        y_pred, confidence = _predict_with_confidence(estimator, X)
+        y_pred, confidence = predict_with_confidence(estimator, X)
         name = type(estimator).__name__ if name is None else name
         return cls.from_predictions(
             y, y_pred, confidence, tolerance=tolerance, recall=recall, name=name,
@@ -216,7 +291,7 @@ class SequentialPRDisplay:
         )
 
     @classmethod
-    @_fill_plot_doc
+    @_plot_doc
     def from_predictions(
         cls, y_true, y_pred, y_score, *, tolerance=0, recall="matches", name=None,
         ax=None, **kwargs,
@@ -225,22 +300,22 @@ class SequentialPRDisplay:
 
         Parameters
         ----------
-        %(y_true)s
+        {y_true}
 
-        %(y_pred)s
+        {y_pred}
 
-        %(y_score)s
+        {y_score}
 
-        %(tolerance)s
+        {tolerance}
 
-        %(recall)s
+        {recall}
 
         name : str, default=None
             Name in the legend.
 
-        %(ax)s
+        {ax}
 
-        %(kwargs)s
+        {kwargs}
 
         Returns
         -------
@@ -255,7 +330,7 @@ class SequentialPRDisplay:
             recall_values,
             pr_auc=float(auc(recall_values, precision)),
             tolerance=tolerance,
-            recall_convention=recall,
-            estimator_name=name,
+            recall=recall,
+            name=name,
         )
         return display.plot(ax=ax, **kwargs)

@@ -15,7 +15,7 @@ from ._sequential import (
     _RECALL_CONVENTIONS,
     _TOLERANCE,
     _check_tolerance,
-    _fill_doc,
+    _metric_doc,
     recall_at_1,
     recall_at_100_precision,
     recall_at_k,
@@ -61,18 +61,80 @@ def _best_and_confidence(classes, scores):
     return classes[best], scores[np.arange(best.size), best]
 
 
-def _predict_with_confidence(estimator, X, **params):
-    """Predicted place and confidence of each row of ``X``, from one model call.
+def predict_with_confidence(estimator, X, *, return_scores=False, **predict_params):
+    """Predicted place and confidence of each query, from one call of the model.
 
-    The predicted place is ``classes_[argmax]`` of :func:`_place_scores` (the
-    rule of ``predict`` for linear models, DrosoNet and the voting ensemble)
-    and the confidence is the maximum of the row; with two classes and a 1-D
-    decision function ``d``, that is ``classes_[int(d > 0)]`` and ``abs(d)``.
-    ``params`` go to the prediction method.
+    This defines what a prediction's confidence is in skdroso, so what the
+    precision-recall curves threshold (:func:`sequential_precision_recall_curve`,
+    :func:`sequential_pr_auc`, :func:`recall_at_100_precision`), what
+    :func:`make_sequential_pr_scorer` scores and what
+    :class:`SequentialPRDisplay` and the command line draw: the scores of the
+    places are ``estimator.decision_function(X)`` where the estimator has one
+    (DrosoNet, the voting ensemble, linear models), else
+    ``estimator.predict_proba(X)``; the predicted place is ``classes_`` of the
+    row's best score (the lowest column on ties, the rule of ``predict`` for
+    those models) and the confidence is that best score. With two places and a
+    1-D decision function ``d`` (scikit-learn's binary convention), the scores
+    are the columns ``(-d, d)``: the place ``classes_[int(d > 0)]`` with
+    confidence ``abs(d)``.
+
+    Parameters
+    ----------
+    estimator : fitted classifier or pipeline
+        Has ``classes_`` and ``decision_function`` or ``predict_proba``.
+
+    X : array-like or sequence of images
+        The queries, as the estimator takes them.
+
+    return_scores : bool, default=False
+        Also return the score of every place, for figures that rank places
+        (:func:`recall_at_k`).
+
+    **predict_params : dict
+        Passed to the prediction method, such as the ``groups`` (sequences) of
+        a :class:`~skdroso.sequence.SequenceMatcher`.
+
+    Returns
+    -------
+    y_pred : ndarray of shape (n_queries,)
+        Predicted place of each query, taken from ``classes_``.
+
+    confidence : ndarray of shape (n_queries,)
+        Its score: the maximum of the row.
+
+    scores : ndarray of shape (n_queries, n_classes)
+        Only with ``return_scores=True``: the score of every place, columns in
+        the order of ``classes_``.
+
+    Raises
+    ------
+    TypeError
+        When the estimator has neither ``decision_function`` nor
+        ``predict_proba``: its predictions have no confidence.
+
+    See Also
+    --------
+    make_sequential_pr_scorer : Scores a model from the same call.
+    sequential_precision_recall_curve : The curve of these predictions.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn.neighbors import KNeighborsClassifier
+    >>> from skdroso.metrics import predict_with_confidence
+    >>> X, y = np.arange(4.0).reshape(-1, 1), np.arange(4)
+    >>> model = KNeighborsClassifier(n_neighbors=2).fit(X, y)
+    >>> y_pred, confidence = predict_with_confidence(model, [[0.2], [2.5]])
+    >>> y_pred, confidence
+    (array([0, 2]), array([0.5, 0.5]))
+    >>> predict_with_confidence(model, [[0.2]], return_scores=True)[2]
+    array([[0.5, 0.5, 0. , 0. ]])
     """
-    return _best_and_confidence(
-        estimator.classes_, _place_scores(estimator, X, **params)
-    )
+    scores = _place_scores(estimator, X, **predict_params)
+    y_pred, confidence = _best_and_confidence(estimator.classes_, scores)
+    if return_scores:
+        return y_pred, confidence, scores
+    return y_pred, confidence
 
 
 class _SequentialPRScorer(_MetadataRequester):
@@ -81,6 +143,13 @@ class _SequentialPRScorer(_MetadataRequester):
     ``groups`` goes to the estimator's prediction method: the sequences of a
     :class:`~skdroso.sequence.SequenceMatcher`. Under metadata routing, a
     search passes it once requested with ``set_score_request(groups=...)``.
+
+    By default the scorer does not request ``groups`` (its request is
+    ``False``), so that ``cross_validate(model, X, y, groups=g, ...)`` with
+    routing enabled gives the groups to the splitter alone, as scikit-learn
+    does without routing, whatever the model. It cannot request them only for
+    sequence models: a search reads the scorer's request once, before any
+    estimator is fitted or scored, and a grid may hold models of both kinds.
     """
 
     def __init__(self, tolerance, recall, metric, k):
@@ -117,7 +186,8 @@ class _SequentialPRScorer(_MetadataRequester):
         if hasattr(self, "_metadata_request"):
             return get_routing_for_object(self._metadata_request)
         requests = MetadataRequest(owner=self)
-        requests.score.add_request(param="groups", alias=None)
+        # not requested: groups passed to a search go to its splitter only
+        requests.score.add_request(param="groups", alias=False)
         return requests
 
     def __call__(self, estimator, X, y, groups=None):
@@ -156,15 +226,15 @@ class _SequentialPRScorer(_MetadataRequester):
     },
     prefer_skip_nested_validation=True,
 )
-@_fill_doc()
+@_metric_doc
 def make_sequential_pr_scorer(*, tolerance=0, recall="matches", metric="pr_auc", k=1):
     """Make a scorer for GridSearchCV, cross_validate and scoring dicts.
 
     Parameters
     ----------
-    %(tolerance)s
+    {tolerance}
 
-    recall : {"matches", "queries"}, default="matches"
+    recall : {"matches", "queries"}, default={default}
         Recall convention of the curve, see
         :func:`sequential_precision_recall_curve`. Used by ``"pr_auc"`` and
         ``"recall_at_100_precision"``.

@@ -1,7 +1,5 @@
 """Precision-recall of single-best-match place recognition with a frame tolerance."""
 
-import re
-import textwrap
 import warnings
 from numbers import Integral
 
@@ -11,6 +9,7 @@ from sklearn.metrics import auc
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 
 from .._base import chunk_slices
+from .._utils.docstrings import fill_doc
 
 _RECALL_CONVENTIONS = ("matches", "queries")
 _TOLERANCE = Interval(Integral, 0, None, closed="left")
@@ -25,43 +24,32 @@ _CONSTRAINTS = {
     "recall": [StrOptions(set(_RECALL_CONVENTIONS))],
 }
 
-# Parameter entries written once; a docstring line "%(name)s" is replaced by one.
-_SHARED_DOCS = {
-    "y_true": """y_true : array-like of shape (n_queries,)
-    True place of each query, as an integer index along the route
-    (integer-valued floats are accepted).""",
-    "y_pred": """y_pred : array-like of shape (n_queries,)
-    Predicted place of each query, in the same index units.""",
-    "y_score": """y_score : array-like of shape (n_queries,)
-    Confidence of each prediction: its best score, e.g. the maximum of the
-    row of ``decision_function``. Must be finite.""",
-    "tolerance": """tolerance : int, default=0
-    Largest place-index distance that still counts as correct. The paper's
-    "within 3 frames" is ``tolerance=1``, "within 5 frames" is 2. The
-    default 0 (exact place) is the strictest figure and never flatters a
-    model; the tolerance belongs to the data set, so pass it: the loaders
-    store it as ``data.tolerance``.""",
-    "recall": """recall : {"matches", "queries"}, default="matches"
-    Recall convention, see :func:`sequential_precision_recall_curve`.""",
-}
-
-
-def _fill_doc(**docs):
-    """Decorator putting the shared parameter entries (and ``docs``) in a docstring."""
-    docs = {**_SHARED_DOCS, **docs}
-
-    def fill(obj):
-        if obj.__doc__ is None:  # python -OO
-            return obj
-        obj.__doc__ = re.sub(
-            r"^( *)%\((\w+)\)s$",
-            lambda match: textwrap.indent(docs[match.group(2)], match.group(1)),
-            obj.__doc__,
-            flags=re.MULTILINE,
-        )
-        return obj
-
-    return fill
+# Parameter entries written once; a docstring line "{name}" is replaced by one
+# and "default={default}" by the signature's default (skdroso._utils.docstrings).
+_metric_doc = fill_doc.extend(
+    y_true="""\
+        y_true : array-like of shape (n_queries,)
+            True place of each query, as an integer index along the route
+            (integer-valued floats are accepted).""",
+    y_pred="""\
+        y_pred : array-like of shape (n_queries,)
+            Predicted place of each query, in the same index units.""",
+    y_score="""\
+        y_score : array-like of shape (n_queries,)
+            Confidence of each prediction: its best score, e.g. the maximum of the
+            row of ``decision_function`` (see :func:`predict_with_confidence`).
+            Must be finite.""",
+    tolerance="""\
+        tolerance : int, default={default}
+            Largest place-index distance that still counts as correct. The paper's
+            "within 3 frames" is ``tolerance=1``, "within 5 frames" is 2. The
+            default 0 (exact place) is the strictest figure and never flatters a
+            model; the tolerance belongs to the data set, so pass it: the loaders
+            store it as ``data.tolerance``.""",
+    recall="""\
+        recall : {"matches", "queries"}, default={default}
+            Recall convention, see :func:`sequential_precision_recall_curve`.""",
+)
 
 
 def _as_1d(name, values):
@@ -161,7 +149,7 @@ def _correct_and_confidence(y_true, y_pred, y_score, tolerance):
 
 
 @validate_params(_CONSTRAINTS, prefer_skip_nested_validation=True)
-@_fill_doc()
+@_metric_doc
 def sequential_precision_recall_curve(
     y_true, y_pred, y_score, *, tolerance=0, recall="matches"
 ):
@@ -174,15 +162,15 @@ def sequential_precision_recall_curve(
 
     Parameters
     ----------
-    %(y_true)s
+    {y_true}
 
-    %(y_pred)s
+    {y_pred}
 
-    %(y_score)s
+    {y_score}
 
-    %(tolerance)s
+    {tolerance}
 
-    recall : {"matches", "queries"}, default="matches"
+    recall : {"matches", "queries"}, default={default}
         Denominator of recall.
 
         - ``"matches"`` (VPR-Bench and the DrosoNet paper): correct accepted
@@ -265,7 +253,7 @@ def sequential_precision_recall_curve(
 
 
 @validate_params(_CONSTRAINTS, prefer_skip_nested_validation=True)
-@_fill_doc()
+@_metric_doc
 def sequential_pr_auc(y_true, y_pred, y_score, *, tolerance=0, recall="matches"):
     """Area under the sequential precision-recall curve.
 
@@ -276,15 +264,15 @@ def sequential_pr_auc(y_true, y_pred, y_score, *, tolerance=0, recall="matches")
 
     Parameters
     ----------
-    %(y_true)s
+    {y_true}
 
-    %(y_pred)s
+    {y_pred}
 
-    %(y_score)s
+    {y_score}
 
-    %(tolerance)s
+    {tolerance}
 
-    recall : {"matches", "queries"}, default="matches"
+    recall : {"matches", "queries"}, default={default}
         Recall convention, see :func:`sequential_precision_recall_curve`.
         With ``"queries"`` the curve ends at recall :func:`recall_at_1`, so
         the area is at most recall@1: it rewards both a high share of correct
@@ -323,17 +311,17 @@ def sequential_pr_auc(y_true, y_pred, y_score, *, tolerance=0, recall="matches")
     {key: _CONSTRAINTS[key] for key in ("y_true", "y_pred", "tolerance")},
     prefer_skip_nested_validation=True,
 )
-@_fill_doc()
+@_metric_doc
 def recall_at_1(y_true, y_pred, *, tolerance=0):
     """Share of queries whose best match is within ``tolerance`` places.
 
     Parameters
     ----------
-    %(y_true)s
+    {y_true}
 
-    %(y_pred)s
+    {y_pred}
 
-    %(tolerance)s
+    {tolerance}
 
     Returns
     -------
@@ -411,7 +399,7 @@ def _top_k_mask(scores, k):
     },
     prefer_skip_nested_validation=True,
 )
-@_fill_doc()
+@_metric_doc
 def recall_at_k(y_true, y_score, *, k=1, tolerance=0, labels=None):
     """Share of queries with a correct place among their ``k`` best-scored places.
 
@@ -422,7 +410,7 @@ def recall_at_k(y_true, y_score, *, k=1, tolerance=0, labels=None):
 
     Parameters
     ----------
-    %(y_true)s
+    {y_true}
 
     y_score : array-like of shape (n_queries, n_places)
         Score of every place for every query, greater is better, e.g.
@@ -433,7 +421,7 @@ def recall_at_k(y_true, y_score, *, k=1, tolerance=0, labels=None):
     k : int, default=1
         Number of best places looked at per query.
 
-    %(tolerance)s
+    {tolerance}
 
     labels : array-like of shape (n_places,), default=None
         Place index of each column of ``y_score``, e.g. the model's
@@ -493,7 +481,7 @@ def recall_at_k(y_true, y_score, *, k=1, tolerance=0, labels=None):
 
 
 @validate_params(_CONSTRAINTS, prefer_skip_nested_validation=True)
-@_fill_doc()
+@_metric_doc
 def recall_at_100_precision(y_true, y_pred, y_score, *, tolerance=0, recall="matches"):
     """Largest recall reached with no wrong match accepted (R@100P).
 
@@ -506,15 +494,15 @@ def recall_at_100_precision(y_true, y_pred, y_score, *, tolerance=0, recall="mat
 
     Parameters
     ----------
-    %(y_true)s
+    {y_true}
 
-    %(y_pred)s
+    {y_pred}
 
-    %(y_score)s
+    {y_score}
 
-    %(tolerance)s
+    {tolerance}
 
-    %(recall)s
+    {recall}
         With ``"matches"`` the figure is a share of the correct matches, with
         ``"queries"`` a share of all queries (at most :func:`recall_at_1`).
 
