@@ -10,7 +10,7 @@ import sys
 import time
 
 
-def _is_terminal(stream):
+def is_terminal(stream):
     isatty = getattr(stream, "isatty", None)
     try:
         return bool(isatty and isatty())
@@ -66,7 +66,7 @@ class Progress:
         self._bar = None
         self._shown_tenth = -1
         self._start = time.perf_counter()
-        tqdm = _tqdm() if self.enabled and _is_terminal(self.stream) else None
+        tqdm = _tqdm() if self.enabled and is_terminal(self.stream) else None
         if tqdm is not None:
             self._bar = tqdm(
                 total=self.total, desc=description, file=self.stream, leave=True,

@@ -236,7 +236,7 @@ def test_progress_stays_out_of_logs_unless_asked(in_route):
 
 
 def test_progress_is_on_by_default_on_a_terminal(in_route, monkeypatch, capsys):
-    monkeypatch.setattr("skdroso._cli._is_terminal", lambda stream: True)
+    monkeypatch.setattr("skdroso._cli.common.is_terminal", lambda stream: True)
     main(["train", "--reference", "ref", "--out", "m.skdroso", "--n-estimators", "3"])
     assert "members fitted" in capsys.readouterr().err
     main(["train", "--reference", "ref", "--out", "m.skdroso", "--n-estimators", "3",

@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 from sklearn.utils._param_validation import InvalidParameterError
 
-from skdroso.datasets import load_traversal, load_traversal_pair, make_traversals
+from skdroso.datasets import (
+    condition_presets,
+    load_traversal,
+    load_traversal_pair,
+    make_traversals,
+)
 from skdroso.preprocessing import ImagePreprocessor
 
 
@@ -188,3 +193,12 @@ def test_neighbouring_places_look_alike_and_default_is_hard():
 def test_make_traversals_errors(kwargs, error, match):
     with pytest.raises(error, match=match):
         make_traversals(**{"n_places": 5, **kwargs})
+
+
+def test_condition_presets_are_what_make_traversals_applies():
+    presets = condition_presets()
+    assert sorted(presets) == ["default", "hard", "mild", "none"]
+    for name, settings in presets.items():
+        assert make_traversals(4, conditions=name, random_state=0).conditions == settings
+    presets["hard"]["noise"] = 99.0  # a copy: the presets themselves stay
+    assert condition_presets()["hard"]["noise"] == 0.15

@@ -457,7 +457,9 @@ def test_11_cli_checks_the_destination_before_the_work(tmp_path, monkeypatch, ca
         raise AssertionError("the work started before the destination was checked")
 
     for name in ("load_traversal", "load_traversal_pair", "make_traversals", "evaluate_models"):
-        monkeypatch.setattr(_cli, name, no_work)
+        for module in (_cli.common, _cli.evaluate, _cli.train, _cli.predict, _cli.tune):
+            if hasattr(module, name):
+                monkeypatch.setattr(module, name, no_work)
     assert _cli.main(args) == 2
     stderr = capsys.readouterr().err
     assert message in stderr and ".tmp" not in stderr

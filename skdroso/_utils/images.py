@@ -5,6 +5,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+#: File endings read as images (lower case), in folders and as single files.
+IMAGE_EXTENSIONS = (".bmp", ".jpeg", ".jpg", ".pgm", ".png", ".ppm", ".tif", ".tiff")
+
 
 def read_image(path):
     """Read an image file as OpenCV stores it (BGR or BGRA, any bit depth).

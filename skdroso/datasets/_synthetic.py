@@ -37,6 +37,34 @@ CONDITION_PRESETS = {
 _N_LANES = 4
 
 
+def condition_presets():
+    """The named query conditions of :func:`make_traversals` and their settings.
+
+    ``make_traversals(conditions=name)`` applies the settings of ``name``;
+    a dict of settings of your own is accepted too (see
+    :func:`make_traversals` for what each setting does).
+
+    Returns
+    -------
+    presets : dict of str to dict
+        A new dict at each call: preset name -> ``{setting: value}``, every
+        setting given.
+
+    See Also
+    --------
+    make_traversals : The synthetic traversals these conditions change.
+
+    Examples
+    --------
+    >>> from skdroso.datasets import condition_presets
+    >>> sorted(condition_presets())
+    ['default', 'hard', 'mild', 'none']
+    >>> condition_presets()["hard"]["noise"]
+    0.15
+    """
+    return {name: dict(settings) for name, settings in CONDITION_PRESETS.items()}
+
+
 @lru_cache(maxsize=1)
 def _panorama():
     """``china.jpg`` and ``flower.jpg`` side by side, float32 RGB in [0, 1]."""
@@ -180,9 +208,9 @@ def make_traversals(
         places, the closer (and the more alike) neighbours are.
 
     conditions : {"none", "mild", "default", "hard"} or dict, default="default"
-        How the query differs from the reference: a preset, or a dict of the
-        keys below; keys left out of a dict mean no change. In the order they
-        are applied:
+        How the query differs from the reference: a preset (their settings:
+        :func:`condition_presets`), or a dict of the keys below; keys left out
+        of a dict mean no change. In the order they are applied:
 
         ========== ======================================== ===== ==== ======= ====
         key        meaning (neutral value)                  none  mild default hard

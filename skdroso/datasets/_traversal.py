@@ -10,12 +10,11 @@ import numpy as np
 from sklearn.utils import Bunch
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 
-from .._utils.images import bgr_to_rgb, read_image
+from .._utils.images import IMAGE_EXTENSIONS, bgr_to_rgb, read_image
 from ._frames import FrameSelection
 from ._rosbag import is_bag, read_bag
 from ._video import can_open, read_video
 
-IMAGE_EXTENSIONS = (".bmp", ".jpeg", ".jpg", ".pgm", ".png", ".ppm", ".tif", ".tiff")
 
 
 def _natural_key(name):

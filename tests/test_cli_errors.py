@@ -1,0 +1,62 @@
+"""Which exceptions the command line reports as the user's errors, and which as bugs."""
+
+import numpy as np
+import pytest
+
+from skdroso import DrosoNetClassifier
+from skdroso._cli import CommandError, is_user_error, main
+from skdroso._cli import evaluate as evaluate_command
+from skdroso.io import load
+
+
+def _caught(function, *args):
+    try:
+        function(*args)
+    except Exception as exc:  # noqa: BLE001 - the test looks at whatever it raised
+        return exc
+    raise AssertionError("expected an exception")
+
+
+def _numpy_bug():
+    return np.zeros(3) + np.zeros(4)  # ValueError from inside numpy: a bug
+
+
+def _library_os_error():
+    raise OSError("a library's own failure, about no path")
+
+
+def test_validation_errors_and_path_errors_are_the_users():
+    X = np.random.RandomState(0).rand(4, 16)
+    assert is_user_error(CommandError("no such place"))
+    # skdroso's own checks
+    assert is_user_error(_caught(DrosoNetClassifier().fit, X, np.zeros(4)))  # one class
+    # scikit-learn's parameter and data checks, called by the estimators
+    assert is_user_error(_caught(DrosoNetClassifier(n_neurons=0).fit, X, np.arange(4)))
+    assert is_user_error(_caught(DrosoNetClassifier().fit, X[:, :, None], np.arange(4)))
+    # the operating system's errors name their path; skdroso's name the user's file
+    assert is_user_error(_caught(open, "/no/such/folder/file"))
+    assert is_user_error(_caught(load, "/no/such/model.skdroso"))
+
+
+def test_other_exceptions_are_bugs():
+    assert not is_user_error(_caught(_numpy_bug))
+    assert not is_user_error(_caught(_library_os_error))
+    assert not is_user_error(_caught(lambda: {}["key"]))
+    assert not is_user_error(ValueError("never raised, so from nowhere"))
+
+
+def test_a_user_error_prints_one_line_and_exits_2(tmp_path, capsys):
+    (tmp_path / "ref").mkdir()
+    status = main(["evaluate", "--reference", str(tmp_path / "ref"), "--query",
+                   str(tmp_path / "ref"), "--tolerance", "1", "--out-dir", str(tmp_path)])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert err.startswith("skdroso: error: ") and "empty" in err
+    assert "Traceback" not in err
+
+
+def test_a_bug_keeps_its_traceback(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(evaluate_command, "make_traversals", lambda *a, **k: _numpy_bug())
+    with pytest.raises(ValueError, match="broadcast"):
+        main(["demo", "--n-places", "10", "--out-dir", str(tmp_path), "-q"])
+    assert "skdroso: error" not in capsys.readouterr().err
