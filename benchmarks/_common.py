@@ -11,16 +11,15 @@ which slow a current numpy::
 import os
 import platform
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from skdroso._bench import markdown_table  # one table formatter for CLI and benchmarks
+# one measurement and one table formatter for the command line and the benchmarks
+from skdroso._bench import fit_and_score, markdown_table
 from skdroso.datasets import load_traversal_pair
-from skdroso.metrics import predict_with_confidence, recall_at_1, sequential_pr_auc
 from skdroso.preprocessing import ImagePreprocessor
 
 __all__ = [
@@ -150,9 +149,9 @@ def load_dataset(name, *, patch_normalization=8):
 def evaluate(model, X_ref, y_ref, X_q, y_q, tolerance, *, fit=True):
     """Fit ``model`` on the reference rows and score it on the query rows.
 
-    The predicted place and its confidence (the maximum of
-    ``decision_function``, else of ``predict_proba``) come from one call, as
-    in :func:`skdroso.metrics.make_sequential_pr_scorer`.
+    :func:`skdroso._bench.fit_and_score`, the measurement of ``skdroso
+    evaluate``: the predicted place and its confidence come from one call
+    (:func:`skdroso.metrics.predict_with_confidence`).
 
     Returns
     -------
@@ -162,23 +161,12 @@ def evaluate(model, X_ref, y_ref, X_q, y_q, tolerance, *, fit=True):
     y_pred, confidence : ndarrays
         For the PR curves.
     """
-    fit_s = None
-    if fit:
-        start = time.perf_counter()
-        model.fit(X_ref, y_ref)
-        fit_s = time.perf_counter() - start
-    y_pred, confidence = predict_with_confidence(model, X_q)
-    row = {
-        "recall_at_1": recall_at_1(y_q, y_pred, tolerance=tolerance),
-        "pr_auc_matches": sequential_pr_auc(
-            y_q, y_pred, confidence, tolerance=tolerance, recall="matches"
-        ),
-        "pr_auc_queries": sequential_pr_auc(
-            y_q, y_pred, confidence, tolerance=tolerance, recall="queries"
-        ),
-        "fit_s": fit_s,
-    }
-    return row, y_pred, confidence
+    figures = fit_and_score(
+        model, X_ref, y_ref, X_q, y_q, tolerance=tolerance, recall=("matches", "queries"),
+        ks=(), fit=fit,
+    )
+    keys = ("recall_at_1", "pr_auc_matches", "pr_auc_queries", "fit_s")
+    return {key: figures[key] for key in keys}, figures["y_pred"], figures["confidence"]
 
 
 def mean_std_rows(runs, keys):

@@ -50,7 +50,7 @@ def main():
         f"{args.repeats} repeats (random_state 0..{args.repeats - 1})\n\n"
         "ms/frame: predict one row at a time (median of 50 rows); batched: all rows in "
         "one call, per row; FPS = 1000 / ms/frame. Size: bytes of the "
-        f"{rows[0]['size_format']} file / 10**6. Fit: ensemble with n_jobs={args.n_jobs}."
+        f"skdroso.io file / 10**6. Fit: ensemble with n_jobs={args.n_jobs}."
         " Prediction runs in the main process (BLAS threads as in the header).\n"
     )
     print(markdown_table(rows, [

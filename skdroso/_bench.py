@@ -6,18 +6,16 @@ numbers from one copy of the measuring code; :func:`markdown_table` formats
 the rows for both.
 """
 
-import io
 import os
-import pickle
 import tempfile
 import time
-from importlib.util import find_spec
 
 import numpy as np
 from sklearn.base import clone
 from sklearn.frozen import FrozenEstimator
 from sklearn.pipeline import make_pipeline
 
+from . import io as model_io
 from ._classifier import DrosoNetClassifier, FlyNetClassifier
 from ._ensemble import VotingDrosoEnsemble
 from .metrics import (
@@ -111,7 +109,7 @@ def fly_models(
 
 
 def model_size(model):
-    """Bytes of the model file of ``model``, and which format measured it.
+    """Bytes of the model file of ``model``, as :func:`skdroso.io.save` writes it.
 
     Parameters
     ----------
@@ -120,22 +118,11 @@ def model_size(model):
     Returns
     -------
     n_bytes : int
-        Size of the file :func:`skdroso.io.save` writes, or of
-        ``pickle.dumps(model)`` where :mod:`skdroso.io` is not installed.
-
-    file_format : {"skdroso.io", "pickle"}
-        Which of the two was measured.
     """
-    if find_spec("skdroso.io") is None:
-        buffer = io.BytesIO()
-        pickle.dump(model, buffer, protocol=pickle.HIGHEST_PROTOCOL)
-        return buffer.tell(), "pickle"
-    from . import io as model_io
-
     with tempfile.TemporaryDirectory() as folder:
         path = os.path.join(folder, "model")
         model_io.save(model, path)
-        return os.path.getsize(path), "skdroso.io"
+        return os.path.getsize(path)
 
 
 def _timed(function, *args):
@@ -219,31 +206,93 @@ def evaluate_models(models, data, *, tolerance, recall="matches", fit=True, prog
         One per model: ``method``, ``pr_auc``, ``recall_at_1``,
         ``recall_at_5`` and ``recall_at_10`` (None where the model has no
         more places than K), ``recall_at_100_precision``, ``fit_s``,
-        ``ms_per_frame`` (one frame at a time, median), ``size_bytes`` and
-        ``size_format`` (see :func:`model_size`).
+        ``ms_per_frame`` (one frame at a time, median) and ``size_bytes``
+        (see :func:`model_size`).
 
     predictions : dict of str to tuple
         ``(y_pred, confidence)`` of the query traversal for each model, to
         draw the PR curves.
     """
-    say = _progress_or_silent(progress)
     rows, predictions = [], {}
     for name, model in models.items():
-        fit_s = _fit(name, model, data.X_reference, data.y_reference, say) if fit else None
-        say(f"scoring {name} on {len(data.X_query)} queries ...")
-        row = vpr_figures(model, data.X_query, data.y_query, tolerance=tolerance,
-                          recall=recall)
+        row = fit_and_score(
+            model, data.X_reference, data.y_reference, data.X_query, data.y_query,
+            tolerance=tolerance, recall=recall, fit=fit, name=name, progress=progress,
+        )
         predictions[name] = row.pop("y_pred"), row.pop("confidence")
-        size, size_format = model_size(model)
         rows.append({
             "method": name,
             **row,
-            "fit_s": fit_s,
             "ms_per_frame": ms_per_frame(model, data.X_query),
-            "size_bytes": size,
-            "size_format": size_format,
+            "size_bytes": model_size(model),
         })
     return rows, predictions
+
+
+def fit_and_score(
+    model, X_reference, y_reference, X_query, y_query, *, tolerance, recall="matches",
+    ks=(5, 10), fit=True, name=None, progress=None,
+):
+    """Fit ``model`` on a reference traversal (optionally) and score it on a query.
+
+    The one measurement behind ``skdroso demo`` and ``evaluate`` and the
+    benchmark scripts: :func:`vpr_figures` of the query, with the fit time.
+
+    Parameters
+    ----------
+    model : estimator
+        Unfitted, or fitted when ``fit=False``.
+
+    X_reference, y_reference : array-like or sequence of images, and labels
+        The training traversal; unused when ``fit=False``.
+
+    X_query, y_query : array-like or sequence of images, and labels
+        The query traversal.
+
+    tolerance : int
+        Frame tolerance, in places.
+
+    recall : {"matches", "queries"} or tuple of them, default="matches"
+        Recall convention(s) of PR-AUC and R@100P, see :func:`vpr_figures`.
+
+    ks : tuple of int, default=(5, 10)
+        The K of the ``recall_at_K`` figures besides recall@1.
+
+    fit : bool, default=True
+        Fit on the reference first; False scores a fitted model.
+
+    name : str, default=None
+        Name of the model in the progress messages; its class name when None.
+
+    progress : callable or None, default=None
+        Called with a short message before and after each stage.
+
+    Returns
+    -------
+    figures : dict
+        Those of :func:`vpr_figures` and ``fit_s``, the seconds of the fit
+        (None when ``fit=False``).
+
+    Examples
+    --------
+    >>> from sklearn.neighbors import KNeighborsClassifier
+    >>> from skdroso._bench import fit_and_score
+    >>> route, places = [[0.0], [1.0], [2.0], [3.0]], [0, 1, 2, 3]
+    >>> figures = fit_and_score(
+    ...     KNeighborsClassifier(n_neighbors=1), route, places, [[0.1], [1.2], [2.9]],
+    ...     [0, 1, 3], tolerance=0, recall=("matches", "queries"), ks=())
+    >>> sorted(figures)[:4]
+    ['confidence', 'fit_s', 'pr_auc_matches', 'pr_auc_queries']
+    >>> figures["recall_at_1"], figures["pr_auc_queries"]
+    (1.0, 1.0)
+    """
+    say = _progress_or_silent(progress)
+    name = type(model).__name__ if name is None else name
+    fit_s = _fit(name, model, X_reference, y_reference, say) if fit else None
+    say(f"scoring {name} on {len(X_query)} queries ...")
+    figures = vpr_figures(model, X_query, y_query, tolerance=tolerance, recall=recall, ks=ks)
+    figures["fit_s"] = fit_s
+    return figures
 
 
 def vpr_figures(model, X, y, *, tolerance, recall="matches", ks=(5, 10)):
@@ -262,8 +311,10 @@ def vpr_figures(model, X, y, *, tolerance, recall="matches", ks=(5, 10)):
     tolerance : int
         Frame tolerance, in places.
 
-    recall : {"matches", "queries"}, default="matches"
-        Recall convention of PR-AUC and R@100P.
+    recall : {"matches", "queries"} or tuple of them, default="matches"
+        Recall convention of PR-AUC and R@100P; with a tuple, each figure
+        once per convention, its key ending in ``_<convention>``
+        (``pr_auc_matches``, ``pr_auc_queries``).
 
     ks : tuple of int, default=(5, 10)
         The K of the ``recall_at_K`` entries besides recall@1.
@@ -294,12 +345,15 @@ def vpr_figures(model, X, y, *, tolerance, recall="matches", ks=(5, 10)):
             recall_at_k(y, scores, k=k, tolerance=tolerance, labels=model.classes_)
             if k < scores.shape[1] else None
         )
-    figures["recall_at_100_precision"] = recall_at_100_precision(
-        y, y_pred, confidence, tolerance=tolerance, recall=recall
-    )
-    figures["pr_auc"] = sequential_pr_auc(
-        y, y_pred, confidence, tolerance=tolerance, recall=recall
-    )
+    conventions = (recall,) if isinstance(recall, str) else tuple(recall)
+    for convention in conventions:
+        suffix = "" if isinstance(recall, str) else f"_{convention}"
+        figures[f"recall_at_100_precision{suffix}"] = recall_at_100_precision(
+            y, y_pred, confidence, tolerance=tolerance, recall=convention
+        )
+        figures[f"pr_auc{suffix}"] = sequential_pr_auc(
+            y, y_pred, confidence, tolerance=tolerance, recall=convention
+        )
     figures["y_pred"], figures["confidence"] = y_pred, confidence
     return figures
 
@@ -340,7 +394,7 @@ def resource_rows(
         One per model: ``method``, ``fit_s``, ``ms_per_frame`` (one frame at a
         time, median), ``ms_per_frame_batched`` (all rows in one call, divided
         by their number), ``fps`` (frames per second one at a time),
-        ``size_mb`` (MB of 10**6 bytes), ``size_format``, and the paper's
+        ``size_mb`` (MB of 10**6 bytes, see :func:`model_size`), and the paper's
         ``paper_ms``, ``paper_fps`` and ``paper_mb``.
 
     Examples
@@ -365,7 +419,7 @@ def resource_rows(
         fit_s = _fit(name, model, X, y, say)
         single = ms_per_frame(model, X_query, n_frames=50)
         _, batched = _timed(model.predict, X_query)
-        size, size_format = model_size(model)
+        size = model_size(model)
         rows.append({
             "method": name,
             "fit_s": fit_s,
@@ -373,7 +427,6 @@ def resource_rows(
             "ms_per_frame_batched": 1e3 * batched / n_places,
             "fps": 1e3 / single,
             "size_mb": size / 1e6,
-            "size_format": size_format,
             **PAPER_RESOURCES[name.split(" ")[0]],
         })
     return rows

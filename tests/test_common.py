@@ -6,7 +6,11 @@ in pyproject.toml): a check that starts passing fails the run, so that its
 entry is removed.
 """
 
-from sklearn.utils.estimator_checks import parametrize_with_checks
+import warnings
+
+import pytest
+from sklearn.utils import estimator_checks
+from sklearn.utils.estimator_checks import check_estimator, parametrize_with_checks
 
 from skdroso import (
     DrosoNetClassifier,
@@ -14,6 +18,7 @@ from skdroso import (
     RegionDrosoEnsemble,
     VotingDrosoEnsemble,
 )
+from skdroso.preprocessing import ImagePreprocessor
 from skdroso.sequence import SequenceMatcher
 
 _STOCHASTIC_WEIGHTS = (
@@ -45,7 +50,19 @@ _ROW_ORDER = (
     " shorter than sequence_length is refused, stream() places single frames)"
 )
 
+_IMAGES_NOT_ROWS = (
+    "it takes images (lists of arrays or paths, 3-D or 4-D stacks) and refuses 2-D"
+    " arrays as ambiguous (one image, or rows already flattened), so its input tags"
+    " say two_d_array=False and check_estimator, whose data are 2-D rows, runs none"
+    " of the checks that need data (SkipTestWarning). The checks that need none run"
+    " on it in test_image_preprocessor_checks_without_data; tests/test_preprocessing.py"
+    " tests fit, transform and the feature names on images"
+)
+# The key of an entry that is not one check: every check that feeds data.
+_CHECKS_WITH_DATA = "every check that needs data"
+
 PER_ESTIMATOR_XFAIL_CHECKS = {
+    "ImagePreprocessor": {_CHECKS_WITH_DATA: _IMAGES_NOT_ROWS},
     "DrosoNetClassifier": {
         "check_sample_weight_equivalence_on_dense_data": _STOCHASTIC_WEIGHTS,
     },
@@ -71,6 +88,40 @@ PER_ESTIMATOR_XFAIL_CHECKS = {
 
 def _expected_failed_checks(estimator):
     return PER_ESTIMATOR_XFAIL_CHECKS.get(type(estimator).__name__, {})
+
+
+# scikit-learn's API checks that take no data: they hold for any estimator.
+_CHECKS_WITHOUT_DATA = [
+    "check_estimator_cloneable",
+    "check_estimator_repr",
+    "check_no_attributes_set_in_init",
+    "check_parameters_default_constructible",
+    "check_get_params_invariance",
+    "check_set_params",
+    "check_estimator_tags_renamed",
+    "check_valid_tag_types",
+    "check_mixin_order",
+    "check_do_not_raise_errors_in_init_or_set_params",
+]
+
+
+def test_check_estimator_feeds_image_preprocessor_nothing_but_the_clone_check():
+    """The entry of the table holds: scikit-learn runs no check with data on it."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        results = check_estimator(ImagePreprocessor(), on_fail=None)
+    assert [r["check_name"] for r in results] == ["check_estimator_cloneable"]
+    assert any("Can't test estimator ImagePreprocessor" in str(w.message) for w in caught)
+    assert _CHECKS_WITH_DATA in _expected_failed_checks(ImagePreprocessor())
+
+
+@pytest.mark.parametrize("check_name", _CHECKS_WITHOUT_DATA)
+@pytest.mark.parametrize("estimator", [
+    ImagePreprocessor(),
+    ImagePreprocessor(size=(32, 16), grayscale=False, patch_normalization=None),
+], ids=["default", "colour"])
+def test_image_preprocessor_checks_without_data(estimator, check_name):
+    getattr(estimator_checks, check_name)(type(estimator).__name__, estimator)
 
 
 @parametrize_with_checks(ESTIMATORS, expected_failed_checks=_expected_failed_checks)

@@ -73,7 +73,6 @@ def _evaluate_and_report(args, models, data, *, fit, title, figure_path):
     )
     for row in rows:
         row["size_kb"] = row["size_bytes"] / 1e3
-    size_format = rows[0]["size_format"]
     print(
         f"A match is correct when |predicted - true| <= {tolerance} place(s). "
         "recall@K: share of queries with a correct place among their K best "
@@ -83,9 +82,8 @@ def _evaluate_and_report(args, models, data, *, fit, title, figure_path):
         f'the recall convention "{RECALL}" (VPR-Bench and the paper: recall = '
         "correct accepted / all correct matches).\n"
         "ms/frame: predict on one image at a time (preprocessing included), median "
-        f"of 15 frames. size: bytes of the {size_format} "
-        f"{'file' if size_format == 'skdroso.io' else 'dump (skdroso.io not available)'}"
-        " of the fitted pipeline, in kB (1000 bytes).\n"
+        "of 15 frames. size: bytes of the skdroso.io file of the fitted pipeline, "
+        "in kB (1000 bytes).\n"
         + _sequence_note(args)
     )
     print(markdown_table(rows, EVALUATION_COLUMNS))
