@@ -114,9 +114,9 @@ def test_skl2onnx_converts_pipelines_with_skdroso_estimators(rows):
 @pytest.mark.parametrize("interpolation", ["area", "linear", "nearest", "cubic"])
 @pytest.mark.parametrize("in_size", [(64, 32), (160, 120), (50, 21), (30, 15)])
 def test_resize_matrices_are_opencv_resize(interpolation, in_size):
-    from skdroso.preprocessing._image import _INTERPOLATIONS
+    from skdroso._utils.images import INTERPOLATIONS
 
-    flag = _INTERPOLATIONS[interpolation]
+    flag = INTERPOLATIONS[interpolation]
     image = np.random.RandomState(0).rand(in_size[1], in_size[0]).astype(np.float32)
     Ry, RxT = resize_matrices(in_size, (40, 20), flag)
     np.testing.assert_allclose(Ry @ image @ RxT, cv2.resize(image, (40, 20), interpolation=flag),

@@ -1,4 +1,4 @@
-"""Reading image files with OpenCV, for the preprocessing and the data loaders."""
+"""Image files and pixels with OpenCV, for the preprocessing, the loaders and the export."""
 
 from pathlib import Path
 
@@ -7,6 +7,17 @@ import numpy as np
 
 #: File endings read as images (lower case), in folders and as single files.
 IMAGE_EXTENSIONS = (".bmp", ".jpeg", ".jpg", ".pgm", ".png", ".ppm", ".tif", ".tiff")
+
+#: The ``interpolation`` names of the resize and their OpenCV codes.
+INTERPOLATIONS = {
+    "area": cv2.INTER_AREA,
+    "linear": cv2.INTER_LINEAR,
+    "nearest": cv2.INTER_NEAREST,
+    "cubic": cv2.INTER_CUBIC,
+}
+
+#: Pixel value of full brightness of each integer dtype: integers scale to [0, 1].
+FULL_SCALES = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 
 
 def read_image(path):

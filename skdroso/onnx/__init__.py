@@ -27,7 +27,7 @@ from sklearn.base import is_classifier
 from sklearn.pipeline import Pipeline
 from sklearn.utils.validation import check_is_fitted
 
-from .._classifier import _BaseFlyClassifier
+from .._classifier import DrosoNetClassifier, FlyNetClassifier
 from .._ensemble import VotingDrosoEnsemble
 from .._version import __version__
 from ..preprocessing import ImagePreprocessor
@@ -40,7 +40,7 @@ DEFAULT_OPSET = 17
 
 register()
 
-_SUPPORTED = (_BaseFlyClassifier, VotingDrosoEnsemble, ImagePreprocessor)
+_SUPPORTED = (DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble, ImagePreprocessor)
 
 
 def _steps(model):

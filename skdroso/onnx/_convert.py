@@ -9,11 +9,11 @@ from skl2onnx.common.data_types import (
     StringTensorType,
 )
 
-from .._classifier import DrosoNetClassifier, FlyNetClassifier, _BaseFlyClassifier
+from .._classifier import DrosoNetClassifier, FlyNetClassifier
 from .._ensemble import VotingDrosoEnsemble
 from .._region import RegionDrosoEnsemble
+from .._utils.images import FULL_SCALES, INTERPOLATIONS
 from ..preprocessing import ImagePreprocessor
-from ..preprocessing._image import _INTERPOLATIONS, _SCALES
 from ._graph import (
     _BT601,
     GraphBuilder,
@@ -59,7 +59,7 @@ def check_exportable(model):
                 f" this one has members of type {', '.join(kinds)} or mixed settings."
             )
         _check_classes(model.classes_)
-    elif isinstance(model, _BaseFlyClassifier):
+    elif isinstance(model, (DrosoNetClassifier, FlyNetClassifier)):
         _check_classes(model.classes_)
     elif isinstance(model, ImagePreprocessor):
         if not model.grayscale:
@@ -148,7 +148,7 @@ def _input_scale(input_type):
             f"Frames of type {name} cannot be exported; ImagePreprocessor reads uint8,"
             " uint16 or float frames."
         )
-    return _SCALES.get(np.dtype(dtypes[name]))
+    return FULL_SCALES.get(np.dtype(dtypes[name]))
 
 
 def _convert_preprocessor(scope, operator, container):
@@ -169,7 +169,7 @@ def _convert_preprocessor(scope, operator, container):
     x = g.op("Reshape", x, g.const(np.array([-1, height, width], np.int64), "frame"))
     if (width, height) != (out_width, out_height):
         Ry, RxT = resize_matrices(
-            (width, height), (out_width, out_height), _INTERPOLATIONS[model.interpolation]
+            (width, height), (out_width, out_height), INTERPOLATIONS[model.interpolation]
         )
         x = g.op("MatMul", g.op("MatMul", g.const(Ry, "resize_rows"), x),
                  g.const(RxT, "resize_cols"))

@@ -17,14 +17,7 @@ from sklearn.utils._param_validation import (
     StrOptions,
 )
 
-from .._utils.images import read_image
-
-_INTERPOLATIONS = {
-    "area": cv2.INTER_AREA,
-    "linear": cv2.INTER_LINEAR,
-    "nearest": cv2.INTER_NEAREST,
-    "cubic": cv2.INTER_CUBIC,
-}
+from .._utils.images import FULL_SCALES, INTERPOLATIONS, read_image
 
 # (number of channels, channel order) -> OpenCV code to grey, and to RGB.
 _TO_GREY = {
@@ -40,7 +33,6 @@ _TO_RGB = {
     (4, "rgb"): cv2.COLOR_RGBA2RGB,
     (4, "bgr"): cv2.COLOR_BGRA2RGB,
 }
-_SCALES = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 
 # A patch whose spread is this small relative to its magnitude is flat: what
 # is left is float32 rounding from the resize, not image content.
@@ -94,8 +86,8 @@ def _to_float(image, index):
         )
     if image.shape[0] == 0 or image.shape[1] == 0:
         raise ValueError(f"Image {index} is empty: shape {image.shape}.")
-    if image.dtype in _SCALES:
-        return image.astype(np.float32) / np.float32(_SCALES[image.dtype])
+    if image.dtype in FULL_SCALES:
+        return image.astype(np.float32) / np.float32(FULL_SCALES[image.dtype])
     if image.dtype.kind != "f":
         raise TypeError(
             f"Image {index} has dtype {image.dtype}: expected uint8, uint16 or "
@@ -253,7 +245,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
         "size": [tuple, list],
         "grayscale": ["boolean"],
         "patch_normalization": [None, Interval(Integral, 2, None, closed="left")],
-        "interpolation": [StrOptions(set(_INTERPOLATIONS))],
+        "interpolation": [StrOptions(set(INTERPOLATIONS))],
         "dtype": [Options(type, {np.float32, np.float64})],
         "channel_order": [StrOptions({"rgb", "bgr"})],
     }
@@ -330,7 +322,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
             self._validate_params()  # fit's validation, once per unfitted call
         width, height = self._output_size()
         channels = 1 if self.grayscale else 3
-        interpolation = _INTERPOLATIONS[self.interpolation]
+        interpolation = INTERPOLATIONS[self.interpolation]
         images = _as_image_list(X)
         out = np.empty((len(images), height, width, channels), dtype=np.float32)
         for index, item in enumerate(images):
