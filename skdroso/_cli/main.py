@@ -8,7 +8,7 @@ import textwrap
 
 from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
-from .. import __version__
+from .._version import __version__
 from .bench import add_bench_parser
 from .common import CommandError
 from .evaluate import add_demo_parser, add_evaluate_parser
