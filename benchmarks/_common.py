@@ -77,7 +77,7 @@ def header():
     from threadpoolctl import threadpool_info
 
     import skdroso
-    from skdroso._kernels import available
+    from skdroso._core.kernels import available
 
     pools = ", ".join(
         f"{p.get('internal_api')} {p.get('version')} ({p.get('num_threads')} threads"
@@ -92,7 +92,7 @@ def header():
         f"scipy {scipy.__version__}, scikit-learn {sklearn.__version__}, "
         f"opencv {cv2.__version__}, skdroso {skdroso.__version__}",
         f"- thread pools: {pools or 'none loaded'}",
-        "- compiled kernels (skdroso._ckernels): "
+        "- compiled kernels (skdroso._core._ckernels): "
         + ("in use" if available() else "NOT built: numpy and scipy fallback"),
         "- timing environment: "
         + (

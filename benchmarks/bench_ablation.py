@@ -24,7 +24,7 @@ from joblib import Memory
 
 from _common import evaluate, header, load_dataset, markdown_table
 from skdroso import DrosoNetClassifier, VotingDrosoEnsemble
-from skdroso._vote import resolve_vote_range
+from skdroso._core.vote import resolve_vote_range
 
 IMAGES = Path(__file__).resolve().parents[1] / "docs" / "images"
 SIZES = (1, 2, 4, 8, 16, 32, 64, 128)

@@ -164,7 +164,7 @@ def forged_trees(real):
         with_member(lambda m: m.update(__estimator__="sklearn.linear_model.LogisticRegression")),
         with_member(lambda m: m["params"].update(n_hidden=3)),
         with_member(lambda m: m["fitted"].update(__class__="x")),
-        with_member(lambda m: m["fitted"].update(_cache={})),
+        with_member(lambda m: m["fitted"].update(_derived={})),
         with_member(lambda m: m["fitted"].update(fit="x_")),
         with_array(lambda a: a.update(dtype="|O")),
         with_array(lambda a: a.update(dtype="V8")),

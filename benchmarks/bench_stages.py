@@ -3,7 +3,7 @@
 Fits a 64-member ensemble on 1000 random rows of 2048 pixels (as
 ``bench_resources.py``) and times each stage of its stacked prediction, one
 frame at a time and in chunks of 128 queries (the chunk the ensemble's threads
-share), once with the compiled kernels of ``skdroso._ckernels`` and once with
+share), once with the compiled kernels of ``skdroso._core._ckernels`` and once with
 the numpy and scipy implementations they replace. Both paths give the same
 bits (checked here too); the ratio column is numpy time / kernel time,
 measured in the same run. One thread; medians over the frames (or chunks).
@@ -19,11 +19,11 @@ from threadpoolctl import threadpool_limits
 
 from _common import header, markdown_table
 from skdroso import VotingDrosoEnsemble
-from skdroso._encoding import binarize_top, project
-from skdroso._inference import FlyStack
-from skdroso._kernels import available
-from skdroso._softmax import softmax
-from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
+from skdroso._core import kernels
+from skdroso._core.encoding import binarize_top, project
+from skdroso._core.kernels import code_sums, range_vote
+from skdroso._core.softmax import softmax
+from skdroso._core.stack import FlyStack
 
 STAGES = ("projection", "binarisation", "logits", "scale and bias", "softmax", "vote")
 
@@ -32,7 +32,6 @@ def _stage_times(stack, X, r, n_rows, repeats):
     """Median seconds per query of each stage over ``repeats`` calls of ``n_rows`` rows."""
     times = {stage: [] for stage in STAGES}
     times["total"] = []
-    unbounded = r >= stack.n_classes - 1
     outputs = []
     for i in range(repeats):
         x = X[(i * n_rows) % len(X):][:n_rows]
@@ -49,17 +48,14 @@ def _stage_times(stack, X, r, n_rows, repeats):
         O = binarize_top(F.reshape(-1, stack.n_neurons), stack.n_active)
         codes = O.reshape(len(x), stack.n_members, stack.n_neurons)
         lap("binarisation")
-        acc = stack._code_sums(codes)
+        acc = code_sums(stack.weights, codes, stack.n_active)
         lap("logits")
         acc *= stack.scale[:, None, None]
         acc += stack.bias[:, None, :]
         lap("scale and bias")
         softmax(acc.reshape(-1, stack.n_classes), copy=False)
         lap("softmax")
-        if stack.compiled:
-            f = range_vote(acc, r)
-        else:
-            f = _range_vote(acc, r, unbounded)
+        f = range_vote(acc, r)
         lap("vote")
         times["total"].append((time.perf_counter() - start) / len(x))
         if i < 3:
@@ -75,8 +71,8 @@ def main(argv=None):
     parser.add_argument("--frames", type=int, default=200, help="single frames timed")
     parser.add_argument("--chunks", type=int, default=15, help="chunks of 128 timed")
     args = parser.parse_args(argv)
-    if not available():
-        raise SystemExit("skdroso._ckernels is not built: nothing to compare with.")
+    if not kernels.available():
+        raise SystemExit("skdroso._core._ckernels is not built: nothing to compare with.")
 
     rng = np.random.default_rng(0)
     X = rng.random((args.n_places, args.n_pixels), dtype=np.float32)
@@ -91,9 +87,10 @@ def main(argv=None):
         for label, n_rows, repeats in (("one frame", 1, args.frames),
                                        ("chunk of 128", 128, args.chunks)):
             measured = {}
-            for compiled in (True, False):
-                stack = FlyStack.from_classifiers(ensemble.estimators_, compiled=compiled)
-                measured[compiled] = _stage_times(stack, X_query, r, n_rows, repeats)
+            for compiled, backend in ((True, "auto"), (False, "numpy")):
+                with kernels.backend(backend):
+                    stack = FlyStack.from_classifiers(ensemble.estimators_)
+                    measured[compiled] = _stage_times(stack, X_query, r, n_rows, repeats)
                 del stack
             for a, b in zip(measured[True][1], measured[False][1]):
                 np.testing.assert_array_equal(a, b)  # the same bits on both paths
@@ -109,7 +106,7 @@ def main(argv=None):
         f"\n{args.n_estimators} members, {args.n_places} places, {args.n_pixels} pixels;"
         f" vote range {r}; ms per query, medians of {args.frames} frames and"
         f" {args.chunks} chunks; one thread. 'numpy': the numpy and scipy path"
-        f" (vote in blocks of {_MEMBER_BLOCK} members); the bits of both paths are"
+        f" (vote in blocks of {kernels._MEMBER_BLOCK} members); the bits of both paths are"
         " checked equal.\n"
     )
     print(markdown_table(rows, [

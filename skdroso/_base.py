@@ -1,8 +1,11 @@
 """Pieces shared by skdroso's estimators: version stamps, targets, docstrings."""
 
+import os
+import sys
 import warnings
 
 import numpy as np
+import sklearn
 from sklearn import get_config
 from sklearn.utils.multiclass import type_of_target
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
@@ -12,19 +15,21 @@ from .exceptions import InconsistentVersionWarning
 
 
 class VersionedStateMixin:
-    """Record the skdroso version in pickles and warn when loaded under another.
+    """Version stamps in pickles, and the one owner of an estimator's derived state.
 
-    Derived caches (attributes named in ``_derived_state``) are left out of the
-    pickle and rebuilt on first use, so model files hold only what cannot be
-    recomputed.
+    Pickles record the skdroso version and warn when loaded under another.
+
+    Derived state is what can be recomputed from the fitted attributes (the
+    stacked inference of the members, a region ensemble's pixel columns): it
+    lives in one dict, built on first use by :meth:`_derived_value`, left out
+    of pickles and model files, and emptied by :meth:`_reset_derived_state`
+    whenever the fitted attributes change (fit, partial_fit, load). Nothing
+    else in skdroso touches it.
     """
-
-    _derived_state = ()
 
     def __getstate__(self):
         state = dict(super().__getstate__())  # may be self.__dict__ itself
-        for name in self._derived_state:
-            state.pop(name, None)
+        state.pop("_derived", None)
         state["_skdroso_version"] = __version__
         return state
 
@@ -39,9 +44,39 @@ class VersionedStateMixin:
         super().__setstate__(state)
         self._reset_derived_state()
 
-    def _reset_derived_state(self):
-        for name in self._derived_state:
-            setattr(self, name, {})
+    def _derived_value(self, key, build):
+        """The derived value ``key``, built by ``build()`` on first use."""
+        derived = self.__dict__.setdefault("_derived", {})
+        if key not in derived:
+            derived[key] = build()
+        return derived[key]
+
+    def _reset_derived_state(self, **known):
+        """Forget every derived value, keeping the ``known`` ones just computed."""
+        self._derived = dict(known)
+
+
+_INTERNAL_DIRS = tuple(
+    os.path.dirname(module.__file__) + os.sep for module in (sys.modules[__package__], sklearn)
+)
+
+
+def user_stacklevel():
+    """The ``stacklevel`` of a warning raised here that points at the user's line.
+
+    Counts the frames from the caller of this function up to the first one
+    outside skdroso and scikit-learn (whose ``_fit_context`` wraps every
+    fit), however deep the estimators' calls nest (a subclass's ``fit`` calling
+    ``super().fit``, a method's helpers).
+
+    Returns
+    -------
+    stacklevel : int
+    """
+    level, frame = 1, sys._getframe(1)
+    while frame.f_back is not None and frame.f_code.co_filename.startswith(_INTERNAL_DIRS):
+        level, frame = level + 1, frame.f_back
+    return level
 
 
 def check_place_targets(y):
@@ -251,7 +286,7 @@ def check_new_places(classes, y, classes_arg=None):
             f" images of new places (labels after the last place {_label(classes[-1])}),"
             " or call fit on all images to retrain the map.",
             UserWarning,
-            stacklevel=5,
+            stacklevel=user_stacklevel(),
         )
     elif new[0] <= classes[-1]:
         if new[0] > classes[0]:

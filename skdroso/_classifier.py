@@ -22,18 +22,19 @@ from ._base import (
     validate_growth,
     validate_rows,
 )
-from ._blas import one_blas_thread
-from ._encoding import (
+from ._core.blas import one_blas_thread
+from ._core.encoding import (
     binarize_top,
     fly_encode,
     fly_projection_indices,
     n_active,
     n_connections,
-    stack_projections,
 )
-from ._inference import FlyStack
-from ._quantize import dequantize_int8, extend_int8, quantize_int8
-from ._softmax import log_normaliser, softmax, train_softmax_layer, unit_mean_weights
+from ._core.kernels import Projection
+from ._core.quantize import dequantize_int8, extend_int8, quantize_int8
+from ._core.softmax import softmax
+from ._core.stack import FlyStack
+from ._core.training import log_normaliser, train_softmax_layer, unit_mean_weights
 
 _SEED_MAX = np.iinfo(np.int32).max
 
@@ -53,7 +54,6 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         "alpha": [Interval(Real, 0, None, closed="left")],
         "random_state": ["random_state"],
     }
-    _derived_state = ("_cache",)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -101,7 +101,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         indices = fly_projection_indices(
             n_features, self.n_neurons, self.sampling_ratio, seed
         )
-        codes = fly_encode(X, stack_projections([indices], n_features), k)
+        codes = fly_encode(X, Projection([indices], n_features), k)
         W, b, loss_curve = self._train_layer(codes, y_index, len(classes), sample_weight, rng)
         self._check_training(W, b, loss_curve)
         self.classes_ = classes
@@ -115,8 +115,8 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         self.intercept_ = b
         self.loss_ = loss_curve[-1]
         self.n_iter_ = len(loss_curve)
-        self._reset_derived_state()
-        self._cache["stack"] = FlyStack.from_classifiers([self], [indices])
+        # the projection's indices are at hand: the stack need not draw them again
+        self._reset_derived_state(stack=FlyStack.from_classifiers([self], [indices]))
         return self
 
     @_fit_context(prefer_skip_nested_validation=True)
@@ -188,7 +188,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         ``X`` is validated; ``y_index`` is each row's place in the grown
         ``classes_`` (see :func:`skdroso._base.check_new_places`).
         """
-        # small products: one BLAS thread, as in the trainer (see skdroso._blas)
+        # small products: one BLAS thread, as in the trainer (see skdroso._core.blas)
         with one_blas_thread():
             return self._grown_state_unlimited(X, y_index, n_classes, sample_weight)
 
@@ -294,10 +294,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
             )
 
     def _stack(self):
-        stack = self._cache.get("stack")
-        if stack is None:
-            stack = self._cache["stack"] = FlyStack.from_classifiers([self])
-        return stack
+        return self._derived_value("stack", lambda: FlyStack.from_classifiers([self]))
 
     def _validated(self, X):
         check_is_fitted(self)

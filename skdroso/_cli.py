@@ -27,7 +27,7 @@ from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 from . import __version__
 from ._bench import evaluate_models, fly_models, markdown_table, resource_rows
 from ._ensemble import VotingDrosoEnsemble
-from ._kernels import available as kernels_available
+from ._core.kernels import available as kernels_available
 from ._progress import Progress, _is_terminal
 from .datasets import load_traversal, load_traversal_pair, make_traversals
 from .datasets._synthetic import CONDITION_PRESETS

@@ -8,6 +8,7 @@ import numpy as np
 from joblib import effective_n_jobs
 from joblib.parallel import LokyBackend, get_active_backend
 from sklearn.base import BaseEstimator, ClassifierMixin, _fit_context, clone
+from sklearn.ensemble._base import _set_random_states
 from sklearn.utils import check_random_state
 from sklearn.utils._available_if import available_if
 from sklearn.utils._param_validation import HasMethods, Interval
@@ -26,15 +27,16 @@ from ._base import (
     check_place_targets,
     chunk_slices,
     fill_doc,
+    user_stacklevel,
     validate_growth,
     validate_rows,
 )
-from ._blas import one_blas_thread
 from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
-from ._encoding import _splitmix64
-from ._inference import FlyStack
+from ._core.blas import one_blas_thread
+from ._core.kernels import splitmix64
+from ._core.stack import FlyStack
+from ._core.vote import candidate_vote, candidate_weights, resolve_vote_range
 from ._progress import Progress
-from ._vote import candidate_vote, candidate_weights, resolve_vote_range
 
 _SEED_MAX = np.iinfo(np.int32).max
 _CHUNK_ROWS = 128
@@ -71,20 +73,19 @@ def member_seeds(random_state, n_members):
     """
     base = np.uint64(check_random_state(random_state).randint(_SEED_MAX))
     with np.errstate(over="ignore"):
-        mixed = _splitmix64(base + np.arange(n_members, dtype=np.uint64))
+        mixed = splitmix64(base + np.arange(n_members, dtype=np.uint64))
     return [int(s) for s in mixed % np.uint64(_SEED_MAX)]
 
 
 def _seeded_member(estimator, seed):
-    """A clone of ``estimator`` whose every ``random_state`` comes from ``seed``."""
+    """A clone of ``estimator`` whose every ``random_state`` comes from ``seed``.
+
+    scikit-learn's own ``_set_random_states`` (what ``BaseEnsemble`` seeds its
+    members with): every ``random_state`` parameter, nested ones included,
+    gets an int drawn from ``RandomState(seed)`` in sorted order.
+    """
     member = clone(estimator)
-    keys = sorted(
-        key
-        for key in member.get_params(deep=True)
-        if key == "random_state" or key.endswith("__random_state")
-    )
-    rng = np.random.RandomState(seed)
-    member.set_params(**{key: int(rng.randint(_SEED_MAX)) for key in keys})
+    _set_random_states(member, seed)
     return member
 
 
@@ -111,6 +112,86 @@ def _fit_member(member, X, y, sample_weight, data_key):
     return member.fit(X, y, sample_weight=sample_weight)
 
 
+def _fit_members(jobs, X, y, sample_weight, *, memory, n_jobs, verbose, name):
+    """Fit the unfitted members ``jobs`` on ``(X, y)``; the fitted members, in order.
+
+    The members' fitting loop, as scikit-learn's bagging writes
+    ``_parallel_build_estimators`` beside its class: with a joblib
+    ``memory``, members already in the cache load first, in this thread (a
+    grid over ``vote_range`` refits from the cache alone, no worker starts);
+    the others are fitted by :func:`_run_members` and stored in the cache.
+    """
+    if getattr(memory, "location", True) is None:
+        fit_member, data_key = _fit_member, None
+    else:
+        fit_member = memory.cache(_fit_member, ignore=["X", "y", "sample_weight"])
+        data_key = joblib.hash((X, y, sample_weight))
+    members = [None] * len(jobs)
+    in_cache = getattr(fit_member, "check_call_in_cache", None)  # joblib.Memory's
+    if data_key is not None and in_cache is not None:
+        for k, member in enumerate(jobs):
+            if in_cache(member, X, y, sample_weight, data_key):
+                members[k] = fit_member(member, X, y, sample_weight, data_key)
+    todo = [k for k, member in enumerate(members) if member is None]
+    progress = Progress(len(todo), f"{name}: members fitted", enabled=verbose > 0)
+    with progress:
+        fitted = _run_members(
+            fit_member, [(jobs[k], X, y, sample_weight, data_key) for k in todo],
+            n_jobs=n_jobs, verbose=verbose, size=X.size,
+            fly=isinstance(jobs[0], _BaseFlyClassifier), progress=progress.enabled,
+        )
+        # fitted first: its end (and the BLAS limit it holds) is reached
+        for member, k in zip(fitted, todo):
+            members[k] = member
+            progress.update()
+    return members
+
+
+def _run_members(function, tasks, *, n_jobs, verbose, size, fly, progress=False):
+    """``function(*task)`` for every task, in order, as they come (an iterator).
+
+    Workers are capped by the work (never more than tasks, as scikit-learn's
+    ``_partition_estimators`` caps them). Under joblib's default backend the
+    kind of worker follows the size of the work: a small map (members of
+    under ``_SERIAL_BELOW`` pixels x places, ``size``) runs in this thread,
+    where starting worker processes costs seconds against a fraction of a
+    second of work; fly members (``fly``) otherwise go to threads, which
+    share ``X`` without copies and run as fast as processes (their training
+    is BLAS that releases the GIL). Any other backend the caller configured
+    (``joblib.parallel_config``: dask, processes, ...) is used as asked.
+    ``progress`` asks for results as they come, where the backend can.
+    """
+    backend, _ = get_active_backend()
+    chosen_by_us = isinstance(backend, LokyBackend)  # joblib's default
+    n_workers = min(effective_n_jobs(n_jobs), len(tasks))
+    if chosen_by_us and (n_workers <= 1 or size < _SERIAL_BELOW):
+        return (function(*task) for task in tasks)
+    prefer = "threads" if chosen_by_us and fly else None
+    return_as = "list"
+    if progress and (chosen_by_us or backend.supports_return_generator):
+        return_as = "generator"
+    parallel = Parallel(
+        n_jobs=max(n_workers, 1), prefer=prefer, return_as=return_as,
+        verbose=max(0, verbose - 1),
+    )
+    calls = (delayed(function)(*task) for task in tasks)
+    if prefer != "threads":
+        return parallel(calls)
+    # training limits BLAS to one thread; held here once for all threads
+    return _in_blas_limit(parallel, calls)
+
+
+def _check_members(members, classes):
+    """Refuse members that did not learn every place of ``y``."""
+    for member in members:
+        if not np.array_equal(member.classes_, classes):
+            raise ValueError(
+                f"A member of type {type(member).__name__} learned the classes"
+                f" {member.classes_!r} instead of the {len(classes)} places in y;"
+                " every member must see every place."
+            )
+
+
 def _grown_member_state(member, X, y_index, n_classes, sample_weight):
     return member._grown_state(X, y_index, n_classes, sample_weight)
 
@@ -130,6 +211,13 @@ def _fly_members(ensemble):
     return True
 
 
+# Why not sklearn.ensemble.BaseEnsemble: it seeds members from one RandomState
+# stream in fit order (_make_estimator) and forwards estimator_params, while
+# here member k's seed is a pure function of (random_state, k) (member_seeds):
+# an ensemble of 16 is the first 16 members of one of 64, a cached member is
+# found by its seed alone, a grown ensemble stays prefix-stable, and a region
+# ensemble assigns members to regions by k. What BaseEnsemble would share
+# (seeding a member's random_state parameters) is reused: _set_random_states.
 @fill_doc
 class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     """Ensemble of DrosoNets combined by the range-limited vote (Arcanjo et al., 2022).
@@ -220,7 +308,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     With ``n_candidates = n``, member ``d``'s ``j``-th best place ``p^d_j``
     opens the window ``[p^d_j - r, p^d_j + r]`` with weight ``w_j = 1 / j``,
     and ``f_i = sum_d s^d_i sum_j w_j [|i - p^d_j| <= r]``: the weighted sum of
-    ``n`` range votes (:func:`skdroso._vote.candidate_vote`). A member whose
+    ``n`` range votes (:func:`skdroso._core.vote.candidate_vote`). A member whose
     best place is wrong but whose second or third is right still votes for
     the right neighbourhood; ``n = 1`` is the paper's vote.
 
@@ -273,7 +361,6 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         "verbose": ["verbose"],
         "memory": [None, str, HasMethods(["cache"])],
     }
-    _derived_state = ("_cache",)
 
     def __init__(
         self,
@@ -337,6 +424,27 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         self : object
             Fitted ensemble.
         """
+        X, y, sample_weight, classes = self._validate_fit_input(X, y, sample_weight)
+        seeds = member_seeds(self.random_state, self._n_members())
+        members = _fit_members(
+            self._member_jobs(self._base_estimator(), seeds), X, y, sample_weight,
+            memory=self._checked_memory(), n_jobs=self.n_jobs, verbose=self.verbose,
+            name=type(self).__name__,
+        )
+        _check_members(members, classes)
+        for member in members:
+            # the ensemble stacks all members; their own caches would be copies
+            if isinstance(member, _BaseFlyClassifier):
+                member._reset_derived_state()
+        self.estimators_ = members
+        self.classes_ = classes
+        self.seeds_ = seeds
+        self.vote_range_ = resolve_vote_range(self.vote_range, len(classes))
+        self._reset_derived_state()
+        return self
+
+    def _validate_fit_input(self, X, y, sample_weight):
+        """``X, y, sample_weight`` validated, and the places of ``y``."""
         X, y = validate_data(self, X, y, dtype=np.float32)
         if sample_weight is not None:
             sample_weight = _check_sample_weight(
@@ -353,10 +461,12 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
                 "their frame index along the route, or set vote_range=None (a vote "
                 "without neighbours).",
                 UserWarning,
-                stacklevel=3,  # the caller of fit, above _fit_context's wrapper
+                stacklevel=user_stacklevel(),
             )
-        seeds = member_seeds(self.random_state, self._n_members())
-        base = self._base_estimator()
+        return X, y, sample_weight, classes
+
+    def _checked_memory(self):
+        """``memory`` as a joblib.Memory, with a warning when it cannot help."""
         memory = check_memory(self.memory)
         if self.random_state is None and getattr(memory, "location", True) is not None:
             warnings.warn(
@@ -364,87 +474,9 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
                 " seeds, so no cached member can ever be reused and the cache only"
                 " fills the disk. Set random_state to an int (or drop memory).",
                 UserWarning,
-                stacklevel=3,  # the caller of fit, above _fit_context's wrapper
+                stacklevel=user_stacklevel(),
             )
-        if getattr(memory, "location", True) is None:
-            fit_member, data_key = _fit_member, None
-        else:
-            fit_member = memory.cache(_fit_member, ignore=["X", "y", "sample_weight"])
-            data_key = joblib.hash((X, y, sample_weight))
-        jobs = self._member_jobs(base, seeds)
-        members = [None] * len(jobs)
-        in_cache = getattr(fit_member, "check_call_in_cache", None)  # joblib.Memory's
-        if data_key is not None and in_cache is not None:
-            # members already in the cache load here: no workers start for them
-            # (a grid over vote_range refits from the cache alone)
-            for k, member in enumerate(jobs):
-                if in_cache(member, X, y, sample_weight, data_key):
-                    members[k] = fit_member(member, X, y, sample_weight, data_key)
-        todo = [k for k, member in enumerate(members) if member is None]
-        progress = Progress(
-            len(todo), f"{type(self).__name__}: members fitted",
-            enabled=self.verbose > 0,
-        )
-        with progress:
-            fitted = self._fit_in_parallel(
-                [(jobs[k], X, y, sample_weight, data_key) for k in todo],
-                fit_member, X, base, progress.enabled,
-            )
-            # fitted first: its end (and the BLAS limit it holds) is reached
-            for member, k in zip(fitted, todo):
-                members[k] = member
-                progress.update()
-        for member in members:
-            if not np.array_equal(member.classes_, classes):
-                raise ValueError(
-                    f"A member of type {type(member).__name__} learned the classes"
-                    f" {member.classes_!r} instead of the {len(classes)} places in y;"
-                    " every member must see every place."
-                )
-        for member in members:
-            # the ensemble stacks all members; their own caches would be copies
-            if isinstance(member, _BaseFlyClassifier):
-                member._reset_derived_state()
-        self.estimators_ = members
-        self.classes_ = classes
-        self.seeds_ = seeds
-        self.vote_range_ = resolve_vote_range(self.vote_range, len(classes))
-        self._reset_derived_state()
-        return self
-
-    def _fit_in_parallel(self, tasks, fit_member, X, base, progress):
-        """The fitted members of ``tasks``, in order, as they come (an iterator).
-
-        Workers are capped by the work (never more than members to fit, as
-        scikit-learn's ``_partition_estimators`` caps them). Under joblib's
-        default backend the kind of worker follows the size of the work:
-        a small map (members of under ``_SERIAL_BELOW`` pixels x places) is
-        fitted in this thread, where starting worker processes cost seconds
-        against a fraction of a second of work; fly members otherwise go to
-        threads, which share ``X`` without copies and run as fast as
-        processes (their training is BLAS that releases the GIL). Any other
-        backend the caller configured (``joblib.parallel_config``: dask,
-        processes, ...) is used as asked.
-        """
-        backend, _ = get_active_backend()
-        chosen_by_us = isinstance(backend, LokyBackend)  # joblib's default
-        n_workers = min(effective_n_jobs(self.n_jobs), len(tasks))
-        if chosen_by_us and (n_workers <= 1 or X.size < _SERIAL_BELOW):
-            return (fit_member(*task) for task in tasks)
-        fly = isinstance(base, _BaseFlyClassifier)
-        prefer = "threads" if chosen_by_us and fly else None
-        return_as = "list"
-        if progress and (chosen_by_us or backend.supports_return_generator):
-            return_as = "generator"
-        parallel = Parallel(
-            n_jobs=max(n_workers, 1), prefer=prefer, return_as=return_as,
-            verbose=max(0, self.verbose - 1),
-        )
-        calls = (delayed(fit_member)(*task) for task in tasks)
-        if prefer != "threads":
-            return parallel(calls)
-        # training limits BLAS to one thread; held here once for all threads
-        return _in_blas_limit(parallel, calls)
+        return memory
 
     @available_if(_fly_members)
     @_fit_context(prefer_skip_nested_validation=False)
@@ -505,7 +537,10 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         # every member's new state first: a failure leaves the ensemble as it was
         tasks = [(member, X, y_index, len(grown), sample_weight) for member in self.estimators_]
         states = list(
-            self._fit_in_parallel(tasks, _grown_member_state, X, self.estimators_[0], False)
+            _run_members(
+                _grown_member_state, tasks, n_jobs=self.n_jobs, verbose=self.verbose,
+                size=X.size, fly=True,
+            )
         )
         for member, state in zip(self.estimators_, states):
             member._set_grown_state(grown, state)
@@ -523,20 +558,12 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         return [_seeded_member(base, seed) for seed in seeds]
 
     def _stack(self):
-        """The members' fast stacked inference, or None when they are not fly classifiers."""
-        if "stack" not in self._cache:
-            members = self.estimators_
-            stackable = all(isinstance(m, _BaseFlyClassifier) for m in members) and (
-                len(
-                    {
-                        (m.n_neurons, m.sampling_ratio, m.n_active_, m.quantize)
-                        for m in members
-                    }
-                )
-                == 1
-            )
-            self._cache["stack"] = FlyStack.from_classifiers(members) if stackable else None
-        return self._cache["stack"]
+        """The members' fast stacked inference, or None when they cannot be stacked."""
+        return self._derived_value("stack", self._build_stack)
+
+    def _build_stack(self):
+        members = self.estimators_
+        return FlyStack.from_classifiers(members) if FlyStack.stackable(members) else None
 
     def _member_scores(self, X):
         stack = self._stack()

@@ -14,10 +14,10 @@ import numpy as np
 from sklearn.pipeline import Pipeline
 
 from ._classifier import _SEED_MAX, _BaseFlyClassifier
-from ._encoding import n_active, n_connections
+from ._core.encoding import n_active, n_connections
 from ._ensemble import VotingDrosoEnsemble
 from ._region import RegionDrosoEnsemble, region_pixels
-from ._vote import resolve_vote_range
+from ._core.vote import resolve_vote_range
 from .preprocessing import ImagePreprocessor
 from .sequence import SequenceMatcher
 

@@ -8,7 +8,7 @@ image of shape ``image_shape = (height, width)`` in row-major order, as
 
 Each member is a fly classifier fitted on the columns of its region only. For
 prediction, its projection's region-local pixel indices are mapped to columns
-of the whole image, so one :class:`~skdroso._inference.FlyStack` encodes the
+of the whole image, so one :class:`~skdroso._core.stack.FlyStack` encodes the
 members of every region from the full rows, with the same kernels and bits as
 each member on its own columns.
 """
@@ -23,9 +23,9 @@ from sklearn.utils.validation import _num_features
 
 from ._base import fill_doc
 from ._classifier import _BaseFlyClassifier
-from ._encoding import fly_projection_indices
+from ._core.encoding import fly_projection_indices
 from ._ensemble import VotingDrosoEnsemble, _seeded_member
-from ._inference import FlyStack
+from ._core.stack import FlyStack
 
 
 def _grid_cells(n_rows, n_cols, height, width):
@@ -440,11 +440,9 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         ]
 
     def _member_columns(self):
-        if "columns" not in self._cache:
-            self._cache["columns"] = [
-                region_pixels(box, self.image_shape_) for box in self.regions_
-            ]
-        return self._cache["columns"]
+        return self._derived_value(
+            "columns", lambda: [region_pixels(box, self.image_shape_) for box in self.regions_]
+        )
 
     def _stack(self):
         """Groups ``(members, FlyStack)`` of stackable members, or None.
@@ -452,31 +450,31 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         Members with the same code size, connections and region size share
         one stack, their projections mapped to columns of the whole image.
         """
-        if "stack" not in self._cache:
-            members = self.estimators_
-            if not all(isinstance(m, _BaseFlyClassifier) for m in members):
-                self._cache["stack"] = None
-                return None
-            columns = self._member_columns()
-            groups = {}
-            for k, m in enumerate(members):
-                key = (m.n_neurons, m.n_active_, m.quantize, m.n_features_in_, m.sampling_ratio)
-                groups.setdefault(key, []).append(k)
-            stacks = []
-            for (n_neurons, _, _, n_local, ratio), ks in groups.items():
-                local = fly_projection_indices(
-                    n_local, n_neurons, ratio, [members[k].projection_seed_ for k in ks]
-                )
-                indices = [
-                    columns[self.member_regions_[k]][ix].astype(np.int32)
-                    for k, ix in zip(ks, local)
-                ]
-                stack = FlyStack.from_classifiers(
-                    [members[k] for k in ks], indices, n_features=self.n_features_in_
-                )
-                stacks.append((np.array(ks), stack))
-            self._cache["stack"] = stacks
-        return self._cache["stack"]
+        return self._derived_value("stack", self._build_stack)
+
+    def _build_stack(self):
+        members = self.estimators_
+        if not all(isinstance(m, _BaseFlyClassifier) for m in members):
+            return None
+        columns = self._member_columns()
+        groups = {}
+        for k, m in enumerate(members):
+            key = (m.n_neurons, m.n_active_, m.quantize, m.n_features_in_, m.sampling_ratio)
+            groups.setdefault(key, []).append(k)
+        stacks = []
+        for (n_neurons, _, _, n_local, ratio), ks in groups.items():
+            local = fly_projection_indices(
+                n_local, n_neurons, ratio, [members[k].projection_seed_ for k in ks]
+            )
+            indices = [
+                columns[self.member_regions_[k]][ix].astype(np.int32)
+                for k, ix in zip(ks, local)
+            ]
+            stack = FlyStack.from_classifiers(
+                [members[k] for k in ks], indices, n_features=self.n_features_in_
+            )
+            stacks.append((np.array(ks), stack))
+        return stacks
 
     def _member_scores(self, X):
         stacks = self._stack()

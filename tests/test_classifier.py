@@ -8,7 +8,7 @@ import pytest
 from sklearn.utils._param_validation import InvalidParameterError
 
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
-from skdroso._quantize import INT8_MAX
+from skdroso._core.quantize import INT8_MAX
 
 N_PLACES, N_PIXELS = 40, 128  # the shape of the shared ``route`` fixture
 
@@ -146,12 +146,12 @@ def test_projection_is_rebuilt_not_stored():
     clf = DrosoNetClassifier(random_state=0, max_iter=1).fit(X, np.arange(1000))
     codes = clf.encode(X[:50])
     state = clf.__getstate__()
-    assert "_cache" not in state
+    assert "_derived" not in state
     blob = pickle.dumps(clf)
     # the int8 weights alone are 192 * 1000 bytes; H would add 192 * 205 indices
     assert len(blob) < 210_000
     copy = pickle.loads(blob)
-    assert copy._cache == {}
+    assert copy._derived == {}
     np.testing.assert_array_equal(copy.encode(X[:50]), codes)
 
 

@@ -6,16 +6,28 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from skdroso._encoding import (
+from skdroso._core.encoding import (
     binarize_top,
     fly_encode,
-    fly_projection,
     fly_projection_indices,
     n_active,
     n_connections,
     project,
-    stack_projections,
 )
+from skdroso._core.kernels import Projection
+
+
+def fly_projection(n_features, n_neurons, ratio, seed):
+    """One fly projection in the kernels' layout."""
+    return Projection([fly_projection_indices(n_features, n_neurons, ratio, seed)], n_features)
+
+
+def dense_projection(n_features, n_neurons, ratio, seed):
+    """The paper's H (transposed) as a dense 0/1 matrix, from the indices."""
+    indices = fly_projection_indices(n_features, n_neurons, ratio, seed)
+    HT = np.zeros((n_neurons, n_features))
+    HT[np.arange(n_neurons)[:, None], indices] = 1.0
+    return HT
 
 
 def _reference_binarize(F, k):
@@ -53,10 +65,8 @@ def test_each_neuron_connects_to_exactly_c_distinct_pixels(
     for row in indices:
         assert len(np.unique(row)) == c
         assert np.all(np.diff(row) > 0)
-    HT = fly_projection(n_features, n_neurons, ratio, seed)
-    dense = HT.toarray()
-    assert set(np.unique(dense)) <= {0.0, 1.0}
-    np.testing.assert_array_equal(dense.sum(axis=1), c)
+    dense = dense_projection(n_features, n_neurons, ratio, seed)
+    np.testing.assert_array_equal(dense.sum(axis=1), c)  # c distinct pixels each
 
 
 def test_projection_is_frozen_across_versions():
@@ -137,7 +147,7 @@ def test_project_matches_dense_product_and_is_batch_independent():
     X = rng.rand(50, 300).astype(np.float32)
     HT = fly_projection(300, 40, 0.1, 5)
     F = project(X, HT)
-    np.testing.assert_allclose(F, X @ HT.toarray().T, rtol=1e-5)
+    np.testing.assert_allclose(F, X @ dense_projection(300, 40, 0.1, 5).T, rtol=1e-5)
     for i in (0, 17, 49):
         np.testing.assert_array_equal(project(X[i : i + 1], HT)[0], F[i])
 
@@ -146,7 +156,7 @@ def test_stacked_projections_encode_every_member_at_once():
     rng = np.random.RandomState(1)
     X = rng.rand(7, 120).astype(np.float32)
     parts = [fly_projection_indices(120, 10, 0.2, s) for s in (4, 5, 6)]
-    F = project(X, stack_projections(parts, 120))
+    F = project(X, Projection(parts, 120))
     for m, part in enumerate(parts):
-        alone = project(X, stack_projections([part], 120))
+        alone = project(X, Projection([part], 120))
         np.testing.assert_array_equal(F[:, 10 * m : 10 * (m + 1)], alone)

@@ -14,8 +14,8 @@ from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
 from skdroso import io as model_io
 from skdroso._base import check_new_places
 from skdroso._cli import main
-from skdroso._quantize import dequantize_int8, extend_int8, quantize_int8
-from skdroso._softmax import _full_batch_steps, _mini_batch_steps, log_normaliser, softmax
+from skdroso._core.quantize import dequantize_int8, extend_int8, quantize_int8
+from skdroso._core.training import _full_batch_steps, _mini_batch_steps, log_normaliser, softmax
 from skdroso.datasets import make_traversals
 
 
@@ -384,7 +384,7 @@ def test_cli_grows_a_sequence_model(tmp_path, capsys):
 
 def test_prototype_codes_stand_for_the_reference_images(route):
     """The top n_active_ weights of a trained column are its place's code (growth relies on it)."""
-    from skdroso._encoding import binarize_top
+    from skdroso._core.encoding import binarize_top
 
     X, y, _ = route
     model = DrosoNetClassifier(random_state=0).fit(X, y)

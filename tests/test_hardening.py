@@ -25,7 +25,8 @@ from sklearn.utils._param_validation import InvalidParameterError
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble, io
-from skdroso import _cli, _kernels, _vote
+from skdroso import _cli
+from skdroso._core import kernels
 from skdroso.exceptions import InconsistentVersionWarning, ModelFileError
 from skdroso.preprocessing import ImagePreprocessor
 
@@ -377,11 +378,13 @@ def test_6_12_garbage_after_the_magic_is_corruption_not_a_newer_format(tmp_path)
 @pytest.mark.parametrize("r", [2**62, 2**63 - 1])
 def test_7_a_huge_vote_range_is_the_whole_route_on_both_paths(r):
     scores = np.random.RandomState(0).rand(9, 3, 7).astype(np.float32)
-    whole = _vote._range_vote(scores, 7, False)
-    np.testing.assert_array_equal(_vote._range_vote(scores, r, False), whole)
-    np.testing.assert_array_equal(_vote.range_vote(scores, r), _vote.range_vote(scores, 7))
-    if _kernels.available():
-        np.testing.assert_array_equal(_kernels.range_vote(scores, r, 8), whole)
+    whole = kernels._range_vote_numpy(scores, 7, False)  # windows in blocks of 8 members
+    np.testing.assert_array_equal(kernels._range_vote_numpy(scores, r, False), whole)
+    np.testing.assert_array_equal(kernels.range_vote(scores, r), kernels.range_vote(scores, 7))
+    if kernels.available():  # the C loop clamps too, called directly
+        f = np.empty((3, 7), np.float32)
+        kernels._ckernels.range_vote(scores, 9, 3, 7, r, 8, f)
+        np.testing.assert_array_equal(f, whole)
 
 
 # --- 8. sample_weight scale ---------------------------------------------------------

@@ -8,19 +8,20 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
-from skdroso._encoding import (
-    _floyd_indices,
-    fly_projection_indices,
-    n_connections,
-    project,
-    stack_projections,
+from skdroso._core import kernels
+from skdroso._core.encoding import fly_projection_indices, n_connections, project
+from skdroso._core.kernels import (
+    _MEMBER_BLOCK,
+    Projection,
+    available,
+    code_sums,
+    floyd_indices,
+    range_vote,
 )
-from skdroso._inference import FlyStack
-from skdroso._kernels import LaneProjection, available, code_sums, floyd_indices
-from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
+from skdroso._core.stack import FlyStack
 
 needs_kernels = pytest.mark.skipif(
-    not available(), reason="skdroso._ckernels did not build (no C compiler at install)"
+    not available(), reason="skdroso._core._ckernels did not build (no C compiler at install)"
 )
 
 
@@ -45,7 +46,17 @@ def _stack(rng, n_members, n_features, n_neurons, ratio, n_classes, n_active, qu
         scale = None
     bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
     args = (list(indices), n_features, n_active, weights, scale, bias)
-    return FlyStack(*args, compiled=True), FlyStack(*args, compiled=False)
+    fast = FlyStack(*args)
+    with kernels.backend("numpy"):
+        reference = FlyStack(*args)
+    assert fast.compiled and not reference.compiled
+    return fast, reference
+
+
+def numpy_reference(function, *args):
+    """``function(*args)`` on the numpy references of the kernels layer."""
+    with kernels.backend("numpy"):
+        return function(*args)
 
 
 @needs_kernels
@@ -75,9 +86,9 @@ def test_compiled_stack_matches_reference_bit_for_bit(
         X = (rng.standard_normal((n_samples, n_features)) * 10.0 ** rng.integers(-3, 4)).astype(
             np.float32
         )
-    np.testing.assert_array_equal(fast.codes(X), reference.codes(X))
+    np.testing.assert_array_equal(fast.codes(X), numpy_reference(reference.codes, X))
     logits = fast.logits(X)
-    np.testing.assert_array_equal(logits, reference.logits(X))
+    np.testing.assert_array_equal(logits, numpy_reference(reference.logits, X))
     # one row at a time (the frame-by-frame kernel) gives the batch's bits
     for i in range(n_samples):
         np.testing.assert_array_equal(fast.logits(X[i : i + 1])[:, 0], logits[:, i])
@@ -89,17 +100,21 @@ def test_lane_projection_is_the_sparse_product(n_samples):
     rng = np.random.default_rng(n_samples)
     parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
     X = rng.random((n_samples, 257), dtype=np.float32)
-    F = project(X, LaneProjection(list(parts), 257))
+    F = project(X, Projection(list(parts), 257))
     assert F.shape == (n_samples, 63) and F.dtype == np.float32
-    np.testing.assert_array_equal(F, project(X, stack_projections(list(parts), 257)))
+    reference = numpy_reference(Projection, list(parts), 257)
+    assert not reference.compiled
+    np.testing.assert_array_equal(F, project(X, reference))
 
 
 @needs_kernels
 def test_lane_projection_memory_is_two_bytes_per_connection():
     parts = fly_projection_indices(2048, 192, 0.1, list(range(64)))
-    lanes = LaneProjection(list(parts), 2048)
-    assert lanes.nbytes == 64 * 192 * 205 * 2
-    assert lanes.nbytes * 4 == stack_projections(list(parts), 2048).data.nbytes * 2
+    lanes = Projection(list(parts), 2048)
+    assert lanes.compiled and lanes.nbytes == 64 * 192 * 205 * 2
+    # the reference: a float32 weight and an int32 index per connection, and indptr
+    reference = numpy_reference(Projection, list(parts), 2048)
+    assert reference.nbytes == 64 * 192 * 205 * 8 + (64 * 192 + 1) * 4
 
 
 @needs_kernels
@@ -107,9 +122,9 @@ def test_lane_projection_rejects_overflow_like_the_reference():
     parts = fly_projection_indices(50, 8, 0.5, [1])
     X = np.full((1, 50), 3e37, dtype=np.float32)
     with pytest.raises(ValueError, match="overflows float32"):
-        project(X, LaneProjection(list(parts), 50))
+        project(X, Projection(list(parts), 50))
     with pytest.raises(ValueError, match="overflows float32"):
-        project(X, stack_projections(list(parts), 50))
+        project(X, numpy_reference(Projection, list(parts), 50))
 
 
 @needs_kernels
@@ -125,6 +140,10 @@ def test_code_sums_exact_in_int16_and_int32(n_active):
         for m in range(2):
             codes[s, m, rng.choice(n_neurons, n_active, replace=False)] = True
     sums = code_sums(weights, codes, n_active)
+    for rows in (slice(0, 3), slice(None)):  # the reference's gathers, then BLAS
+        np.testing.assert_array_equal(
+            numpy_reference(code_sums, weights, codes[rows], n_active), sums[:, rows]
+        )
     expected = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
     np.testing.assert_array_equal(sums, expected.astype(np.float32))
     assert sums[0, 0, 0] == 127 * n_active
@@ -141,7 +160,7 @@ def test_code_sums_rejects_mismatched_input():
 
 @needs_kernels
 def test_raw_kernels_check_buffer_lengths():
-    from skdroso import _ckernels
+    from skdroso._core import _ckernels
 
     X = np.zeros((2, 10), np.float32)
     lanes = np.zeros((1, 3, _ckernels.LANES), np.uint16)
@@ -175,7 +194,8 @@ def test_compiled_floyd_draws_the_reference_pixels(seeds, n_neurons, n_features,
     c = n_connections(n_features, ratio)
     fast = floyd_indices(seeds, n_neurons, n_features, c)
     assert fast.dtype == np.int32 and fast.shape == (len(seeds), n_neurons, c)
-    np.testing.assert_array_equal(fast, _floyd_indices(seeds, n_neurons, n_features, c))
+    reference = numpy_reference(floyd_indices, seeds, n_neurons, n_features, c)
+    np.testing.assert_array_equal(fast, reference)
 
 
 @needs_kernels
@@ -197,7 +217,7 @@ def test_compiled_vote_adds_like_the_reference(seed, n_members, n_queries, n_pla
         scores = rng.dirichlet(np.ones(n_places), (n_members, n_queries)).astype(np.float32)
     f = range_vote(scores, r)
     assert f.dtype == np.float32
-    np.testing.assert_array_equal(f, _range_vote(scores, r, r >= n_places - 1))
+    np.testing.assert_array_equal(f, numpy_reference(range_vote, scores, r))
 
 
 @needs_kernels
@@ -207,7 +227,7 @@ def test_compiled_vote_blocks_members_like_the_reference():
     scores = rng.random((20, 7, 300), dtype=np.float32) * 10.0 ** rng.integers(-8, 8, (20, 1, 1))
     assert 20 > 2 * _MEMBER_BLOCK
     for r in (0, 5, 298, 299, 10**6):
-        np.testing.assert_array_equal(range_vote(scores, r), _range_vote(scores, r, r >= 299))
+        np.testing.assert_array_equal(range_vote(scores, r), numpy_reference(range_vote, scores, r))
 
 
 @needs_kernels
@@ -221,9 +241,31 @@ def test_stack_falls_back_where_the_kernels_do_not_apply():
     parts = fly_projection_indices(70000, 4, 0.001, [9])
     args = (list(parts), 70000, 2, np.ones((1, 4, 3), np.int8), np.ones(1, np.float32),
             np.zeros((1, 3), np.float32))
-    assert not FlyStack(*args).compiled
-    with pytest.raises(ValueError, match="not installed or do not apply"):
-        FlyStack(*args, compiled=True)
+    stack = FlyStack(*args)
+    assert not stack.compiled
+    X = np.random.default_rng(0).random((3, 70000), dtype=np.float32)
+    np.testing.assert_array_equal(stack.logits(X), numpy_reference(stack.logits, X))
+
+
+def test_numpy_backend_is_scoped_and_checked():
+    before = kernels.compiled()
+    with kernels.backend("numpy"):
+        assert not kernels.compiled()
+        with kernels.backend("auto"):
+            assert kernels.compiled() == available()
+    assert kernels.compiled() == before
+    with pytest.raises(ValueError, match="'auto' or 'numpy'"):
+        with kernels.backend("cuda"):
+            pass
+
+
+@needs_kernels
+def test_splitmix64_constants_are_the_compiled_ones():
+    # the numpy reference and C draw the same pixels only with the same mixing
+    seeds = np.arange(5, dtype=np.uint64) * np.uint64(0x123456789)
+    np.testing.assert_array_equal(
+        floyd_indices(seeds, 3, 5000, 40), numpy_reference(floyd_indices, seeds, 3, 5000, 40)
+    )
 
 
 @needs_kernels
@@ -246,7 +288,7 @@ def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeyp
     X_query = X + np.float32(0.1) * rng.standard_normal(X.shape, dtype=np.float32)
     fast = estimator.predict_proba(X_query)
     assert estimator._stack().compiled
-    monkeypatch.setattr("skdroso._kernels._ckernels", None)
+    monkeypatch.setattr("skdroso._core.kernels._ckernels", None)
     estimator._reset_derived_state()
     assert not estimator._stack().compiled  # and the pixels are drawn by numpy
     np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from skdroso._softmax import _full_batch_steps, _mini_batch_steps, train_softmax_layer
+from skdroso._core.training import _full_batch_steps, _mini_batch_steps, train_softmax_layer
 
 
 def _codes(n_samples, n_neurons, seed=0):

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from skdroso._vote import (
+from skdroso._core.vote import (
     candidate_vote,
     range_vote,
     resolve_vote_range,

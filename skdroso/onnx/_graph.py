@@ -15,7 +15,7 @@ Projection
 Binarisation
     ``TopK`` (largest, sorted) selects the ``n_active_`` highest activations;
     among equal values ONNX specifies that the lower index comes first, the
-    tie rule of :func:`skdroso._encoding.binarize_top`. ``ScatterElements``
+    tie rule of :func:`skdroso._core.encoding.binarize_top`. ``ScatterElements``
     writes the ones of the codes.
 
 Output layer
@@ -110,9 +110,9 @@ def fly_logits(g, X, members):
         Name of the float32 input rows, shape (n_samples, n_features).
     members : list of fitted fly classifiers
         Sharing input width, neurons, connections, code size and quantisation
-        (what :class:`skdroso._inference.FlyStack` stacks).
+        (what :class:`skdroso._core.stack.FlyStack` stacks).
     """
-    from .._encoding import fly_projection_indices
+    from .._core.encoding import fly_projection_indices
 
     first = members[0]
     n_features, n_neurons = first.n_features_in_, first.n_neurons

@@ -40,6 +40,7 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, check_memory, get_tags
 
 from .._base import VersionedStateMixin, chunk_slices
+from .._core.softmax import softmax
 
 __all__ = ["SequenceMatcher", "SequenceStream"]
 
@@ -495,8 +496,7 @@ class SequenceMatcher(VersionedStateMixin, MetaEstimatorMixin, ClassifierMixin, 
             scores = self._base_scores(X)
         else:
             scores = self._sequence_scores(X, groups)
-        scores = np.exp(scores - scores.max(axis=1, keepdims=True))
-        return scores / scores.sum(axis=1, keepdims=True)
+        return softmax(scores, copy=False)
 
     def predict(self, X, groups=None):
         """Place of every frame: ``classes_`` of the best line's end.

@@ -9,8 +9,8 @@ pixels into binary codes, following the paper's DrosoNet section::
 Why the projection is stable across machines and numpy versions
 ---------------------------------------------------------------
 ``H`` is never stored in a model file. It is rebuilt from an integer seed by
-:func:`fly_projection`, which uses no random number generator from numpy at
-all: each neuron draws its ``c`` distinct pixels with Floyd's sampling
+:func:`fly_projection_indices`, which uses no random number generator from
+numpy at all: each neuron draws its ``c`` distinct pixels with Floyd's sampling
 algorithm, whose random integers are the SplitMix64 mixing function of a
 counter (pure wrapping unsigned integer arithmetic, identical on every
 platform). Nothing depends on numpy's sampling algorithms, whose output numpy
@@ -18,36 +18,15 @@ does not promise to keep across versions.
 
 Why codes are exact and reproducible
 ------------------------------------
-``F`` is computed as a sparse product whose summation order per neuron is the
-order of the stored column indices, whatever the batch size, so encoding one
-image or a batch gives bit-identical codes. The compiled kernels of
-:mod:`skdroso._kernels`, where installed, make the same additions in the same
-order (and draw the same pixels), so they give the same codes too. Ties in ``F`` are broken by neuron
-index: among equal activations, the lower neuron index wins.
+``F`` is a sum of each neuron's pixels in the order of its indices, whatever
+the batch size and whichever path of :mod:`skdroso._core.kernels` runs it, so
+encoding one image or a batch gives bit-identical codes. Ties in ``F`` are
+broken by neuron index: among equal activations, the lower neuron index wins.
 """
 
 import numpy as np
-import scipy.sparse as sp
 
-from . import _kernels
-
-_MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_FLOYD_BLOCK_ROWS = 1024
-
-
-def _splitmix64(z):
-    """SplitMix64 finaliser, applied elementwise to a uint64 array.
-
-    A bijection of 64-bit integers (Steele, Lea and Flood, 2014), computed with
-    wrapping unsigned arithmetic, so its output is the same on every machine.
-    """
-    z = np.asarray(z, dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    return z
+from . import kernels
 
 
 def n_connections(n_features, sampling_ratio):
@@ -67,7 +46,7 @@ def n_connections(n_features, sampling_ratio):
 
     Examples
     --------
-    >>> from skdroso._encoding import n_connections
+    >>> from skdroso._core.encoding import n_connections
     >>> n_connections(2048, 0.1)
     205
     """
@@ -79,7 +58,7 @@ def n_active(n_neurons, binarize_ratio):
 
     Examples
     --------
-    >>> from skdroso._encoding import n_active
+    >>> from skdroso._core.encoding import n_active
     >>> n_active(192, 0.5)
     96
     """
@@ -113,110 +92,26 @@ def fly_projection_indices(n_features, n_neurons, sampling_ratio, seeds):
 
     Examples
     --------
-    >>> from skdroso._encoding import fly_projection_indices
+    >>> from skdroso._core.encoding import fly_projection_indices
     >>> fly_projection_indices(10, 3, 0.3, 7).tolist()
     [[1, 8, 9], [2, 4, 8], [5, 7, 9]]
     """
     scalar = np.ndim(seeds) == 0
     seeds = np.atleast_1d(np.asarray(seeds, dtype=np.uint64))
     c = n_connections(n_features, sampling_ratio)
-    if _kernels.available():
-        indices = _kernels.floyd_indices(seeds, n_neurons, n_features, c)
-    else:
-        indices = _floyd_indices(seeds, n_neurons, n_features, c)
+    indices = kernels.floyd_indices(seeds, n_neurons, n_features, c)
     return indices[0] if scalar else indices
 
 
-def _floyd_indices(seeds, n_neurons, n_features, c):
-    # numpy implementation of fly_projection_indices, vectorised over neurons
-    # (the reference of the compiled kernel, and its fallback)
-    n_rows = len(seeds) * n_neurons
-    base = np.repeat(_splitmix64(seeds ^ _GOLDEN), n_neurons)
-    with np.errstate(over="ignore"):
-        base = base + np.tile(np.arange(n_neurons, dtype=np.uint64), len(seeds)) * np.uint64(c)
-    upper = np.arange(n_features - c + 1, n_features + 1, dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        h = _splitmix64(base[:, None] + np.arange(c, dtype=np.uint64)) >> np.uint64(32)
-        # a uniform integer in [0, j] from 32 random bits (Lemire's multiply-shift)
-        draws = ((h * upper) >> np.uint64(32)).astype(np.intp)
-    # blocks of rows keep the membership table of a block in cache
-    for lo in range(0, n_rows, _FLOYD_BLOCK_ROWS):
-        picks = draws[lo : lo + _FLOYD_BLOCK_ROWS]
-        offset = np.arange(len(picks)) * n_features
-        taken = np.zeros(len(picks) * n_features, dtype=bool)
-        for step, j in enumerate(range(n_features - c, n_features)):
-            t = picks[:, step]
-            # Floyd: keep t unless already taken, else take j (never taken yet)
-            t[taken[t + offset]] = j
-            taken[t + offset] = True
-    draws.sort(axis=1)
-    return draws.astype(np.int32).reshape(len(seeds), n_neurons, c)
-
-
-def fly_projection(n_features, n_neurons, sampling_ratio, seed):
-    """The projection ``H`` as a sparse matrix of shape (n_neurons, n_features).
-
-    The matrix is the transpose of the paper's ``H`` (one row per neuron), in
-    CSR format with float32 ones, ready for :func:`project`.
-
-    Parameters
-    ----------
-    n_features, n_neurons, sampling_ratio, seed
-        See :func:`fly_projection_indices`.
-
-    Returns
-    -------
-    HT : scipy.sparse.csr_matrix of shape (n_neurons, n_features)
-        Binary matrix with exactly ``c`` ones per row.
-
-    Examples
-    --------
-    >>> from skdroso._encoding import fly_projection
-    >>> HT = fly_projection(n_features=100, n_neurons=8, sampling_ratio=0.1, seed=0)
-    >>> HT.shape, HT.getnnz(axis=1).tolist()
-    ((8, 100), [10, 10, 10, 10, 10, 10, 10, 10])
-    """
-    indices = fly_projection_indices(n_features, n_neurons, sampling_ratio, seed)
-    return stack_projections([indices], n_features)
-
-
-def stack_projections(indices_list, n_features):
-    """Stack the neuron indices of several projections into one CSR matrix.
-
-    Parameters
-    ----------
-    indices_list : list of ndarray of shape (n_neurons_k, c_k)
-        Pixel indices per neuron, one array per projection.
-    n_features : int
-        Number of input pixels.
-
-    Returns
-    -------
-    HT : scipy.sparse.csr_matrix of shape (sum(n_neurons_k), n_features)
-        The projections one above the other, so that one product encodes all.
-    """
-    lengths = np.concatenate([np.full(len(ix), ix.shape[1]) for ix in indices_list])
-    indptr = np.zeros(len(lengths) + 1, dtype=np.int32)
-    np.cumsum(lengths, out=indptr[1:])
-    col = np.concatenate([ix.ravel() for ix in indices_list]).astype(np.int32)
-    data = np.ones(len(col), dtype=np.float32)
-    return sp.csr_matrix(
-        (data, col, indptr), shape=(len(lengths), n_features), dtype=np.float32
-    )
-
-
-def project(X, HT):
-    """Activations ``F = X @ H`` for a stacked projection.
+def project(X, projection):
+    """Activations ``F = X @ H``, checked for overflow.
 
     Parameters
     ----------
     X : ndarray of shape (n_samples, n_features), float32
         Pixel rows.
-    HT : scipy.sparse.csr_matrix of shape (n_neurons, n_features) or \
-            skdroso._kernels.LaneProjection
-        Transposed projection, as returned by :func:`fly_projection` or
-        :func:`stack_projections`, or the same projection in the layout of
-        the compiled kernel (same bits, see :mod:`skdroso._kernels`).
+    projection : skdroso._core.kernels.Projection
+        The (stacked) projection ``H``.
 
     Returns
     -------
@@ -227,12 +122,7 @@ def project(X, HT):
     ValueError
         If a sum overflows float32 (pixels near ``3e38 / c``).
     """
-    # HT @ X.T sums each neuron's pixels in index order for every sample alike,
-    # so single images and batches give bit-identical activations.
-    if isinstance(HT, _kernels.LaneProjection):
-        F = HT(X)
-    else:
-        F = np.asarray(HT @ np.ascontiguousarray(X.T)).T
+    F = projection(X)
     check_activations(F, X)
     return F
 
@@ -281,7 +171,7 @@ def binarize_top(F, k):
     Examples
     --------
     >>> import numpy as np
-    >>> from skdroso._encoding import binarize_top
+    >>> from skdroso._core.encoding import binarize_top
     >>> binarize_top(np.array([[3.0, 1.0, 3.0, 2.0]]), 2).astype(int)
     array([[1, 0, 1, 0]])
     >>> binarize_top(np.array([[1.0, 1.0, 1.0, 1.0]]), 2).astype(int)
@@ -303,13 +193,13 @@ def binarize_top(F, k):
     return above | at
 
 
-def fly_encode(X, HT, k):
+def fly_encode(X, projection, k):
     """Binary fly codes of ``X``: :func:`project` then :func:`binarize_top`.
 
     Parameters
     ----------
     X : ndarray of shape (n_samples, n_features), float32
-    HT : scipy.sparse.csr_matrix of shape (n_neurons, n_features)
+    projection : skdroso._core.kernels.Projection
     k : int
         Ones per code.
 
@@ -317,4 +207,4 @@ def fly_encode(X, HT, k):
     -------
     O : ndarray of shape (n_samples, n_neurons), dtype bool
     """
-    return binarize_top(project(X, HT), k)
+    return binarize_top(project(X, projection), k)

@@ -1,8 +1,8 @@
 /*
- * Compiled inner loops of the fly models: skdroso._ckernels.
+ * Compiled inner loops of the fly models: skdroso._core._ckernels.
  *
  * Loops that numpy and scipy can only run with large temporaries or 8 bytes
- * per projection entry; the Python side (skdroso/_kernels.py) builds
+ * per projection entry; the Python side (skdroso/_core/kernels.py) builds
  * the layouts, checks every array, and falls back to numpy and scipy where
  * this module did not build. Both give the same bits:
  *
@@ -14,10 +14,10 @@
  * - code_sums adds int8 weight rows into int16 or int32 integers: exact in any
  *   order (int16 only where no sum can overflow it).
  * - range_vote sums the members' scores inside their windows in the order of
- *   skdroso._vote.range_vote: members in blocks, each block summed member by
+ *   skdroso._core.vote.range_vote: members in blocks, each block summed member by
  *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
- *   arithmetic of skdroso._encoding.fly_projection_indices (SplitMix64 of a
+ *   arithmetic of skdroso._core.encoding.fly_projection_indices (SplitMix64 of a
  *   counter, Lemire's multiply-shift, Floyd's algorithm, ascending order).
  *
  * Layout of the projection ("lanes"): neurons in groups of LANES consecutive
@@ -176,7 +176,7 @@ static void range_vote(const float *scores, Py_ssize_t n_members, Py_ssize_t n_q
     }
 }
 
-/* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._encoding._splitmix64 */
+/* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._core.encoding._splitmix64 */
 static inline uint64_t splitmix64(uint64_t z)
 {
     z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);
@@ -417,8 +417,8 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "skdroso._ckernels",
-    "Compiled inner loops of fly inference (see skdroso/_kernels.py).", -1, methods,
+    PyModuleDef_HEAD_INIT, "skdroso._core._ckernels",
+    "Compiled inner loops of fly inference (see skdroso/_core/kernels.py).", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__ckernels(void)

@@ -37,7 +37,7 @@ def quantize_int8(W):
     Examples
     --------
     >>> import numpy as np
-    >>> from skdroso._quantize import quantize_int8
+    >>> from skdroso._core.quantize import quantize_int8
     >>> Wq, scale = quantize_int8(np.array([[1.0, -0.5], [-2.0, 0.25]]))
     >>> Wq
     array([[ 64, -32],
@@ -78,7 +78,7 @@ def extend_int8(Wq, scale, W_new):
     Examples
     --------
     >>> import numpy as np
-    >>> from skdroso._quantize import extend_int8, quantize_int8
+    >>> from skdroso._core.quantize import extend_int8, quantize_int8
     >>> Wq, scale = quantize_int8(np.array([[1.27, -0.5]]))
     >>> extend_int8(Wq, scale, np.array([[0.3]]))[0]
     array([[127, -50,  30]], dtype=int8)
@@ -99,7 +99,7 @@ def dequantize_int8(Wq, scale):
     Examples
     --------
     >>> import numpy as np
-    >>> from skdroso._quantize import dequantize_int8
+    >>> from skdroso._core.quantize import dequantize_int8
     >>> dequantize_int8(np.array([[127, -64]], dtype=np.int8), np.float32(0.5))
     array([[ 63.5, -32. ]], dtype=float32)
     """

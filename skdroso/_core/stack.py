@@ -5,13 +5,13 @@ fly classifiers that share the input width and the classes, laid out so that a
 single call encodes every member and computes every member's logits:
 
 - the members' projections are stacked, so one call gives all activations:
-  the compiled kernel's lane layout (:mod:`skdroso._kernels`, 2 bytes per
+  the compiled kernel's lane layout (:mod:`skdroso._core.kernels`, 2 bytes per
   connection) or, where the kernels did not build, one scipy sparse matrix;
 - the int8 weights are stacked into one ``(n_members, n_neurons, n_classes)``
   array. The logits are integer sums of the rows selected by the codes: for a
   few images the compiled kernel (or, without it, numpy gathers), for a batch
   one BLAS product per member on the integer-valued float32 weights. All give exactly the same integers (see
-  :mod:`skdroso._quantize`), so a frame gets the same scores alone or in a
+  :mod:`skdroso._core.quantize`), so a frame gets the same scores alone or in a
   batch, with or without the compiled kernels.
 
 A single DrosoNet is a stack of one member: there is one inference path.
@@ -19,23 +19,9 @@ A single DrosoNet is a stack of one member: there is one inference path.
 
 import numpy as np
 
-from ._encoding import (
-    binarize_top,
-    fly_projection_indices,
-    project,
-    stack_projections,
-)
-from ._kernels import LaneProjection, code_sums
-from ._quantize import INT8_MAX as _INT8_MAX
-from ._softmax import softmax
-
-# Integer logits: below _KERNEL_ROWS images the compiled row sums are fastest
-# (0.36 ms per image for 64 members of 1000 places, whatever the number of
-# images); from there on one BLAS product per member is (0.35 ms per image at
-# 32 images, 0.24 at 128). Without the kernels, numpy's gathered row sums beat
-# BLAS up to _GATHER_MAX_ROWS images.
-_KERNEL_ROWS = 32
-_GATHER_MAX_ROWS = 4
+from .encoding import binarize_top, fly_projection_indices, project
+from .kernels import Projection, code_sums
+from .softmax import softmax
 
 
 class FlyStack:
@@ -54,29 +40,52 @@ class FlyStack:
     scale : ndarray of shape (n_members,) or None
         Scale of each member's int8 weights; ``None`` for float weights.
     bias : ndarray of shape (n_members, n_classes), float32
-    compiled : bool or None, default=None
-        Run the compiled kernels of :mod:`skdroso._kernels`; ``None`` uses
-        them where they are installed and apply. False runs numpy and scipy
-        only (the reference the tests compare the kernels with).
+
+    Attributes
+    ----------
+    compiled : bool
+        Whether the compiled kernels run the projection (chosen by
+        :mod:`skdroso._core.kernels` when the stack is built).
     """
 
-    def __init__(self, indices, n_features, n_active, weights, scale, bias, compiled=None):
-        supported = LaneProjection.supports(indices, n_features)
-        if compiled and not supported:
-            raise ValueError("The compiled kernels are not installed or do not apply here.")
-        self.compiled = supported if compiled is None else bool(compiled)
-        if self.compiled:
-            self._projection = LaneProjection(indices, n_features)
-        else:
-            self._projection = stack_projections(indices, n_features)
+    def __init__(self, indices, n_features, n_active, weights, scale, bias):
+        self._projection = Projection(indices, n_features)
+        self.compiled = self._projection.compiled
         self.n_members, self.n_neurons, self.n_classes = weights.shape
         self.n_active = n_active
         self.weights = weights
         self.scale = scale
         self.bias = bias
 
+    @staticmethod
+    def stackable(classifiers):
+        """Whether :meth:`from_classifiers` can stack these classifiers.
+
+        They must be fitted fly classifiers (with a ``projection_seed_``) of
+        one input width, code size, sampling ratio, kind of weights (int8 or
+        float) and number of classes.
+
+        Parameters
+        ----------
+        classifiers : list of fitted estimators
+
+        Returns
+        -------
+        stackable : bool
+        """
+        keys = {
+            (
+                clf.n_features_in_, clf.n_neurons, clf.sampling_ratio, clf.n_active_,
+                clf.weight_scale_ is None, clf.weights_.shape,
+            )
+            if hasattr(clf, "projection_seed_")
+            else None
+            for clf in classifiers
+        }
+        return len(keys) == 1 and None not in keys
+
     @classmethod
-    def from_classifiers(cls, classifiers, indices=None, compiled=None, n_features=None):
+    def from_classifiers(cls, classifiers, indices=None, n_features=None):
         """Stack fitted fly classifiers that share input width, code and classes.
 
         Parameters
@@ -88,8 +97,6 @@ class FlyStack:
         indices : list of ndarray, default=None
             The members' projection indices when already at hand; rebuilt from
             the members' seeds (in one vectorised call) otherwise.
-        compiled : bool or None, default=None
-            See :class:`FlyStack`.
         n_features : int, default=None
             Input width of the stack when ``indices`` address a wider input
             than the members saw (members fitted on a subset of the pixels,
@@ -100,6 +107,8 @@ class FlyStack:
         -------
         stack : FlyStack
         """
+        if not cls.stackable(classifiers):
+            raise ValueError("These classifiers do not share one fly code and output layer.")
         first = classifiers[0]
         if indices is None:
             seeds = [clf.projection_seed_ for clf in classifiers]
@@ -121,7 +130,6 @@ class FlyStack:
             weights,
             scale,
             bias,
-            compiled=compiled,
         )
 
     def _sample_codes(self, X):
@@ -142,36 +150,9 @@ class FlyStack:
             O = codes.transpose(1, 0, 2)
             acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
             return acc + self.bias[:, None, :]
-        acc = self._code_sums(codes)
+        acc = code_sums(self.weights, codes, self.n_active)
         acc *= self.scale[:, None, None]
         acc += self.bias[:, None, :]
-        return acc
-
-    def _code_sums(self, codes):
-        """Integer sums ``codes @ weights`` of int8 members, float32 (members, samples, classes)."""
-        if self.compiled and len(codes) < _KERNEL_ROWS:
-            return code_sums(self.weights, codes, self.n_active)
-        O = codes.transpose(1, 0, 2)
-        if not self.compiled and len(codes) <= _GATHER_MAX_ROWS:
-            return self._integer_sums(O)
-        acc = np.empty((self.n_members, len(codes), self.n_classes), np.float32)
-        for m in range(self.n_members):
-            # integer-valued float32 weights: BLAS sums them exactly
-            weights = self.weights[m].astype(np.float32)
-            np.matmul(O[m].astype(np.float32), weights, out=acc[m])
-        return acc
-
-    def _integer_sums(self, O):
-        n_samples = O.shape[1]
-        acc = np.empty((self.n_members, n_samples, self.n_classes), np.float32)
-        member = np.arange(self.n_members)[:, None]
-        # int16 sums are twice as fast as int32 and exact while they cannot overflow
-        exact16 = self.n_active * _INT8_MAX <= np.iinfo(np.int16).max
-        sum_dtype = np.int16 if exact16 else np.int32
-        for i in range(n_samples):
-            # every code has exactly n_active ones: gather those weight rows
-            active = np.nonzero(O[:, i])[1].reshape(self.n_members, self.n_active)
-            acc[:, i] = self.weights[member, active].sum(axis=1, dtype=sum_dtype)
         return acc
 
     def proba(self, X):

@@ -47,7 +47,7 @@ def one_blas_thread():
     Examples
     --------
     >>> from threadpoolctl import threadpool_info
-    >>> from skdroso._blas import one_blas_thread
+    >>> from skdroso._core.blas import one_blas_thread
     >>> def blas_threads():
     ...     return [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
     >>> before = blas_threads()

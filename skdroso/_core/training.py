@@ -20,48 +20,26 @@ places when each place is one image. A full-batch step is exact (the same
 quadratic cost) up to ``softmax_rows`` samples and costs about
 ``(softmax_rows + 256) * n_classes * n_neurons`` above: linear (see
 :func:`train_softmax_layer` and ``docs/scaling.rst``).
+
+The schedules are closures ``steps(W, b)``: the trainer calls one once per
+epoch with the layer's arrays, and it yields ``(grad_W, grad_b, loss)``, one
+tuple per Adam step. The optimizer updates ``W`` and ``b`` in place between
+two yields, so a closure reads them afresh at every step and never keeps a
+copy; what must outlive an epoch (the blocks still to visit in a pass) lives
+in the closure. ``loss`` is the step's share of the epoch's mean loss.
 """
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.special import logsumexp
 
-from ._blas import one_blas_thread
+from .blas import one_blas_thread
+from .softmax import softmax
 
 # rows of the softmax probabilities held at once by a full-batch step
 _BLOCK_ROWS = 1024
 # classes drawn to estimate each row's softmax normaliser above softmax_rows rows
 _NORMALISER_CLASSES = 256
-
-
-def softmax(logits, *, copy=True):
-    """Row-wise softmax.
-
-    Parameters
-    ----------
-    logits : ndarray of shape (n_samples, n_classes)
-
-    copy : bool, default=True
-        False overwrites ``logits`` with the result (saves a temporary as
-        large as the input).
-
-    Returns
-    -------
-    proba : ndarray of shape (n_samples, n_classes)
-        Rows sum to 1.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from skdroso._softmax import softmax
-    >>> softmax(np.array([[0.0, 0.0], [0.0, np.log(3.0)]]))
-    array([[0.5 , 0.5 ],
-           [0.25, 0.75]])
-    """
-    peak = logits.max(axis=1, keepdims=True)
-    shifted = logits - peak if copy else np.subtract(logits, peak, out=logits)
-    np.exp(shifted, out=shifted)
-    shifted /= shifted.sum(axis=1, keepdims=True)
-    return shifted
 
 
 def _init_layer(n_neurons, n_classes, rng):
@@ -355,7 +333,7 @@ def log_normaliser(O, y_index, W, b, rng):
     Examples
     --------
     >>> import numpy as np
-    >>> from skdroso._softmax import log_normaliser
+    >>> from skdroso._core.training import log_normaliser
     >>> O, W, b = np.eye(2), np.zeros((2, 3)), np.log([1.0, 2.0, 3.0])
     >>> np.exp(log_normaliser(O, np.array([0, 1]), W, b, np.random.RandomState(0)))
     array([6., 6.])
@@ -377,17 +355,12 @@ def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     n_others = len(drawn) - is_own.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         # no other class (a grown layer of one class): -inf, set below
-        others = _logsumexp_rows(logits) + np.log((n_classes - known) / n_others)
+        others = logsumexp(logits, axis=1) + np.log((n_classes - known) / n_others)
     others = np.where(n_others > 0, others, -np.inf)
     if fixed is not None:
         own_logit = np.where(known, own_logit, fixed)
         others = np.where(known, np.logaddexp(others, fixed), others)
     return own_logit, others
-
-
-def _logsumexp_rows(a):
-    top = a.max(axis=1, keepdims=True)
-    return np.log(np.exp(a - top).sum(axis=1)) + top[:, 0]
 
 
 def _blocked_softmax_part(O, y_index, sample_weight, rows, W, b, scale, fixed=None):

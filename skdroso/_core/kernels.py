@@ -1,0 +1,416 @@
+"""The kernels layer: every hot loop of the fly models, one name per operation.
+
+This module is the only place that chooses between the two implementations
+of a loop; its callers (the encoding, the stacked inference, the vote) never
+ask which one runs. It is a leaf: it imports nothing from skdroso but the
+optional C extension ``skdroso._core._ckernels``.
+
+==================  ===========================  ===============================
+operation           numpy reference              compiled (``_ckernels``)
+==================  ===========================  ===============================
+:func:`floyd_indices`  ``_floyd_indices_numpy``  ``floyd_indices``
+:class:`Projection`    scipy CSR product         ``project_one``/``project_many``
+:func:`code_sums`      gathers or BLAS           ``code_sums``, then BLAS
+:func:`range_vote`     ``_range_vote_numpy``     ``range_vote``
+==================  ===========================  ===============================
+
+The extension is optional. Where it did not build (no compiler at install
+time), the numpy references run. The two give the same bits, not merely
+close values:
+
+- a neuron's activation is the float32 sum of its pixels in the order of its
+  indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
+  exactly 1 performs the same additions);
+- logits are sums of int8 weights, exact in any order;
+- the vote makes numpy's float additions in numpy's order;
+- the pixels are drawn with the same integer arithmetic.
+
+``tests/test_kernels.py`` checks this equality on random and tied inputs,
+running the references under :func:`backend` ``("numpy")``.
+
+Where to add a kernel: its numpy reference and its dispatching function here
+(the reference first: it is the specification), the C loop in
+``_ckernels.c``, and a test in ``tests/test_kernels.py`` that compares the
+two bit for bit.
+"""
+
+from contextlib import contextmanager
+
+import numpy as np
+import scipy.sparse as sp
+
+try:
+    from . import _ckernels
+except ImportError:  # installed without a C compiler: numpy and scipy do the work
+    _ckernels = None
+
+#: Neurons summed side by side by the frame-by-frame projection kernel.
+LANES = 8 if _ckernels is None else _ckernels.LANES
+
+_UINT16_PIXELS = np.iinfo(np.uint16).max + 1
+
+# Projection: up to this many rows, frame-by-frame sums beat the kernel
+# vectorised over rows (measured for 64 x 192 neurons: 0.93 against 1.6 ms per
+# row at 4 rows, equal at 8, 0.83 against 0.45 at 16).
+_ONE_MAX_ROWS = 8
+# Integer logits: below _KERNEL_ROWS images the compiled row sums are fastest
+# (0.36 ms per image for 64 members of 1000 places, whatever the number of
+# images); from there on one BLAS product per member is (0.35 ms per image at
+# 32 images, 0.24 at 128). Without the kernels, numpy's gathered row sums beat
+# BLAS up to _GATHER_MAX_ROWS images.
+_KERNEL_ROWS = 32
+_GATHER_MAX_ROWS = 4
+# Vote: members per block of the window mask; the mask is (block, n_queries,
+# n_places), never (n_members, n_queries, n_places). The compiled vote sums
+# members in the same blocks, so that its float additions are numpy's.
+_MEMBER_BLOCK = 8
+# Floyd's sampling: rows per block, so a block's membership table stays in cache.
+_FLOYD_BLOCK_ROWS = 1024
+
+#: SplitMix64 (Steele, Lea and Flood, 2014): the golden-ratio increment, then
+#: (shift, multiplier) pairs of the finaliser and its last shift.
+SPLITMIX64_GOLDEN = 0x9E3779B97F4A7C15
+SPLITMIX64_STEPS = ((30, 0xBF58476D1CE4E5B9), (27, 0x94D049BB133111EB))
+SPLITMIX64_LAST_SHIFT = 31
+
+_backend = "auto"
+
+
+def available():
+    """Whether the compiled kernels are installed.
+
+    Returns
+    -------
+    available : bool
+
+    Examples
+    --------
+    >>> from skdroso._core.kernels import available
+    >>> isinstance(available(), bool)
+    True
+    """
+    return _ckernels is not None
+
+
+@contextmanager
+def backend(name):
+    """Run the kernels of ``name`` inside the block: ``"auto"`` or ``"numpy"``.
+
+    ``"numpy"`` forces the references (the tests compare the compiled path
+    with them; benchmarks time both). The choice is read when a
+    :class:`Projection` is built and at every call of the other operations;
+    it is process-wide, a tool for tests and benchmarks, not for serving.
+
+    Parameters
+    ----------
+    name : {"auto", "numpy"}
+
+    Examples
+    --------
+    >>> from skdroso._core import kernels
+    >>> with kernels.backend("numpy"):
+    ...     kernels.compiled()
+    False
+    """
+    global _backend
+    if name not in ("auto", "numpy"):
+        raise ValueError(f"backend must be 'auto' or 'numpy', got {name!r}.")
+    previous, _backend = _backend, name
+    try:
+        yield
+    finally:
+        _backend = previous
+
+
+def compiled():
+    """Whether the operations called now run compiled.
+
+    Returns
+    -------
+    compiled : bool
+    """
+    return _ckernels is not None and _backend == "auto"
+
+
+def splitmix64(z):
+    """SplitMix64 finaliser, applied elementwise to a uint64 array.
+
+    A bijection of 64-bit integers computed with wrapping unsigned arithmetic,
+    so its output is the same on every machine (the C kernel uses the same
+    constants, see ``tests/test_kernels.py``).
+
+    Parameters
+    ----------
+    z : array-like of uint64
+
+    Returns
+    -------
+    mixed : ndarray of uint64
+
+    Examples
+    --------
+    >>> from skdroso._core.kernels import splitmix64
+    >>> int(splitmix64(1))  # pinned: every saved model's projection depends on it
+    6238072747940578789
+    """
+    z = np.asarray(z, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for shift, multiplier in SPLITMIX64_STEPS:
+            z = (z ^ (z >> np.uint64(shift))) * np.uint64(multiplier)
+        z = z ^ (z >> np.uint64(SPLITMIX64_LAST_SHIFT))
+    return z
+
+
+def floyd_indices(seeds, n_neurons, n_features, c):
+    """Sorted pixel indices of fly neurons, ``c`` distinct pixels each.
+
+    Each neuron draws ``c`` distinct pixels with Floyd's algorithm (Bentley and
+    Floyd, 1987). Its random integers come from :func:`splitmix64` of a counter
+    started at ``splitmix64(seed ^ golden) + neuron * c``, reduced to ``[0, j]``
+    by Lemire's multiply-shift of their upper 32 bits.
+
+    Parameters
+    ----------
+    seeds : ndarray of shape (n_seeds,), uint64
+    n_neurons, n_features, c : int
+        Neurons per seed, pixels, connections per neuron (``1 <= c <= n_features``).
+
+    Returns
+    -------
+    indices : ndarray of shape (n_seeds, n_neurons, c), int32
+    """
+    seeds = np.ascontiguousarray(seeds, dtype=np.uint64)
+    if not compiled():
+        return _floyd_indices_numpy(seeds, n_neurons, n_features, c)
+    out = np.empty((len(seeds), n_neurons, c), dtype=np.int32)
+    _ckernels.floyd_indices(seeds, len(seeds), n_neurons, n_features, c, out)
+    return out
+
+
+def _floyd_indices_numpy(seeds, n_neurons, n_features, c):
+    # the reference of floyd_indices, vectorised over neurons
+    n_rows = len(seeds) * n_neurons
+    base = np.repeat(splitmix64(seeds ^ np.uint64(SPLITMIX64_GOLDEN)), n_neurons)
+    with np.errstate(over="ignore"):
+        base = base + np.tile(np.arange(n_neurons, dtype=np.uint64), len(seeds)) * np.uint64(c)
+    upper = np.arange(n_features - c + 1, n_features + 1, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        h = splitmix64(base[:, None] + np.arange(c, dtype=np.uint64)) >> np.uint64(32)
+        # a uniform integer in [0, j] from 32 random bits (Lemire's multiply-shift)
+        draws = ((h * upper) >> np.uint64(32)).astype(np.intp)
+    for lo in range(0, n_rows, _FLOYD_BLOCK_ROWS):
+        picks = draws[lo : lo + _FLOYD_BLOCK_ROWS]
+        offset = np.arange(len(picks)) * n_features
+        taken = np.zeros(len(picks) * n_features, dtype=bool)
+        for step, j in enumerate(range(n_features - c, n_features)):
+            t = picks[:, step]
+            # Floyd: keep t unless already taken, else take j (never taken yet)
+            t[taken[t + offset]] = j
+            taken[t + offset] = True
+    draws.sort(axis=1)
+    return draws.astype(np.int32).reshape(len(seeds), n_neurons, c)
+
+
+class Projection:
+    """Stacked fly projections ``F = X @ H``, in the layout of the path that runs them.
+
+    Compiled: neurons in groups of :data:`LANES`; ``lanes[g, j, l]`` is the
+    ``j``-th pixel of neuron ``g * LANES + l`` (uint16, 2 bytes a connection;
+    the last group padded with neurons on pixel 0, computed and dropped).
+    Reference: one scipy CSR matrix of the transposed projections (an int32
+    index and a float32 weight of 1 a connection). The compiled layout needs
+    the same number of connections for every neuron and at most 65536 pixels;
+    other projections take the reference.
+
+    Parameters
+    ----------
+    indices_list : list of ndarray of shape (n_neurons_k, c_k)
+        Pixel indices per neuron, one array per projection, in summation order.
+    n_features : int
+        Number of input pixels.
+
+    Attributes
+    ----------
+    compiled : bool
+        Whether the compiled kernels run this projection.
+    n_neurons : int
+        Neurons of all projections together.
+    nbytes : int
+        Bytes of the layout.
+    """
+
+    def __init__(self, indices_list, n_features):
+        self.n_features = int(n_features)
+        self.compiled = (
+            compiled()
+            and self.n_features <= _UINT16_PIXELS
+            and len({ix.shape[1] for ix in indices_list}) == 1
+        )
+        if self.compiled:
+            indices = np.concatenate(indices_list)
+            self.n_neurons, self.c = indices.shape
+            self.n_groups = -(-self.n_neurons // LANES)
+            padded = np.zeros((self.n_groups * LANES, self.c), dtype=np.uint16)
+            padded[: self.n_neurons] = indices
+            lanes = padded.reshape(self.n_groups, LANES, self.c).transpose(0, 2, 1)
+            self._layout = np.ascontiguousarray(lanes)
+        else:
+            self._layout = _csr_projection(indices_list, self.n_features)
+            self.n_neurons = self._layout.shape[0]
+
+    def __call__(self, X):
+        """Activations of float32 rows ``X``, shape (n_samples, n_neurons), float32."""
+        if not self.compiled:
+            # HT @ X.T sums each neuron's pixels in index order for every sample
+            # alike, so single images and batches give bit-identical activations
+            return np.asarray(self._layout @ np.ascontiguousarray(X.T, dtype=np.float32)).T
+        X = np.ascontiguousarray(X, dtype=np.float32)
+        n_samples = len(X)
+        F = np.empty((n_samples, self.n_groups * LANES), dtype=np.float32)
+        shape = (n_samples, self.n_features, self._layout, self.c, self.n_groups, F)
+        if n_samples <= _ONE_MAX_ROWS:
+            _ckernels.project_one(X, *shape)
+        else:
+            _ckernels.project_many(np.ascontiguousarray(X.T), *shape)
+        return F[:, : self.n_neurons]
+
+    @property
+    def nbytes(self):
+        """Bytes of the layout."""
+        if self.compiled:
+            return self._layout.nbytes
+        return sum(a.nbytes for a in (self._layout.data, self._layout.indices, self._layout.indptr))
+
+
+def _csr_projection(indices_list, n_features):
+    # the reference layout: the transposed projections one above the other
+    lengths = np.concatenate([np.full(len(ix), ix.shape[1]) for ix in indices_list])
+    indptr = np.zeros(len(lengths) + 1, dtype=np.int32)
+    np.cumsum(lengths, out=indptr[1:])
+    col = np.concatenate([ix.ravel() for ix in indices_list]).astype(np.int32)
+    data = np.ones(len(col), dtype=np.float32)
+    return sp.csr_matrix((data, col, indptr), shape=(len(lengths), n_features), dtype=np.float32)
+
+
+def code_sums(weights, codes, n_active):
+    """Integer logits ``codes @ weights`` of every member, as float32.
+
+    Exact integer sums (the rows of int8 weights a binary code selects), so
+    the path taken (compiled row sums, numpy gathers, or one BLAS product per
+    member on integer-valued float32 weights) never changes a bit.
+
+    Parameters
+    ----------
+    weights : ndarray of shape (n_members, n_neurons, n_classes), int8
+    codes : ndarray of shape (n_samples, n_members, n_neurons), bool
+        Binary codes with exactly ``n_active`` ones each.
+    n_active : int
+        Ones per code; up to 258 (``258 * 127 < 2**15``) the row sums run in
+        int16, above in int32.
+
+    Returns
+    -------
+    sums : ndarray of shape (n_members, n_samples, n_classes), float32
+    """
+    n_members, n_neurons, n_classes = weights.shape
+    n_samples = codes.shape[0]
+    if weights.dtype != np.int8 or codes.dtype != bool or codes.shape[1:] != (
+        n_members,
+        n_neurons,
+    ):
+        raise ValueError("code_sums needs int8 weights and boolean codes of matching shapes.")
+    if compiled() and n_samples < _KERNEL_ROWS:
+        out = np.empty((n_members, n_samples, n_classes), dtype=np.float32)
+        _ckernels.code_sums(
+            np.ascontiguousarray(weights), n_members, n_neurons, n_classes,
+            np.ascontiguousarray(codes).view(np.uint8), n_samples, n_active, out,
+        )
+        return out
+    O = codes.transpose(1, 0, 2)
+    if not compiled() and n_samples <= _GATHER_MAX_ROWS:
+        return _gathered_sums(weights, O, n_active)
+    acc = np.empty((n_members, n_samples, n_classes), np.float32)
+    for m in range(n_members):
+        # integer-valued float32 weights: BLAS sums them exactly
+        np.matmul(O[m].astype(np.float32), weights[m].astype(np.float32), out=acc[m])
+    return acc
+
+
+def _gathered_sums(weights, O, n_active):
+    # the reference of the compiled row sums: gather each code's active rows
+    n_members, n_samples = O.shape[:2]
+    acc = np.empty((n_members, n_samples, weights.shape[2]), np.float32)
+    member = np.arange(n_members)[:, None]
+    # int16 sums are twice as fast as int32 and exact while they cannot overflow
+    exact16 = n_active * np.iinfo(np.int8).max <= np.iinfo(np.int16).max
+    sum_dtype = np.int16 if exact16 else np.int32
+    for i in range(n_samples):
+        active = np.nonzero(O[:, i])[1].reshape(n_members, n_active)
+        acc[:, i] = weights[member, active].sum(axis=1, dtype=sum_dtype)
+    return acc
+
+
+def range_vote(scores, r):
+    """Sum of the members' scores inside a window around each member's best place.
+
+    For members ``d`` with scores ``s^d`` (the paper's "Voting Mechanism")::
+
+        p^d = argmax(s^d)
+        v^d_i = s^d_i if max(0, p^d - r) <= i <= min(n_places - 1, p^d + r) else 0
+        f = sum_d v^d
+
+    Parameters
+    ----------
+    scores : ndarray of shape (n_members, n_queries, n_places)
+        Softmax scores ``s^d`` of each member for each query.
+    r : int
+        Window half-width in places (see
+        :func:`skdroso._core.vote.resolve_vote_range`); at least 0.
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places)
+        The vote score of each query, in the dtype of ``scores``; ``argmax``
+        (first index on ties) is the matched place.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import range_vote
+    >>> scores = np.array([[[0.1, 0.6, 0.2, 0.1]],
+    ...                    [[0.0, 0.1, 0.1, 0.8]]])
+    >>> range_vote(scores, r=1)
+    array([[0.1, 0.6, 0.3, 0.9]])
+    """
+    n_members, n_queries, n_places = scores.shape
+    r = min(r, n_places)  # a wider window changes nothing; best + r cannot overflow
+    unbounded = r >= n_places - 1
+    if not (compiled() and scores.dtype == np.float32 and n_places > 0):
+        return _range_vote_numpy(scores, r, unbounded)
+    scores = np.ascontiguousarray(scores)
+    block = max(1, n_members) if unbounded else _MEMBER_BLOCK
+    f = np.empty((n_queries, n_places), dtype=np.float32)
+    _ckernels.range_vote(scores, n_members, n_queries, n_places, r, block, f)
+    return f
+
+
+def _range_vote_numpy(scores, r, unbounded):
+    # the reference of range_vote
+    n_members, n_queries, n_places = scores.shape
+    r = min(r, n_places)  # as the compiled loop: best + r cannot overflow
+    best = np.argmax(scores, axis=2)  # (n_members, n_queries)
+    places = np.arange(n_places, dtype=np.intp)
+    f = np.zeros((n_queries, n_places), dtype=scores.dtype)
+    if unbounded:
+        # every window covers the whole route: the unbounded soft vote
+        return np.add.reduce(scores, axis=0, out=f)
+    inside = np.empty((min(_MEMBER_BLOCK, n_members), n_queries, n_places), dtype=bool)
+    kept = np.empty(inside.shape, dtype=scores.dtype)
+    for lo in range(0, n_members, _MEMBER_BLOCK):
+        block = slice(lo, lo + _MEMBER_BLOCK)
+        m = len(scores[block])
+        np.less_equal(places, (best[block] + r)[:, :, None], out=inside[:m])
+        inside[:m] &= places >= (best[block] - r)[:, :, None]
+        np.multiply(scores[block], inside[:m], out=kept[:m])
+        f += kept[:m].sum(axis=0)
+    return f
