@@ -1,7 +1,7 @@
 """``skdroso bench``: time and size the three models beside the paper's figures."""
 
 from .._bench import markdown_table, resource_rows
-from .._kernels import available as kernels_available
+from .._core.kernels import available as kernels_available
 from .common import stage_messages
 from .options import add_model_options, count, subparser
 
