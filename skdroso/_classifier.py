@@ -421,15 +421,6 @@ _fly_doc = fill_doc.extend(
         alpha : float, default={default}
             L2 penalty on the weights.""",
     fly_attributes="""\
-        classes_ : ndarray of shape (n_classes,)
-            Place labels, sorted.
-
-        n_features_in_ : int
-            Number of pixels per image seen during fit.
-
-        feature_names_in_ : ndarray of shape (`n_features_in_`,)
-            Names of features seen during fit, when ``X`` has string column names.
-
         projection_seed_ : int
             Seed from which the projection ``H`` is rebuilt (it is not stored).
 
@@ -493,6 +484,12 @@ class DrosoNetClassifier(_BaseFlyClassifier):
 
     Attributes
     ----------
+    {classes_}
+
+    {n_features_in_}
+
+    {feature_names_in_}
+
     {fly_attributes}
 
     See Also
@@ -584,6 +581,12 @@ class FlyNetClassifier(_BaseFlyClassifier):
 
     Attributes
     ----------
+    {classes_}
+
+    {n_features_in_}
+
+    {feature_names_in_}
+
     {fly_attributes}
 
     See Also

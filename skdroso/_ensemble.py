@@ -285,11 +285,9 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     classes_ : ndarray of shape (n_classes,)
         Place labels, sorted; adjacency in the vote is adjacency in this array.
 
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
+    {n_features_in_}
 
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
+    {feature_names_in_}
 
     seeds_ : list of int
         Seed of each member: member ``k`` depends only on ``random_state`` and

@@ -249,14 +249,11 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         The fitted members, each fitted on its region's pixels; member ``k``
         belongs to region ``k % n_regions``.
 
-    classes_ : ndarray of shape (n_classes,)
-        Place labels, sorted.
+    {classes_}
 
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
+    {n_features_in_}
 
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
+    {feature_names_in_}
 
     image_shape_ : tuple of (int, int)
         The resolved ``(height, width)``.

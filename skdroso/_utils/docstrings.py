@@ -141,7 +141,8 @@ class DocTemplate:
         doc = obj.__doc__
         if doc is None:  # python -OO strips docstrings
             return obj
-        obj.__doc__ = self.fill(doc, _signature_defaults(obj), where=getattr(obj, "__qualname__", obj))
+        where = getattr(obj, "__qualname__", repr(obj))
+        obj.__doc__ = self.fill(doc, _signature_defaults(obj), where=where)
         return obj
 
     def fill(self, doc, defaults, *, where="a docstring"):
@@ -204,4 +205,13 @@ fill_doc = DocTemplate(
             processors; 0 is refused. See the ``n_jobs`` entry of scikit-learn's
             glossary. Not stored in model files (:mod:`skdroso.io`): a loaded
             model runs with ``None`` until set again.""",
+    classes_="""\
+        classes_ : ndarray of shape (n_classes,)
+            Place labels, sorted.""",
+    n_features_in_="""\
+        n_features_in_ : int
+            Number of pixels per image seen during fit.""",
+    feature_names_in_="""\
+        feature_names_in_ : ndarray of shape (`n_features_in_`,)
+            Names of features seen during fit, when ``X`` has string column names.""",
 )

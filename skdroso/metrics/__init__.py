@@ -1,4 +1,4 @@
-"""Evaluation of place recognition: confidence, precision-recall, recall@K, R@100P, scorer, display."""
+"""Evaluation of place recognition: confidence, PR curves, recall@K, R@100P, scorer, display."""
 
 from ._display import SequentialPRDisplay
 from ._scorer import make_sequential_pr_scorer, predict_with_confidence
