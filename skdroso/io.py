@@ -68,6 +68,7 @@ from ._classifier import DrosoNetClassifier, FlyNetClassifier
 from ._ensemble import VotingDrosoEnsemble
 from ._fitted_state import StateError, check_fitted_state
 from ._region import RegionDrosoEnsemble
+from ._utils.files import check_model_destination
 from ._version import __version__
 from .exceptions import InconsistentVersionWarning, ModelFileError
 from .sequence import SequenceMatcher
@@ -340,7 +341,7 @@ def save(model, path):
         ) from None
     except TypeError:
         pass  # not an estimator at all: the writer names what it is
-    _check_destination(path)
+    check_model_destination(path)
     writer = _Writer()
     tree = writer.estimator(model, type(model).__name__)
     header = {
@@ -357,33 +358,6 @@ def _is_compressed(data):
     """Whether ``data`` starts like zlib, gzip, bz2, xz or lzma data (joblib's compressors)."""
     zlib_header = len(data) > 1 and data[0] == 0x78 and (data[0] * 256 + data[1]) % 31 == 0
     return zlib_header or data.startswith((b"\x1f\x8b", b"BZh", b"\xfd7zXZ", b"]\x00\x00"))
-
-
-def _check_destination(path):
-    """Refuse a destination :func:`save` cannot write, naming the user's path.
-
-    Called before any work (the CLI's ``train`` calls it before fitting), so
-    that a typo in a folder costs nothing and the message never names the
-    temporary file of the atomic write.
-    """
-    text = os.fspath(path)
-    if isinstance(text, bytes):
-        text = os.fsdecode(text)
-    if not text:
-        raise ValueError("The model file path is empty: pass a file name such as 'route.skdroso'.")
-    path = Path(text)
-    if path.is_dir() or text.endswith(("/", os.sep)):
-        raise IsADirectoryError(
-            f"'{text}' names a folder, not a model file: pass a file path inside it,"
-            f" such as '{path / 'model.skdroso'}'."
-        )
-    folder = path.parent
-    if not folder.is_dir():
-        what = "is not a folder" if folder.exists() else "does not exist"
-        raise FileNotFoundError(
-            f"Cannot write the model file '{text}': its folder '{folder}' {what}."
-            " Create the folder first, or choose another path."
-        )
 
 
 def _prefix_error(head, size, where):

@@ -68,13 +68,20 @@ def _is_module(root, dotted):
 
 
 def _imports(root, path):
-    """``(line, imported module, imported name or None)`` of every package import."""
+    """``(line, imported module, imported name or None)`` of every package import.
+
+    A private attribute of an imported module (``model_io._check(...)``)
+    counts as an import of that name.
+    """
     module = _module_name(root, path)
     package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
-    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+    tree = ast.parse(path.read_text(), filename=str(path))
+    modules = {}  # local name -> the skdroso module it is bound to
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name.split(".")[0] == root.name:
+                    modules[alias.asname or alias.name] = alias.name
                     yield node.lineno, alias.name, None
         elif isinstance(node, ast.ImportFrom):
             if node.level:
@@ -87,9 +94,17 @@ def _imports(root, path):
             for alias in node.names:
                 submodule = f"{target}.{alias.name}"
                 if _is_module(root, submodule):  # from . import io: the module itself
+                    modules[alias.asname or alias.name] = submodule
                     yield node.lineno, submodule, None
                 else:
                     yield node.lineno, target, alias.name
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in modules
+        ):
+            yield node.lineno, modules[node.value.id], node.attr
 
 
 def violations(root):
@@ -163,6 +178,8 @@ def test_the_checker_finds_each_kind_of_breach(tmp_path):
         "metrics/__init__.py": "from ._score import score\n",
         "metrics/_score.py": "from .._classifier import _Base\ndef score(): pass\n",
         "onnx/__init__.py": "from ..metrics._score import score\n",
+        "_cli/__init__.py": "from .. import io as model_io\nmodel_io._check('m')\n",
+        "io.py": "def _check(path): pass\n",
         "_new_module.py": "",
     }
     for name, text in files.items():
@@ -171,7 +188,10 @@ def test_the_checker_finds_each_kind_of_breach(tmp_path):
     found = violations(root)
     assert found["unknown"] == ["skdroso._new_module belongs to no layer"]
     assert found["core"] == ["skdroso/_core/encoding.py:1: skdroso._base"]
-    assert found["private"] == ["skdroso/metrics/_score.py:1: skdroso._classifier._Base"]
+    assert found["private"] == [
+        "skdroso/_cli/__init__.py:2: skdroso.io._check",
+        "skdroso/metrics/_score.py:1: skdroso._classifier._Base",
+    ]
     assert found["deep"] == ["skdroso/onnx/__init__.py:1: skdroso.metrics._score"]
     assert sorted(found["layer"]) == [
         "skdroso/_core/encoding.py:1: skdroso._base (core imports foundation)",

@@ -5,6 +5,7 @@ from pathlib import Path
 
 from sklearn.pipeline import Pipeline
 
+from .._utils.files import check_model_destination
 from ..datasets import load_traversal
 from ..preprocessing import ImagePreprocessor
 from ..sequence import SequenceMatcher
@@ -59,7 +60,7 @@ def run_train(args):
             f"--model must be one of {', '.join(_MODEL_CHOICES)} to fit a new model,"
             f" got '{kind}'; to grow the model saved in a file, add --add-reference DIR."
         )
-    model_io._check_destination(args.out)  # a typo in --out costs no training
+    check_model_destination(args.out)  # a typo in --out costs no training
     images, names, places = _reference_places(args)
     name, model = list(command_models(args).items())[_MODEL_CHOICES.index(kind)]
     if args.sequence_length is not None:
@@ -108,7 +109,7 @@ def _run_grow(args):
             " continue; grow it in Python with partial_fit and labels of your own."
         )
     out = args.model if args.out is None else args.out
-    model_io._check_destination(out)  # a typo in --out costs no training
+    check_model_destination(out)  # a typo in --out costs no training
     images, names = load_traversal(args.add_reference, pattern=args.pattern)
     first = int(places[-1]) + 1
     labels = list(range(first, first + len(images)))

@@ -11,6 +11,7 @@ from sklearn.pipeline import make_pipeline
 from .._bench import markdown_table
 from .._ensemble import VotingDrosoEnsemble
 from .._progress import Progress
+from .._utils.files import check_model_destination
 from ..metrics import make_sequential_pr_scorer
 from ..model_selection import TraversalSplit, refit_on_reference
 from .common import (
@@ -68,7 +69,7 @@ def _tuning_scorers(tolerance, n_places):
 
 def run_tune(args):
     if args.out is not None:
-        model_io._check_destination(args.out)  # a typo in --out costs no search
+        check_model_destination(args.out)  # a typo in --out costs no search
     data, pairing, why = read_pair(args)
     n_reference = len(data.y_reference)
     grid = {"n_estimators": args.n_estimators, "vote_range": args.vote_range}
