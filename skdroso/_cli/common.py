@@ -15,8 +15,8 @@ from ..preprocessing import ImagePreprocessor
 from ..sequence import SequenceMatcher
 
 
+# the recall convention of every PR-AUC and R@100P the commands print (the paper's)
 RECALL = "matches"
-
 
 EVALUATION_COLUMNS = [
     ("method", "method", ""),
@@ -36,6 +36,7 @@ class CommandError(Exception):
 
 
 def load_model(path):
+    """The model of a file, behind the default preprocessing if it takes rows."""
     if not Path(path).is_file():
         raise CommandError(f"model file not found or not a file: '{path}'.")
     model = model_io.load(path)
@@ -46,6 +47,7 @@ def load_model(path):
 
 
 def display_name(model):
+    """The model's name in the tables: "Voting (64)", "DrosoNet", "... + sequence"."""
     if isinstance(model, SequenceMatcher):
         base = model.estimator_
         return display_name(getattr(base, "estimator", base)) + " + sequence"

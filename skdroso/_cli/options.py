@@ -4,11 +4,12 @@ import argparse
 import textwrap
 
 
+# the defaults of the options that only shape the models a command trains
+# (evaluate ignores them with --model, and says so)
 TRAINING_DEFAULTS = {
     "n_estimators": 64, "vote_range": 0.5, "size": (64, 32), "patch_size": 8,
     "random_state": 0, "n_jobs": None,
 }
-
 
 EPILOG = """\
 examples:
