@@ -33,7 +33,13 @@ from ._encoding import (
 )
 from ._inference import FlyStack
 from ._quantize import dequantize_int8, extend_int8, quantize_int8
-from ._softmax import log_normaliser, softmax, train_softmax_layer, unit_mean_weights
+from ._softmax import (
+    log_normaliser,
+    match_logit_scale,
+    softmax,
+    train_softmax_layer,
+    unit_mean_weights,
+)
 
 _SEED_MAX = np.iinfo(np.int32).max
 
@@ -249,6 +255,12 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         )
         W, b, loss_curve = self._train_layer(codes, y_rows, n_new, row_weight, rng, fixed)
         self._check_training(W, b, loss_curve)
+        # one temperature and one zero across the map: trained in another
+        # problem than the known columns, the new ones came out at another
+        # logit scale and level (on Nordland, one step of 500 places: new
+        # intercepts 0.16 higher, own logits 5% larger), which the softmax and
+        # the vote read as confidence (see "Growing a map" in the user guide)
+        W, b = match_logit_scale(W, b, W_old, self.intercept_, self.n_active_)
         if self.weight_scale_ is None:
             weights, scale = np.concatenate([self.weights_, W], axis=1), None
         else:

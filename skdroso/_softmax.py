@@ -364,6 +364,74 @@ def log_normaliser(O, y_index, W, b, rng):
     return np.logaddexp(own_logit, others)
 
 
+
+def match_logit_scale(W_new, b_new, W_known, b_known, n_active):
+    """Map new columns' logits onto the known columns' scale and level.
+
+    A grown layer compares places trained in different problems: the known
+    columns in a fit of the known places, the new ones beside them, frozen,
+    against another normaliser, other negatives and an unbalanced flow of
+    softmax mass (see the "Growing a map" page of the user guide). Their
+    logits come out at another temperature and zero, which the softmax and
+    the vote read as confidence. Each column ``c`` of a layer on codes of
+    ``n_active`` ones has two logits of its own that need no images: its
+    *prototype logit* ``A_c``, the bias plus its ``n_active`` largest
+    weights (its logit on its place's code), and its *level* ``L_c``, the
+    bias plus ``n_active`` times its mean weight (its mean logit on a code
+    drawn at random). The new logits are mapped by ``z' = s (z - mean L_new)
+    + mean L_known`` with ``s = mean(A - L)_known / mean(A - L)_new``, so
+    that both groups have the same mean level and the same mean spread
+    between a place's own logit and its level. Differences between new
+    columns, and every known column, are unchanged.
+
+    Parameters
+    ----------
+    W_new : ndarray of shape (n_inputs, n_new)
+    b_new : ndarray of shape (n_new,)
+        Trained weights and intercepts of the new columns.
+    W_known : ndarray of shape (n_inputs, n_known)
+    b_known : ndarray of shape (n_known,)
+        Float weights and intercepts of the known columns.
+    n_active : int
+        Ones in each code.
+
+    Returns
+    -------
+    W : ndarray of shape (n_inputs, n_new), float32
+    b : ndarray of shape (n_new,), float32
+        The new columns, rescaled and shifted. Unchanged where a spread is
+        not positive (all of a group's weights equal), so no scale exists.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._softmax import match_logit_scale
+    >>> W_known, b_known = np.array([[2.0], [0.0]]), np.array([0.0])
+    >>> W, b = match_logit_scale(np.array([[6.0], [2.0]]), np.array([0.0]),
+    ...                          W_known, b_known, n_active=1)
+    >>> W.ravel(), b
+    (array([3., 1.], dtype=float32), array([-1.], dtype=float32))
+    """
+    top_new, level_new = _prototype_logit_and_level(W_new, b_new, n_active)
+    top_known, level_known = _prototype_logit_and_level(W_known, b_known, n_active)
+    spread_new = (top_new - level_new).mean()
+    spread_known = (top_known - level_known).mean()
+    if not (spread_new > 0 and spread_known > 0):
+        return np.asarray(W_new, dtype=np.float32), np.asarray(b_new, dtype=np.float32)
+    scale = spread_known / spread_new
+    W = np.asarray(W_new, dtype=np.float64) * scale
+    b = scale * (np.asarray(b_new, dtype=np.float64) - level_new.mean()) + level_known.mean()
+    return W.astype(np.float32), b.astype(np.float32)
+
+
+def _prototype_logit_and_level(W, b, n_active):
+    """Each column's logit on its top ``n_active`` inputs, and its mean logit, in float64."""
+    W = np.asarray(W, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    n_inputs = W.shape[0]
+    top = -np.partition(-W, n_active - 1, axis=0)[:n_active].sum(axis=0)
+    return b + top, b + n_active * W.sum(axis=0) / n_inputs
+
 def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     """Each row's own logit and the estimated log-sum-exp of its other logits."""
     n_classes = W.shape[1]

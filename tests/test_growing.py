@@ -15,8 +15,15 @@ from skdroso import io as model_io
 from skdroso._base import check_new_places
 from skdroso._cli import main
 from skdroso._quantize import dequantize_int8, extend_int8, quantize_int8
-from skdroso._softmax import _full_batch_steps, _mini_batch_steps, log_normaliser, softmax
-from skdroso.datasets import make_traversals
+from skdroso._softmax import (
+    _full_batch_steps,
+    _mini_batch_steps,
+    log_normaliser,
+    match_logit_scale,
+    softmax,
+)
+from skdroso.datasets import load_traversal_pair, make_traversals
+from skdroso.preprocessing import ImagePreprocessor
 
 
 def _codes(n_samples, n_neurons, seed=0):
@@ -100,6 +107,63 @@ def test_log_normaliser_is_exact_up_to_256_classes_and_close_above():
         exact = np.logaddexp.reduce((O @ W + b).astype(np.float64), axis=1)
         got = log_normaliser(O, y, W, b, np.random.RandomState(1))
         np.testing.assert_allclose(got, exact, rtol=rtol)
+
+
+def _reference_prototype_logit_and_level(W, b, n_active):
+    """Plain loops: each column's bias plus its n_active largest weights, and plus its mean."""
+    tops, levels = [], []
+    for c in range(W.shape[1]):
+        column = sorted((float(w) for w in W[:, c]), reverse=True)
+        tops.append(float(b[c]) + sum(column[:n_active]))
+        levels.append(float(b[c]) + n_active * sum(column) / len(column))
+    return np.array(tops), np.array(levels)
+
+
+_weights = st.floats(-3, 3, width=32, allow_subnormal=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    W_known=arrays(np.float32, (6, 5), elements=_weights),
+    b_known=arrays(np.float32, 5, elements=_weights),
+    W_new=arrays(np.float32, (6, 3), elements=_weights),
+    b_new=arrays(np.float32, 3, elements=_weights),
+    n_active=st.integers(1, 6),
+)
+def test_new_logits_are_mapped_to_the_known_scale_and_level(
+    W_known, b_known, W_new, b_new, n_active
+):
+    W, b = match_logit_scale(W_new, b_new, W_known, b_known, n_active)
+    assert W.dtype == b.dtype == np.float32
+    top_known, level_known = _reference_prototype_logit_and_level(W_known, b_known, n_active)
+    top_new, level_new = _reference_prototype_logit_and_level(W_new, b_new, n_active)
+    spread_known = (top_known - level_known).mean()
+    spread_new = (top_new - level_new).mean()
+    if min(spread_known, spread_new) < 1e-3:
+        # no scale to match (a group's columns are flat): nothing to fit, leave it
+        if min(spread_known, spread_new) <= 0:
+            np.testing.assert_array_equal(W, W_new)
+            np.testing.assert_array_equal(b, b_new)
+        return
+    # one positive factor and one shift for the whole group: the order of the
+    # new places on any code is kept
+    scale = spread_known / spread_new
+    np.testing.assert_allclose(W, scale * W_new, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        b, scale * (b_new - level_new.mean()) + level_known.mean(), rtol=1e-4, atol=1e-4
+    )
+    top, level = _reference_prototype_logit_and_level(W, b, n_active)
+    atol = 1e-4 * (1 + scale) * (1 + np.abs(W_new).sum() + np.abs(b_new).sum())
+    np.testing.assert_allclose(level.mean(), level_known.mean(), atol=atol)
+    np.testing.assert_allclose((top - level).mean(), spread_known, atol=atol)
+
+
+def test_flat_columns_have_no_scale_to_match():
+    flat, b = np.ones((4, 2), dtype=np.float32), np.array([0.5, -0.5], dtype=np.float32)
+    trained = np.arange(8, dtype=np.float32).reshape(4, 2)
+    W, b_out = match_logit_scale(flat, b, trained, b, n_active=2)
+    np.testing.assert_array_equal(W, flat)
+    np.testing.assert_array_equal(b_out, b)
 
 
 @settings(max_examples=40, deadline=None)
@@ -412,3 +476,52 @@ def test_growth_is_the_same_for_any_scale_of_the_weights():
     for other in grown[1:]:
         np.testing.assert_array_equal(other.weights_, grown[0].weights_)
         np.testing.assert_array_equal(other.intercept_, grown[0].intercept_)
+
+
+@pytest.mark.parametrize("cls", [DrosoNetClassifier, FlyNetClassifier])
+def test_grown_columns_share_the_known_columns_scale_and_level(route, cls):
+    """The new places' logits are calibrated to the known places' (match_logit_scale)."""
+    X, y, _ = route
+    model = _small(cls).fit(X[:20], y[:20])
+    known = _float_weights(model)
+    model.partial_fit(X[20:], y[20:])
+    weights = _float_weights(model)
+    np.testing.assert_array_equal(model.intercept_[:20], known[1])  # known places untouched
+    top, level = _reference_prototype_logit_and_level(*weights, model.n_active_)
+    step = 0 if model.weight_scale_ is None else float(model.weight_scale_)
+    tolerance = 1e-4 + model.n_active_ * step / 2  # int8 rounding of a weight sum
+    assert abs(level[20:].mean() - level[:20].mean()) <= tolerance
+    spread = top - level
+    assert abs(spread[20:].mean() - spread[:20].mean()) <= 2 * tolerance
+
+
+def _float_weights(model):
+    if model.weight_scale_ is None:
+        return model.weights_.copy(), model.intercept_.copy()
+    return dequantize_int8(model.weights_, model.weight_scale_), model.intercept_.copy()
+
+
+def test_growth_on_nordland_balances_the_join(shared_data):
+    """One step of as many places as known: the join leans no way (it did: 0.54 / 0.17).
+
+    Nordland summer -> winter places 1000-1199, 8 members fitted on 100 places
+    and grown by 100: without the calibration of the new logits, 54% of the
+    first 100 places' winter queries went to the new places and 17% the other
+    way (the full fit of the 200: 21% and 31%).
+    """
+    data = load_traversal_pair(
+        shared_data / "nordland/summer", shared_data / "nordland/winter",
+        places=range(1000, 1200),
+    )
+    pre = ImagePreprocessor()
+    X, y = pre.fit_transform(data.X_reference), data.y_reference
+    X_q, y_q = pre.transform(data.X_query), data.y_query
+    model = VotingDrosoEnsemble(n_estimators=8, random_state=0)
+    model.fit(X[:100], y[:100]).partial_fit(X[100:], y[100:])
+    predicted = model.predict(X_q)
+    old = y_q < y[100]
+    old_to_new = np.mean(predicted[old] >= y[100])
+    new_to_old = np.mean(predicted[~old] < y[100])
+    assert abs(old_to_new - new_to_old) <= 0.15, (old_to_new, new_to_old)
+    # and it still recognises places: the full fit matches 26% within one place
+    assert np.mean(np.abs(predicted - y_q) <= 1) >= 0.2
