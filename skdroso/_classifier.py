@@ -137,7 +137,10 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         The cost is that of training the new columns, about ``n_samples *
         n_new_places * n_neurons`` per epoch, not a refit of the whole map.
         Rows of known places are not learned again: they are negatives that
-        teach the new columns not to fire on those places. With int8
+        teach the new columns not to fire on those places. The new columns'
+        logits are then mapped, by one positive factor and one shift, onto
+        the known columns' scale and level, so that the softmax and a vote
+        read their confidence as the known places'. With int8
         weights, the layer keeps its scale where the new weights fit it, else
         all weights move to the larger scale (see the "Growing a map" page of
         the user guide).

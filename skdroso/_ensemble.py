@@ -485,7 +485,8 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
 
         On an unfitted ensemble this is :meth:`fit`. On a fitted one, every
         member grows as :meth:`DrosoNetClassifier.partial_fit` does (new
-        columns trained against the frozen known ones), in parallel with
+        columns trained against the frozen known ones, their logits mapped
+        onto the known columns' scale and level), in parallel with
         ``n_jobs``; member ``k`` still depends only on ``random_state`` and
         ``k``, so a grown ensemble of 16 members is the first 16 members of
         the same growth of 64. The new places are appended after the known
