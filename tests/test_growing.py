@@ -140,7 +140,7 @@ def test_new_logits_are_mapped_to_the_known_scale_and_level(
     spread_known = (top_known - level_known).mean()
     spread_new = (top_new - level_new).mean()
     if min(spread_known, spread_new) < 1e-3:
-        # no scale to match (a group's columns are flat): nothing to fit, leave it
+        # no scale to match (a group's columns flat): left as it is
         if min(spread_known, spread_new) <= 0:
             np.testing.assert_array_equal(W, W_new)
             np.testing.assert_array_equal(b, b_new)
@@ -159,11 +159,15 @@ def test_new_logits_are_mapped_to_the_known_scale_and_level(
 
 
 def test_flat_columns_have_no_scale_to_match():
-    flat, b = np.ones((4, 2), dtype=np.float32), np.array([0.5, -0.5], dtype=np.float32)
-    trained = np.arange(8, dtype=np.float32).reshape(4, 2)
-    W, b_out = match_logit_scale(flat, b, trained, b, n_active=2)
+    flat = np.full((192, 3), 0.1, dtype=np.float32)
+    b = np.array([0.5, -0.5, 0.1], dtype=np.float32)
+    trained = np.random.RandomState(0).normal(0, 1, (192, 3)).astype(np.float32)
+    W, b_out = match_logit_scale(flat, b, trained, b, n_active=96)
     np.testing.assert_array_equal(W, flat)
     np.testing.assert_array_equal(b_out, b)
+    # and the other way: flat known columns give no scale for the new ones
+    W, b_out = match_logit_scale(trained, b, flat, b, n_active=96)
+    np.testing.assert_array_equal(W, trained)
 
 
 @settings(max_examples=40, deadline=None)

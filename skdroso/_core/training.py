@@ -342,7 +342,6 @@ def log_normaliser(O, y_index, W, b, rng):
     return np.logaddexp(own_logit, others)
 
 
-
 def match_logit_scale(W_new, b_new, W_known, b_known, n_active):
     """Map new columns' logits onto the known columns' scale and level.
 
@@ -377,8 +376,9 @@ def match_logit_scale(W_new, b_new, W_known, b_known, n_active):
     -------
     W : ndarray of shape (n_inputs, n_new), float32
     b : ndarray of shape (n_new,), float32
-        The new columns, rescaled and shifted. Unchanged where a spread is
-        not positive (all of a group's weights equal), so no scale exists.
+        The new columns, rescaled and shifted. Unchanged where a group's
+        spread is not positive (its columns flat: all weights equal), so
+        that no scale exists.
 
     Examples
     --------
@@ -409,6 +409,7 @@ def _prototype_logit_and_level(W, b, n_active):
     n_inputs = W.shape[0]
     top = -np.partition(-W, n_active - 1, axis=0)[:n_active].sum(axis=0)
     return b + top, b + n_active * W.sum(axis=0) / n_inputs
+
 
 def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     """Each row's own logit and the estimated log-sum-exp of its other logits."""
