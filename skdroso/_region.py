@@ -8,7 +8,7 @@ image of shape ``image_shape = (height, width)`` in row-major order, as
 
 Each member is a fly classifier fitted on the columns of its region only. For
 prediction, its projection's region-local pixel indices are mapped to columns
-of the whole image, so one :class:`~skdroso._inference.FlyStack` encodes the
+of the whole image, so one :class:`~skdroso._core.stack.FlyStack` encodes the
 members of every region from the full rows, with the same kernels and bits as
 each member on its own columns.
 """
@@ -21,12 +21,12 @@ from sklearn.utils._available_if import available_if
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _num_features
 
-from ._base import fill_doc
 from ._classifier import _BaseFlyClassifier
-from ._encoding import fly_projection_indices
+from ._core.encoding import fly_projection_indices
 from ._ensemble import VotingDrosoEnsemble, _seeded_member
-from ._inference import FlyStack
-from ._vote import candidate_vote, candidate_vote_bytes, standardised_sum
+from ._core.stack import FlyStack
+from ._core.vote import candidate_vote, candidate_vote_bytes, standardised_sum
+from ._utils.docstrings import fill_doc
 
 
 def _grid_cells(n_rows, n_cols, height, width):
@@ -231,7 +231,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         How the regions' votes are combined. ``"zscore"``: each region's
         vote (the multi-candidate vote of its members) is standardised over
         the places of the query, ``(f - mean) / std``, and the regions'
-        standardised votes are summed (:func:`skdroso._vote.standardised_sum`):
+        standardised votes are summed (:func:`skdroso._core.vote.standardised_sum`):
         a region counts by how far its best places stand out, not by the
         scale of its scores. ``None``: one vote of all members, as
         :class:`VotingDrosoEnsemble` (with one whole-image region and one
@@ -269,14 +269,11 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         The fitted members, each fitted on its region's pixels; member ``k``
         belongs to region ``k % n_regions``.
 
-    classes_ : ndarray of shape (n_classes,)
-        Place labels, sorted.
+    {classes_}
 
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
+    {n_features_in_}
 
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
+    {feature_names_in_}
 
     image_shape_ : tuple of (int, int)
         The resolved ``(height, width)``.
@@ -484,45 +481,43 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         return [wrapper.estimator_ for wrapper in members]
 
     def _member_columns(self):
-        if "columns" not in self._cache:
-            self._cache["columns"] = [
-                region_pixels(box, self.image_shape_) for box in self.regions_
-            ]
-        return self._cache["columns"]
+        return self._derived_value(
+            "columns", lambda: [region_pixels(box, self.image_shape_) for box in self.regions_]
+        )
 
     def _stack(self):
         """The members' stacked inference (a :class:`_StackedGroups`), or None.
 
         Members with the same code size, connections and region size share
-        one :class:`~skdroso._inference.FlyStack`, their projections mapped
+        one :class:`~skdroso._core.stack.FlyStack`, their projections mapped
         to columns of the whole image; together they answer ``proba`` for
         every member, in order, as the base class's single stack does.
         """
-        if "stack" not in self._cache:
-            members = self.estimators_
-            stack = None
-            if all(isinstance(m, _BaseFlyClassifier) for m in members):
-                columns = self._member_columns()
-                groups = {}
-                for k, m in enumerate(members):
-                    key = (m.n_neurons, m.n_active_, m.quantize, m.n_features_in_, m.sampling_ratio)
-                    groups.setdefault(key, []).append(k)
-                stacks = []
-                for (n_neurons, _, _, n_local, ratio), ks in groups.items():
-                    local = fly_projection_indices(
-                        n_local, n_neurons, ratio, [members[k].projection_seed_ for k in ks]
-                    )
-                    indices = [
-                        columns[self.member_regions_[k]][ix].astype(np.int32)
-                        for k, ix in zip(ks, local)
-                    ]
-                    group = FlyStack.from_classifiers(
-                        [members[k] for k in ks], indices, n_features=self.n_features_in_
-                    )
-                    stacks.append((np.array(ks), group))
-                stack = _StackedGroups(stacks, len(members))
-            self._cache["stack"] = stack
-        return self._cache["stack"]
+        return self._derived_value("stack", self._build_stack)
+
+    def _build_stack(self):
+        members = self.estimators_
+        if not all(isinstance(m, _BaseFlyClassifier) for m in members):
+            return None
+        columns = self._member_columns()
+        groups = {}
+        for k, m in enumerate(members):
+            key = (m.n_neurons, m.n_active_, m.quantize, m.n_features_in_, m.sampling_ratio)
+            groups.setdefault(key, []).append(k)
+        stacks = []
+        for (n_neurons, _, _, n_local, ratio), ks in groups.items():
+            local = fly_projection_indices(
+                n_local, n_neurons, ratio, [members[k].projection_seed_ for k in ks]
+            )
+            indices = [
+                columns[self.member_regions_[k]][ix].astype(np.int32)
+                for k, ix in zip(ks, local)
+            ]
+            stack = FlyStack.from_classifiers(
+                [members[k] for k in ks], indices, n_features=self.n_features_in_
+            )
+            stacks.append((np.array(ks), stack))
+        return _StackedGroups(stacks, len(members))
 
     def _region_scores(self, X):
         """Every member's scores on its region of ``X``, (n_members, n_samples, n_classes)."""
@@ -579,7 +574,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
 
 class _StackedGroups:
-    """Several :class:`~skdroso._inference.FlyStack` answering for all members, in order.
+    """Several :class:`~skdroso._core.stack.FlyStack` answering for all members, in order.
 
     Parameters
     ----------

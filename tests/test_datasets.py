@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 from sklearn.utils._param_validation import InvalidParameterError
 
-from skdroso.datasets import load_traversal, load_traversal_pair, make_traversals
+from skdroso.datasets import (
+    condition_presets,
+    load_traversal,
+    load_traversal_pair,
+    make_traversals,
+)
 from skdroso.preprocessing import ImagePreprocessor
 
 
@@ -210,3 +215,12 @@ def test_lateral_shift_has_the_parallax_of_a_ground_plane():
 def test_make_traversals_errors(kwargs, error, match):
     with pytest.raises(error, match=match):
         make_traversals(**{"n_places": 5, **kwargs})
+
+
+def test_condition_presets_are_what_make_traversals_applies():
+    presets = condition_presets()
+    assert sorted(presets) == ["default", "hard", "mild", "none"]
+    for name, settings in presets.items():
+        assert make_traversals(4, conditions=name, random_state=0).conditions == settings
+    presets["hard"]["noise"] = 99.0  # a copy: the presets themselves stay
+    assert condition_presets()["hard"]["noise"] == 0.15
