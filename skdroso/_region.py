@@ -253,8 +253,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
     memory : str, joblib.Memory or None, default=None
         Cache of member fits, keyed by the member's parameters (its seed and
         its region's pixels included) and the data: refitting with other
-        ``vote_range``, ``n_candidates`` or fewer ``n_estimators_per_region``
-        reuses the members already trained.
+        ``vote_range``, ``n_candidates``, ``region_norm``, ``query_shifts`` or
+        fewer ``n_estimators_per_region`` reuses the members already trained.
 
     {n_jobs}
 
