@@ -562,10 +562,12 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
     def _vote_row_bytes(self):
         n_voters, n_classes = len(self.query_shifts) * len(self.estimators_), len(self.classes_)
-        copies = 4 * n_voters * n_classes  # the shifts joined, or a region's scores taken out
-        if len(self.query_shifts) == 1 and self.region_norm is None:
-            copies = 0
-        return candidate_vote_bytes(n_voters, n_classes, self.n_candidates) + copies
+        # one more copy of the scores for joining the shifts' parts, one for
+        # taking each region's scores out
+        copies = (len(self.query_shifts) > 1) + (self.region_norm is not None)
+        return candidate_vote_bytes(n_voters, n_classes, self.n_candidates) + (
+            copies * 4 * n_voters * n_classes
+        )
 
     def _vote_scale(self):
         if self.region_norm is None:

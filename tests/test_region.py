@@ -332,3 +332,20 @@ def test_the_stack_answers_for_every_member_in_order(ensemble, route):
     assert scores.shape == (len(ensemble.estimators_), 3, len(ensemble.classes_))
     assert sorted(np.concatenate([ks for ks, _ in stack.groups]).tolist()) == list(range(12))
     np.testing.assert_array_equal(scores, own_scores(ensemble, query[:3]))
+
+
+def test_chunks_sized_by_what_the_vote_holds_give_the_same_votes(ensemble, route):
+    # a small working_memory splits the queries into chunks sized for the
+    # region vote (shifted views, per-region copies): the votes do not change
+    from sklearn import config_context
+
+    from skdroso._base import chunk_slices
+
+    X, y, query = route
+    model = clone(ensemble).set_params(query_shifts=(0, 1)).fit(X, y)
+    expected = model.decision_function(query)
+    row_bytes = model._vote_row_bytes()
+    assert row_bytes > 4 * 2 * len(model.estimators_) * len(model.classes_)  # scores and a copy
+    with config_context(working_memory=0.02):
+        assert len(chunk_slices(len(query), row_bytes)) > 2
+        np.testing.assert_array_equal(model.decision_function(query), expected)
