@@ -2,9 +2,7 @@
 
 from pathlib import Path
 
-import cv2
-
-from .._utils.images import IMAGE_EXTENSIONS
+from .._utils.images import IMAGE_EXTENSIONS, bgr_to_rgb, read_image
 from ..datasets import load_traversal
 from ..metrics import predict_with_confidence
 from .common import CommandError, load_model, with_sequence
@@ -17,10 +15,8 @@ def _images_to_place(args):
     if path.is_file() and path.suffix.lower() in IMAGE_EXTENSIONS:
         if args.pattern is not None:
             raise CommandError("--pattern selects files of a folder; got one file.")
-        if cv2.imread(str(path), cv2.IMREAD_UNCHANGED) is None:
-            raise CommandError(f"image file cannot be decoded by OpenCV: '{path}'.")
-        # the path, read by the model's preprocessing as in training (RGB order)
-        return [str(path)], [path.name]
+        # decoded once, in the RGB order of a folder's images
+        return [bgr_to_rgb(read_image(path))], [path.name]
     return load_traversal(path, pattern=args.pattern)
 
 

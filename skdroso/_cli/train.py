@@ -30,18 +30,19 @@ _MODEL_CHOICES = ("flynet", "drosonet", "ensemble")  # the order of fly_models
 
 
 def _reference_places(args):
-    """Images of the chosen reference places and their labels: positions in route order."""
-    _, all_names = load_traversal(args.reference, pattern=args.pattern, return_paths=True)
-    positions = range(len(all_names))[args.places or slice(None)]
+    """Images of the chosen reference places and their labels: positions in route order.
+
+    The folder is listed once; the chosen images are read (and decoded once)
+    by the model's preprocessing, from their paths.
+    """
+    paths, names = load_traversal(args.reference, pattern=args.pattern, return_paths=True)
+    positions = range(len(paths))[args.places or slice(None)]
     if len(positions) == 0:
         raise CommandError(
             f"--places {args.places.start}:{args.places.stop} selects none of the "
-            f"{len(all_names)} images of '{args.reference}'."
+            f"{len(paths)} images of '{args.reference}'."
         )
-    images, names = load_traversal(
-        args.reference, pattern=args.pattern, places=args.places
-    )
-    return images, names, list(positions)
+    return [paths[i] for i in positions], [names[i] for i in positions], list(positions)
 
 
 def run_train(args):

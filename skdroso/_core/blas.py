@@ -16,6 +16,11 @@ thread B would otherwise be ignored while A lives. Where the user's own
 thread holds that control (an enclosing ``threadpool_limits``), the user's
 limit stays in force and this one is a no-op.
 
+Who holds it: the trainer (``training.train_softmax_layer``), a growing
+classifier, the ensemble around its threads of members or of query chunks
+(once for all of them, so that each thread does not pay the setting), and the
+command line around a whole command. Nothing else in skdroso limits BLAS.
+
 The limit is still process-wide while any thread holds it: a thread that
 runs its own BLAS work at the same time (outside skdroso) gets one thread
 meanwhile, as it would with ``threadpool_limits``.
