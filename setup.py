@@ -6,9 +6,28 @@ results; see skdroso/_kernels.py.
 """
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+class BuildKernels(build_ext):
+    """``-ffp-contract=off`` for GCC and clang: ``a * b + c`` rounds twice, as in numpy.
+
+    Without it GCC fuses a multiplication and an addition into one FMA (one
+    rounding) wherever the target has FMA, and the kernels' scaled logits
+    would differ from numpy's in the last bit. MSVC does not contract by
+    default.
+    """
+
+    def build_extensions(self):
+        if self.compiler.compiler_type != "msvc":
+            for extension in self.extensions:
+                extension.extra_compile_args.append("-ffp-contract=off")
+        super().build_extensions()
+
 
 setup(
     ext_modules=[
         Extension("skdroso._ckernels", sources=["skdroso/_ckernels.c"], optional=True)
-    ]
+    ],
+    cmdclass={"build_ext": BuildKernels},
 )

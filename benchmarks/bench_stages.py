@@ -25,7 +25,7 @@ from skdroso._kernels import available
 from skdroso._softmax import softmax
 from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
 
-STAGES = ("projection", "binarisation", "logits", "scale and bias", "softmax", "vote")
+STAGES = ("projection", "binarisation", "logits, scale and bias", "softmax", "vote")
 
 
 def _stage_times(stack, X, r, n_rows, repeats):
@@ -49,11 +49,8 @@ def _stage_times(stack, X, r, n_rows, repeats):
         O = binarize_top(F.reshape(-1, stack.n_neurons), stack.n_active)
         codes = O.reshape(len(x), stack.n_members, stack.n_neurons)
         lap("binarisation")
-        acc = stack._code_sums(codes)
-        lap("logits")
-        acc *= stack.scale[:, None, None]
-        acc += stack.bias[:, None, :]
-        lap("scale and bias")
+        acc = stack._logits(codes)  # the kernel scales and shifts in the same pass
+        lap("logits, scale and bias")
         softmax(acc.reshape(-1, stack.n_classes), copy=False)
         lap("softmax")
         if stack.compiled:

@@ -11,14 +11,20 @@
  *   order, as scipy's csr_matvec over the stacked projection (whose weights are
  *   1.0f). No multiplication happens, so no compiler can contract one into an
  *   FMA, and no -ffast-math is used.
- * - code_sums adds int8 weight rows into int16 or int32 integers: exact in any
- *   order (int16 only where no sum can overflow it).
+ * - logits adds the int8 weight rows a code selects into int16 or int32
+ *   integers (exact in any order; int16 only where no sum can overflow it), a
+ *   block of classes at a time in registers, then scales and shifts them as
+ *   numpy does: (float)sum * scale, rounded, + bias, rounded. setup.py
+ *   compiles with -ffp-contract=off so that no compiler fuses the two into an
+ *   FMA (one rounding instead of two).
  * - range_vote sums the members' scores inside their windows in the order of
  *   skdroso._vote.range_vote: members in blocks, each block summed member by
  *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
  *   arithmetic of skdroso._encoding.fly_projection_indices (SplitMix64 of a
  *   counter, Lemire's multiply-shift, Floyd's algorithm, ascending order).
+ *   SplitMix64's constants come from the caller (one source of truth, in
+ *   Python): this file holds none.
  *
  * Layout of the projection ("lanes"): neurons in groups of LANES consecutive
  * neurons; lanes[(g * c + j) * LANES + l] is the j-th pixel of neuron
@@ -38,11 +44,16 @@
 #endif
 
 /* AVX2 clones with run-time dispatch where the toolchain supports it (GCC on
- * x86-64 Linux); plain portable code elsewhere. */
+ * x86-64 Linux); plain portable code elsewhere. SKD_CLONES_512 adds an
+ * AVX-512 clone, for loops that gain from 32 vector registers (not the
+ * gathers of the projection: AVX-512 gathers are slower there). GCC 12 only
+ * takes AVX-512 targets in the arch= spelling. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 #define SKD_CLONES __attribute__((target_clones("avx2", "default")))
+#define SKD_CLONES_512 __attribute__((target_clones("arch=x86-64-v4", "avx2", "default")))
 #else
 #define SKD_CLONES
+#define SKD_CLONES_512
 #endif
 
 /* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
@@ -100,41 +111,92 @@ static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *
     }
 }
 
-/* out[m, s, k] = sum over j with codes[s, m, j] != 0 of W[m, j, k], with
- * accumulators of type ACC: int16 when n_active * 127 cannot overflow it (twice
- * the adds per instruction), int32 otherwise. */
-#define DEFINE_CODE_SUMS(NAME, ACC)                                                             \
-    SKD_CLONES                                                                                  \
-    static void NAME(const int8_t *restrict W, Py_ssize_t n_members, Py_ssize_t n_neurons,     \
-                     Py_ssize_t n_classes, const uint8_t *restrict codes, Py_ssize_t n_samples, \
-                     ACC *restrict acc, float *restrict out)                                    \
+#if defined(__GNUC__)
+#define SKD_INLINE static inline __attribute__((always_inline))
+#else
+#define SKD_INLINE static inline
+#endif
+
+/* Classes whose sums one call of a block function keeps in registers: WIDE
+ * blocks while they fill the row, then NARROW ones; rows of W are padded to a
+ * multiple of NARROW bytes (the padding is never written out). */
+#define WIDE 256
+#define NARROW 64
+
+/* o[k] = (float)(sum_i W[offsets[i] + k]) * scale + bias[k] for k < n_out: WIDTH
+ * sums of type ACC, which the compiler keeps in vector registers while the
+ * n selected rows stream past. */
+#define DEFINE_BLOCK_SUMS(NAME, ACC, WIDTH)                                                     \
+    SKD_INLINE void NAME(const int8_t *restrict W, const Py_ssize_t *restrict offsets,          \
+                         Py_ssize_t n, float scale, const float *restrict bias, Py_ssize_t n_out, \
+                         float *restrict o)                                                     \
+    {                                                                                           \
+        ACC acc[WIDTH] = {0};                                                                   \
+        for (Py_ssize_t i = 0; i < n; i++) {                                                    \
+            const int8_t *row = W + offsets[i];                                                 \
+            ACC w[WIDTH];                                                                       \
+            for (int k = 0; k < WIDTH; k++) {                                                   \
+                w[k] = row[k];                                                                  \
+            }                                                                                   \
+            for (int k = 0; k < WIDTH; k++) {                                                   \
+                acc[k] = (ACC)(acc[k] + w[k]);                                                  \
+            }                                                                                   \
+        }                                                                                       \
+        for (Py_ssize_t k = 0; k < n_out; k++) {                                                \
+            float scaled = (float)acc[k] * scale;                                               \
+            o[k] = scaled + bias[k];                                                            \
+        }                                                                                       \
+    }
+
+DEFINE_BLOCK_SUMS(wide16, int16_t, WIDE)
+DEFINE_BLOCK_SUMS(narrow16, int16_t, NARROW)
+DEFINE_BLOCK_SUMS(wide32, int32_t, WIDE / 2)
+DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
+
+/* out[m, s, k] = (sum over j with codes[s, m, j] != 0 of W[m, j, k]) * scale[m]
+ * + bias[m, k]; W's rows are `stride` bytes (a multiple of NARROW). `offsets`
+ * (n_samples * n_neurons) and `counts` (n_samples) are scratch: the selected
+ * rows of one member for every sample, so that each block of classes of the
+ * member's weights is read for all samples while it is in cache. */
+#define DEFINE_LOGITS(NAME, WIDE_SUMS, NARROW_SUMS, WIDE_WIDTH)                                 \
+    SKD_CLONES_512                                                                              \
+    static void NAME(const int8_t *W, Py_ssize_t n_members, Py_ssize_t n_neurons,               \
+                     Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,             \
+                     Py_ssize_t n_samples, const float *scale, const float *bias,              \
+                     Py_ssize_t *offsets, Py_ssize_t *counts, float *out)                       \
     {                                                                                           \
         for (Py_ssize_t m = 0; m < n_members; m++) {                                            \
-            /* member-major: one member's weights stay in cache over the samples */             \
-            const int8_t *Wm = W + m * n_neurons * n_classes;                                   \
+            const int8_t *Wm = W + m * n_neurons * stride;                                      \
             for (Py_ssize_t s = 0; s < n_samples; s++) {                                        \
                 const uint8_t *code = codes + (s * n_members + m) * n_neurons;                  \
-                for (Py_ssize_t k = 0; k < n_classes; k++) {                                    \
-                    acc[k] = 0;                                                                 \
-                }                                                                               \
+                Py_ssize_t *rows = offsets + s * n_neurons, n = 0;                              \
                 for (Py_ssize_t j = 0; j < n_neurons; j++) {                                    \
-                    if (code[j]) {                                                              \
-                        const int8_t *row = Wm + j * n_classes;                                 \
-                        for (Py_ssize_t k = 0; k < n_classes; k++) {                            \
-                            acc[k] += row[k];                                                   \
-                        }                                                                       \
-                    }                                                                           \
+                    rows[n] = j * stride;                                                       \
+                    n += code[j] != 0;                                                          \
                 }                                                                               \
-                float *o = out + (m * n_samples + s) * n_classes;                               \
-                for (Py_ssize_t k = 0; k < n_classes; k++) {                                    \
-                    o[k] = (float)acc[k];                                                       \
+                counts[s] = n;                                                                  \
+            }                                                                                   \
+            const float *bm = bias + m * n_classes;                                             \
+            Py_ssize_t k0 = 0;                                                                  \
+            for (; k0 + WIDE_WIDTH <= stride && k0 < n_classes; k0 += WIDE_WIDTH) {             \
+                Py_ssize_t n_out = n_classes - k0 < WIDE_WIDTH ? n_classes - k0 : WIDE_WIDTH;   \
+                for (Py_ssize_t s = 0; s < n_samples; s++) {                                    \
+                    WIDE_SUMS(Wm + k0, offsets + s * n_neurons, counts[s], scale[m], bm + k0,   \
+                              n_out, out + (m * n_samples + s) * n_classes + k0);               \
+                }                                                                               \
+            }                                                                                   \
+            for (; k0 < n_classes; k0 += NARROW) {                                              \
+                Py_ssize_t n_out = n_classes - k0 < NARROW ? n_classes - k0 : NARROW;           \
+                for (Py_ssize_t s = 0; s < n_samples; s++) {                                    \
+                    NARROW_SUMS(Wm + k0, offsets + s * n_neurons, counts[s], scale[m], bm + k0, \
+                                n_out, out + (m * n_samples + s) * n_classes + k0);             \
                 }                                                                               \
             }                                                                                   \
         }                                                                                       \
     }
 
-DEFINE_CODE_SUMS(code_sums16, int16_t)
-DEFINE_CODE_SUMS(code_sums32, int32_t)
+DEFINE_LOGITS(logits16, wide16, narrow16, WIDE)
+DEFINE_LOGITS(logits32, wide32, narrow32, WIDE / 2)
 
 /* f[q, :] = sum over blocks of (sum over members d of the block of s[d, q, :]
  * inside [best_d - r, best_d + r]); best_d = first argmax of s[d, q, :], as numpy's
@@ -176,30 +238,38 @@ static void range_vote(const float *scores, Py_ssize_t n_members, Py_ssize_t n_q
     }
 }
 
+/* SplitMix64's constants, as the caller passes them: the increment applied
+ * to a seed, the finaliser's two multipliers and its three shifts. */
+typedef struct {
+    uint64_t golden, mul1, mul2;
+    unsigned shift1, shift2, shift3;
+} SplitMix64;
+
 /* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._encoding._splitmix64 */
-static inline uint64_t splitmix64(uint64_t z)
+static inline uint64_t splitmix64(const SplitMix64 *k, uint64_t z)
 {
-    z = (z ^ (z >> 30)) * UINT64_C(0xBF58476D1CE4E5B9);
-    z = (z ^ (z >> 27)) * UINT64_C(0x94D049BB133111EB);
-    return z ^ (z >> 31);
+    z = (z ^ (z >> k->shift1)) * k->mul1;
+    z = (z ^ (z >> k->shift2)) * k->mul2;
+    return z ^ (z >> k->shift3);
 }
 
 /* out[r, n, :] = the c distinct pixels of neuron n of seed r, ascending; `taken`
  * holds n_features zero bytes and is left zeroed. */
-static void floyd_indices(const uint64_t *seeds, Py_ssize_t n_seeds, Py_ssize_t n_neurons,
-                          Py_ssize_t n_features, Py_ssize_t c, uint8_t *taken, int32_t *out)
+static void floyd_indices(const SplitMix64 *k, const uint64_t *seeds, Py_ssize_t n_seeds,
+                          Py_ssize_t n_neurons, Py_ssize_t n_features, Py_ssize_t c,
+                          uint8_t *taken, int32_t *out)
 {
     /* sorting by a scan of the taken pixels costs n_features per neuron,
      * insertion sort about c * c / 4: take the cheaper */
     int scan = (double)n_features <= (double)c * (double)c / 4.0;
     for (Py_ssize_t r = 0; r < n_seeds; r++) {
-        uint64_t root = splitmix64(seeds[r] ^ UINT64_C(0x9E3779B97F4A7C15));
+        uint64_t root = splitmix64(k, seeds[r] ^ k->golden);
         for (Py_ssize_t n = 0; n < n_neurons; n++) {
             int32_t *picks = out + (r * n_neurons + n) * c;
             uint64_t base = root + (uint64_t)n * (uint64_t)c;
             for (Py_ssize_t step = 0; step < c; step++) {
                 uint64_t j = (uint64_t)(n_features - c + step);
-                uint64_t h = splitmix64(base + (uint64_t)step) >> 32;
+                uint64_t h = splitmix64(k, base + (uint64_t)step) >> 32;
                 uint64_t t = (h * (j + 1)) >> 32; /* uniform in [0, j] */
                 if (taken[t]) {
                     t = j; /* Floyd: j itself is never taken yet */
@@ -235,53 +305,104 @@ static void floyd_indices(const uint64_t *seeds, Py_ssize_t n_seeds, Py_ssize_t 
     }
 }
 
-/* Raise ValueError unless buffer `buf` holds exactly `n` items of `size` bytes. */
-static int check_len(const Py_buffer *buf, Py_ssize_t n, Py_ssize_t size, const char *name)
+/* The buffers of one kernel call: each argument's view, the items of which
+ * size it must hold, and its name for the error message. */
+typedef struct {
+    Py_buffer view;
+    Py_ssize_t count;
+    Py_ssize_t itemsize;
+    const char *name;
+} Arg;
+
+#define MAX_ARGS 6
+
+/* What every wrapper does around its kernel: parse the arguments (with
+ * `format`, buffers as y* or w*, into args[i].view in order, then the sizes),
+ * check each buffer's length, allocate scratch, run the kernel with the GIL
+ * released, and release everything. A Call carries the parsed sizes between
+ * the steps. */
+typedef struct {
+    Arg args[MAX_ARGS];
+    int n_args;
+    void *scratch;
+} Call;
+
+/* Raise ValueError unless every buffer holds exactly its count of items. */
+static int check_lengths(Call *call)
 {
-    if (n < 0 || buf->len != n * size) {
-        PyErr_Format(PyExc_ValueError, "%s has %zd bytes, expected %zd", name, buf->len,
-                     n * size);
+    for (int i = 0; i < call->n_args; i++) {
+        Arg *a = &call->args[i];
+        if (a->count < 0 || a->view.len != a->count * a->itemsize) {
+            PyErr_Format(PyExc_ValueError, "%s has %zd bytes, expected %zd", a->name, a->view.len,
+                         a->count * a->itemsize);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* Check the lengths, then allocate `scratch_bytes` (zeroed; at least one byte),
+ * or set the exception and return -1. */
+static int prepare(Call *call, Py_ssize_t scratch_bytes)
+{
+    call->scratch = NULL;
+    if (check_lengths(call) < 0) {
+        return -1;
+    }
+    call->scratch = PyMem_RawCalloc(scratch_bytes > 0 ? (size_t)scratch_bytes : 1, 1);
+    if (call->scratch == NULL) {
+        PyErr_NoMemory();
         return -1;
     }
     return 0;
+}
+
+/* Release the buffers and the scratch; None when `ok`, else NULL (exception set). */
+static PyObject *finish(Call *call, int ok)
+{
+    for (int i = 0; i < call->n_args; i++) {
+        PyBuffer_Release(&call->args[i].view);
+    }
+    PyMem_RawFree(call->scratch);
+    if (!ok) {
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+/* Name and expected size of buffer i (after parsing: the sizes are known then). */
+static void expect(Call *call, int i, const char *name, Py_ssize_t count, Py_ssize_t itemsize)
+{
+    call->args[i].name = name;
+    call->args[i].count = count;
+    call->args[i].itemsize = itemsize;
 }
 
 /* Parse (X, n_samples, n_features, lanes, c, n_groups, F), check the lengths and
  * run the frame-by-frame (many == 0) or the batch kernel (X transposed). */
 static PyObject *run_projection(PyObject *args, int many)
 {
-    Py_buffer X, lanes, F;
+    Call call = {.n_args = 3};
+    Py_buffer *X = &call.args[0].view, *lanes = &call.args[1].view, *F = &call.args[2].view;
     Py_ssize_t n_samples, n_features, c, n_groups;
-    if (!PyArg_ParseTuple(args, "y*nny*nnw*", &X, &n_samples, &n_features, &lanes, &c,
-                          &n_groups, &F)) {
+    if (!PyArg_ParseTuple(args, "y*nny*nnw*", X, &n_samples, &n_features, lanes, &c, &n_groups,
+                          F)) {
         return NULL;
     }
-    PyObject *result = NULL;
-    if (check_len(&X, n_samples * n_features, sizeof(float), many ? "XT" : "X") == 0 &&
-        check_len(&lanes, n_groups * c * LANES, sizeof(uint16_t), "lanes") == 0 &&
-        check_len(&F, n_samples * n_groups * LANES, sizeof(float), "F") == 0) {
-        float *sums = many ? PyMem_RawMalloc((n_samples > 0 ? n_samples : 1) * LANES *
-                                             sizeof(float))
-                           : NULL;
-        if (many && sums == NULL) {
-            PyErr_NoMemory();
-        } else {
-            Py_BEGIN_ALLOW_THREADS
-            if (many) {
-                project_many(X.buf, n_samples, lanes.buf, c, n_groups, sums, F.buf);
-            } else {
-                project_one(X.buf, n_samples, n_features, lanes.buf, c, n_groups, F.buf);
-            }
-            Py_END_ALLOW_THREADS
-            result = Py_None;
-            Py_INCREF(result);
-        }
-        PyMem_RawFree(sums);
+    expect(&call, 0, many ? "XT" : "X", n_samples * n_features, sizeof(float));
+    expect(&call, 1, "lanes", n_groups * c * LANES, sizeof(uint16_t));
+    expect(&call, 2, "F", n_samples * n_groups * LANES, sizeof(float));
+    if (prepare(&call, many ? n_samples * LANES * (Py_ssize_t)sizeof(float) : 0) < 0) {
+        return finish(&call, 0);
     }
-    PyBuffer_Release(&X);
-    PyBuffer_Release(&lanes);
-    PyBuffer_Release(&F);
-    return result;
+    Py_BEGIN_ALLOW_THREADS
+    if (many) {
+        project_many(X->buf, n_samples, lanes->buf, c, n_groups, call.scratch, F->buf);
+    } else {
+        project_one(X->buf, n_samples, n_features, lanes->buf, c, n_groups, F->buf);
+    }
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
 }
 
 static PyObject *py_project_one(PyObject *self, PyObject *args)
@@ -294,110 +415,114 @@ static PyObject *py_project_many(PyObject *self, PyObject *args)
     return run_projection(args, 1);
 }
 
-static PyObject *py_code_sums(PyObject *self, PyObject *args)
+static PyObject *py_logits(PyObject *self, PyObject *args)
 {
-    Py_buffer W, codes, out;
-    Py_ssize_t n_members, n_neurons, n_classes, n_samples, max_active;
-    if (!PyArg_ParseTuple(args, "y*nnny*nnw*", &W, &n_members, &n_neurons, &n_classes, &codes,
-                          &n_samples, &max_active, &out)) {
+    Call call = {.n_args = 5};
+    Py_buffer *W = &call.args[0].view, *codes = &call.args[1].view, *scale = &call.args[2].view,
+              *bias = &call.args[3].view, *out = &call.args[4].view;
+    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
+    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", W, &n_members, &n_neurons, &n_classes,
+                          &stride, codes, &n_samples, scale, bias, out)) {
         return NULL;
     }
-    PyObject *result = NULL;
-    if (check_len(&W, n_members * n_neurons * n_classes, 1, "W") == 0 &&
-        check_len(&codes, n_samples * n_members * n_neurons, 1, "codes") == 0 &&
-        check_len(&out, n_members * n_samples * n_classes, sizeof(float), "out") == 0) {
-        /* int16 is exact while no sum can leave [-32767, 32767] */
-        int narrow = max_active >= 0 && max_active <= INT16_MAX / 127;
-        void *acc = PyMem_RawMalloc((n_classes > 0 ? n_classes : 1) *
-                                    (narrow ? sizeof(int16_t) : sizeof(int32_t)));
-        if (acc == NULL) {
-            PyErr_NoMemory();
-        } else {
-            Py_BEGIN_ALLOW_THREADS
-            if (narrow) {
-                code_sums16(W.buf, n_members, n_neurons, n_classes, codes.buf, n_samples, acc,
-                            out.buf);
-            } else {
-                code_sums32(W.buf, n_members, n_neurons, n_classes, codes.buf, n_samples, acc,
-                            out.buf);
-            }
-            Py_END_ALLOW_THREADS
-            PyMem_RawFree(acc);
-            result = Py_None;
-            Py_INCREF(result);
-        }
+    expect(&call, 0, "W", n_members * n_neurons * stride, 1);
+    expect(&call, 1, "codes", n_samples * n_members * n_neurons, 1);
+    expect(&call, 2, "scale", n_members, sizeof(float));
+    expect(&call, 3, "bias", n_members * n_classes, sizeof(float));
+    expect(&call, 4, "out", n_members * n_samples * n_classes, sizeof(float));
+    if (n_classes < 1 || stride < n_classes || stride % NARROW != 0) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
+                     " got n_classes=%zd, stride=%zd", NARROW, n_classes, stride);
+        return finish(&call, 0);
     }
-    PyBuffer_Release(&W);
-    PyBuffer_Release(&codes);
-    PyBuffer_Release(&out);
-    return result;
+    Py_ssize_t n_rows = n_samples * n_neurons;
+    if (prepare(&call, (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_ssize_t *offsets = call.scratch, *counts = offsets + n_rows;
+    Py_BEGIN_ALLOW_THREADS
+    /* int16 is exact while no sum can leave [-32767, 32767]: at most 258 rows */
+    const uint8_t *c = codes->buf;
+    Py_ssize_t most = 0;
+    for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
+        Py_ssize_t n = 0;
+        for (Py_ssize_t j = 0; j < n_neurons; j++) {
+            n += c[r * n_neurons + j] != 0;
+        }
+        most = n > most ? n : most;
+    }
+    if (most <= INT16_MAX / 127) {
+        logits16(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+                 bias->buf, offsets, counts, out->buf);
+    } else {
+        logits32(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+                 bias->buf, offsets, counts, out->buf);
+    }
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
 }
 
 static PyObject *py_range_vote(PyObject *self, PyObject *args)
 {
-    Py_buffer scores, f;
+    Call call = {.n_args = 2};
+    Py_buffer *scores = &call.args[0].view, *f = &call.args[1].view;
     Py_ssize_t n_members, n_queries, n_places, r, members_per_block;
-    if (!PyArg_ParseTuple(args, "y*nnnnnw*", &scores, &n_members, &n_queries, &n_places, &r,
-                          &members_per_block, &f)) {
+    if (!PyArg_ParseTuple(args, "y*nnnnnw*", scores, &n_members, &n_queries, &n_places, &r,
+                          &members_per_block, f)) {
         return NULL;
+    }
+    expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
+    expect(&call, 1, "f", n_queries * n_places, sizeof(float));
+    if (n_places < 1 || r < 0 || members_per_block < 1) {
+        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0, members_per_block >= 1");
+        return finish(&call, 0);
     }
     /* a window wider than the route is the whole route; the clamp also keeps
      * best + r from overflowing (undefined behaviour) for any r */
     if (r > n_places) {
         r = n_places;
     }
-    PyObject *result = NULL;
-    if (n_places < 1 || r < 0 || members_per_block < 1) {
-        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0, members_per_block >= 1");
-    } else if (check_len(&scores, n_members * n_queries * n_places, sizeof(float), "scores") == 0 &&
-               check_len(&f, n_queries * n_places, sizeof(float), "f") == 0) {
-        float *block = PyMem_RawMalloc(n_places * sizeof(float));
-        if (block == NULL) {
-            PyErr_NoMemory();
-        } else {
-            Py_BEGIN_ALLOW_THREADS
-            range_vote(scores.buf, n_members, n_queries, n_places, r, members_per_block, block,
-                       f.buf);
-            Py_END_ALLOW_THREADS
-            PyMem_RawFree(block);
-            result = Py_None;
-            Py_INCREF(result);
-        }
+    if (prepare(&call, n_places * (Py_ssize_t)sizeof(float)) < 0) {
+        return finish(&call, 0);
     }
-    PyBuffer_Release(&scores);
-    PyBuffer_Release(&f);
-    return result;
+    Py_BEGIN_ALLOW_THREADS
+    range_vote(scores->buf, n_members, n_queries, n_places, r, members_per_block, call.scratch,
+               f->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
 }
 
 static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
 {
-    Py_buffer seeds, out;
+    Call call = {.n_args = 3};
+    Py_buffer *mix = &call.args[0].view, *seeds = &call.args[1].view, *out = &call.args[2].view;
     Py_ssize_t n_seeds, n_neurons, n_features, c;
-    if (!PyArg_ParseTuple(args, "y*nnnnw*", &seeds, &n_seeds, &n_neurons, &n_features, &c,
-                          &out)) {
+    if (!PyArg_ParseTuple(args, "y*y*nnnnw*", mix, seeds, &n_seeds, &n_neurons, &n_features, &c,
+                          out)) {
         return NULL;
     }
-    PyObject *result = NULL;
+    expect(&call, 0, "splitmix64", 6, sizeof(uint64_t));
+    expect(&call, 1, "seeds", n_seeds, sizeof(uint64_t));
+    expect(&call, 2, "out", n_seeds * n_neurons * c, sizeof(int32_t));
     if (n_features < 1 || c < 1 || c > n_features || n_features > INT32_MAX) {
         PyErr_Format(PyExc_ValueError, "need 1 <= c <= n_features < 2**31, got c=%zd,"
                      " n_features=%zd", c, n_features);
-    } else if (check_len(&seeds, n_seeds, sizeof(uint64_t), "seeds") == 0 &&
-               check_len(&out, n_seeds * n_neurons * c, sizeof(int32_t), "out") == 0) {
-        uint8_t *taken = PyMem_RawCalloc(n_features, 1);
-        if (taken == NULL) {
-            PyErr_NoMemory();
-        } else {
-            Py_BEGIN_ALLOW_THREADS
-            floyd_indices(seeds.buf, n_seeds, n_neurons, n_features, c, taken, out.buf);
-            Py_END_ALLOW_THREADS
-            PyMem_RawFree(taken);
-            result = Py_None;
-            Py_INCREF(result);
-        }
+        return finish(&call, 0);
     }
-    PyBuffer_Release(&seeds);
-    PyBuffer_Release(&out);
-    return result;
+    if (prepare(&call, n_features) < 0) {
+        return finish(&call, 0);
+    }
+    const uint64_t *k = mix->buf;
+    if (k[3] > 63 || k[4] > 63 || k[5] > 63) {
+        PyErr_SetString(PyExc_ValueError, "SplitMix64 shifts must be below 64");
+        return finish(&call, 0);
+    }
+    SplitMix64 constants = {k[0], k[1], k[2], (unsigned)k[3], (unsigned)k[4], (unsigned)k[5]};
+    Py_BEGIN_ALLOW_THREADS
+    floyd_indices(&constants, seeds->buf, n_seeds, n_neurons, n_features, c, call.scratch,
+                  out->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
 }
 
 static PyMethodDef methods[] = {
@@ -406,13 +531,14 @@ static PyMethodDef methods[] = {
     {"project_many", py_project_many, METH_VARARGS,
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
      " from its transposed pixels."},
-    {"code_sums", py_code_sums, METH_VARARGS,
-     "code_sums(W, n_members, n_neurons, n_classes, codes, n_samples, max_active, out):"
-     " integer logits; max_active bounds the ones of a code (int16 sums when exact)."},
+    {"logits", py_logits, METH_VARARGS,
+     "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
+     " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
     {"range_vote", py_range_vote, METH_VARARGS,
      "range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f): the vote."},
     {"floyd_indices", py_floyd_indices, METH_VARARGS,
-     "floyd_indices(seeds, n_seeds, n_neurons, n_features, c, out): projection indices."},
+     "floyd_indices(splitmix64, seeds, n_seeds, n_neurons, n_features, c, out): projection"
+     " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -424,7 +550,8 @@ static struct PyModuleDef module = {
 PyMODINIT_FUNC PyInit__ckernels(void)
 {
     PyObject *m = PyModule_Create(&module);
-    if (m != NULL && PyModule_AddIntConstant(m, "LANES", LANES) < 0) {
+    if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
+                      PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

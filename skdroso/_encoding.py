@@ -31,8 +31,7 @@ import scipy.sparse as sp
 
 from . import _kernels
 
-_MASK64 = np.uint64(0xFFFFFFFFFFFFFFFF)
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_GOLDEN, _MUL1, _MUL2, _SHIFT1, _SHIFT2, _SHIFT3 = (np.uint64(k) for k in _kernels.SPLITMIX64)
 _FLOYD_BLOCK_ROWS = 1024
 
 
@@ -44,9 +43,9 @@ def _splitmix64(z):
     """
     z = np.asarray(z, dtype=np.uint64)
     with np.errstate(over="ignore"):
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
+        z = (z ^ (z >> _SHIFT1)) * _MUL1
+        z = (z ^ (z >> _SHIFT2)) * _MUL2
+        z = z ^ (z >> _SHIFT3)
     return z
 
 

@@ -8,11 +8,13 @@ single call encodes every member and computes every member's logits:
   the compiled kernel's lane layout (:mod:`skdroso._kernels`, 2 bytes per
   connection) or, where the kernels did not build, one scipy sparse matrix;
 - the int8 weights are stacked into one ``(n_members, n_neurons, n_classes)``
-  array. The logits are integer sums of the rows selected by the codes: for a
-  few images the compiled kernel (or, without it, numpy gathers), for a batch
-  one BLAS product per member on the integer-valued float32 weights. All give exactly the same integers (see
-  :mod:`skdroso._quantize`), so a frame gets the same scores alone or in a
-  batch, with or without the compiled kernels.
+  array. The logits are integer sums of the rows selected by the codes: the
+  compiled kernel at any batch size (which also scales and shifts them), or,
+  without it, numpy gathers for a few images and one BLAS product per member
+  on the integer-valued float32 weights for a batch. All give exactly the
+  same integers (see :mod:`skdroso._quantize`) and the same scaled floats, so
+  a frame gets the same scores alone or in a batch, with or without the
+  compiled kernels.
 
 A single DrosoNet is a stack of one member: there is one inference path.
 """
@@ -25,16 +27,15 @@ from ._encoding import (
     project,
     stack_projections,
 )
-from ._kernels import LaneProjection, code_sums
+from ._kernels import LaneProjection, logits, padded_rows
 from ._quantize import INT8_MAX as _INT8_MAX
 from ._softmax import softmax
 
-# Integer logits: below _KERNEL_ROWS images the compiled row sums are fastest
-# (0.36 ms per image for 64 members of 1000 places, whatever the number of
-# images); from there on one BLAS product per member is (0.35 ms per image at
-# 32 images, 0.24 at 128). Without the kernels, numpy's gathered row sums beat
-# BLAS up to _GATHER_MAX_ROWS images.
-_KERNEL_ROWS = 32
+# Integer logits: the compiled kernel is the fastest at every batch size (it
+# keeps a block of classes in registers; 64 members of 1000 places: 0.35 ms
+# per image alone, 0.16 in chunks of 128 against 0.27 for one BLAS product per
+# member). Without the kernels, numpy's gathered row sums beat BLAS up to
+# _GATHER_MAX_ROWS images.
 _GATHER_MAX_ROWS = 4
 
 
@@ -71,6 +72,8 @@ class FlyStack:
             self._projection = stack_projections(indices, n_features)
         self.n_members, self.n_neurons, self.n_classes = weights.shape
         self.n_active = n_active
+        if self.compiled and scale is not None:
+            weights = padded_rows(weights)  # the same values, rows padded in memory
         self.weights = weights
         self.scale = scale
         self.bias = bias
@@ -137,22 +140,29 @@ class FlyStack:
 
     def logits(self, X):
         """Logits of every member, shape (n_members, n_samples, n_classes), float32."""
-        codes = self._sample_codes(X)
+        return self._logits(self._sample_codes(X))
+
+    def _logits(self, codes):
+        """Logits of codes ``(n_samples, n_members, n_neurons)``, as :meth:`logits`."""
         if self.scale is None:
             O = codes.transpose(1, 0, 2)
             acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
             return acc + self.bias[:, None, :]
+        if self.compiled:
+            return logits(self.weights, codes, self.scale, self.bias)
         acc = self._code_sums(codes)
         acc *= self.scale[:, None, None]
         acc += self.bias[:, None, :]
         return acc
 
     def _code_sums(self, codes):
-        """Integer sums ``codes @ weights`` of int8 members, float32 (members, samples, classes)."""
-        if self.compiled and len(codes) < _KERNEL_ROWS:
-            return code_sums(self.weights, codes, self.n_active)
+        """Integer sums ``codes @ weights`` of int8 members, float32 (members, samples, classes).
+
+        The numpy path: gathered rows for a few images, BLAS on the
+        integer-valued float32 weights above (exact either way).
+        """
         O = codes.transpose(1, 0, 2)
-        if not self.compiled and len(codes) <= _GATHER_MAX_ROWS:
+        if len(codes) <= _GATHER_MAX_ROWS:
             return self._integer_sums(O)
         acc = np.empty((self.n_members, len(codes), self.n_classes), np.float32)
         for m in range(self.n_members):

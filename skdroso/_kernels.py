@@ -10,8 +10,9 @@ temporaries or twice the memory traffic:
 - the stacked projection (:class:`LaneProjection`): 2-byte pixel indices,
   where scipy's sparse product streams an int32 index and a float32 weight of
   1 per connection;
-- the integer logits (:func:`code_sums`): the int8 rows a code selects, added
-  without gathering them into a temporary first;
+- the logits (:func:`logits`): the int8 rows a code selects, added a block of
+  classes at a time in registers without gathering them into a temporary
+  first, then scaled and shifted in the same pass;
 - the range-limited vote (:func:`range_vote`): each member's window added in
   place, without (members x queries x places) masks;
 - the projections' pixels (:func:`floyd_indices`), drawn for every member by
@@ -24,7 +25,9 @@ the same bits, not merely close values:
 - a neuron's activation is the float32 sum of its pixels in the order of its
   indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
   exactly 1 performs the same additions);
-- logits are sums of int8 weights, exact in any order;
+- logits are sums of int8 weights, exact in any order, then one float32
+  multiplication and one addition, each rounded (the extension is compiled
+  with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
 - the pixels are drawn with the same integer arithmetic.
 
@@ -40,12 +43,21 @@ except ImportError:  # installed without a C compiler: numpy and scipy do the wo
 
 #: Neurons summed side by side by the frame-by-frame kernel.
 LANES = 8 if _ckernels is None else _ckernels.LANES
+#: Bytes to which :func:`padded_rows` pads each row of int8 weights.
+ROW_ALIGN = 64 if _ckernels is None else _ckernels.ROW_ALIGN
 
 # up to this many rows, frame-by-frame sums beat the kernel vectorised over rows
 # (measured for 64 x 192 neurons: 0.93 against 1.6 ms per row at 4 rows, equal
 # at 8, 0.83 against 0.45 at 16)
 _ONE_MAX_ROWS = 8
 _UINT16_PIXELS = np.iinfo(np.uint16).max + 1
+
+#: SplitMix64 (Steele, Lea and Flood, 2014), the one copy of its constants:
+#: the increment applied to a seed, the finaliser's two multipliers and its
+#: three shifts. The numpy implementation (``skdroso._encoding._splitmix64``)
+#: reads them here and :func:`floyd_indices` passes them to the C kernel,
+#: which holds none.
+SPLITMIX64 = (0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9, 0x94D049BB133111EB, 30, 27, 31)
 
 
 def available():
@@ -166,43 +178,73 @@ def floyd_indices(seeds, n_neurons, n_features, c):
     """
     seeds = np.ascontiguousarray(seeds, dtype=np.uint64)
     out = np.empty((len(seeds), n_neurons, c), dtype=np.int32)
-    _ckernels.floyd_indices(seeds, len(seeds), n_neurons, n_features, c, out)
+    constants = np.array(SPLITMIX64, dtype=np.uint64)
+    _ckernels.floyd_indices(constants, seeds, len(seeds), n_neurons, n_features, c, out)
     return out
 
 
-def code_sums(weights, codes, max_active):
-    """Integer logits ``codes @ weights`` of every member, as float32.
+def padded_rows(weights):
+    """int8 weights ``(n_members, n_neurons, n_classes)`` in the layout of :func:`logits`.
+
+    Each row of classes padded with zeros to a multiple of the kernel's row
+    alignment (64 bytes), so that its blocks of classes are whole vectors;
+    the padding is summed and never written out. Returns a view
+    ``padded[..., :n_classes]`` with the padded array as its ``base``.
+    """
+    n_members, n_neurons, n_classes = weights.shape
+    stride = -(-n_classes // ROW_ALIGN) * ROW_ALIGN
+    padded = np.zeros((n_members, n_neurons, stride), dtype=np.int8)
+    padded[..., :n_classes] = weights
+    return padded[..., :n_classes]
+
+
+def logits(weights, codes, scale, bias):
+    """``(codes @ weights) * scale + bias`` of every member, float32, in one pass.
+
+    The int8 rows a code selects are summed as integers (exact in any order),
+    then ``float32(sum) * scale`` and ``+ bias`` each round to float32, as
+    numpy's ``acc *= scale; acc += bias`` do: the same bits.
 
     Parameters
     ----------
     weights : ndarray of shape (n_members, n_neurons, n_classes), int8
+        A view returned by :func:`padded_rows` (rows padded in memory).
     codes : ndarray of shape (n_samples, n_members, n_neurons), bool
-        C-contiguous binary codes.
-    max_active : int
-        Most ones in one code; up to 258 (``258 * 127 < 2**15``) the sums
-        run in int16, above in int32.
+        C-contiguous binary codes; any number of ones (sums of up to 258 rows
+        run in int16, more in int32).
+    scale : ndarray of shape (n_members,), float32
+    bias : ndarray of shape (n_members, n_classes), float32
 
     Returns
     -------
-    sums : ndarray of shape (n_members, n_samples, n_classes), float32
-        Exact integer sums of the weight rows each code selects.
+    logits : ndarray of shape (n_members, n_samples, n_classes), float32
     """
     n_members, n_neurons, n_classes = weights.shape
-    n_samples = codes.shape[0]
-    if weights.dtype != np.int8 or codes.dtype != bool or codes.shape[1:] != (
-        n_members,
-        n_neurons,
+    padded = weights.base
+    if (
+        weights.dtype != np.int8
+        or padded is None
+        or padded.shape[:2] != weights.shape[:2]
+        or padded.shape[2] % ROW_ALIGN
+        or not padded.flags.c_contiguous
+        or codes.dtype != bool
+        or codes.shape[1:] != (n_members, n_neurons)
     ):
-        raise ValueError("code_sums needs int8 weights and boolean codes of matching shapes.")
+        raise ValueError(
+            "logits needs int8 weights from padded_rows and boolean codes of matching shapes."
+        )
+    n_samples = codes.shape[0]
     out = np.empty((n_members, n_samples, n_classes), dtype=np.float32)
-    _ckernels.code_sums(
-        np.ascontiguousarray(weights),
+    _ckernels.logits(
+        padded,
         n_members,
         n_neurons,
         n_classes,
+        padded.shape[2],
         np.ascontiguousarray(codes).view(np.uint8),
         n_samples,
-        max_active,
+        np.ascontiguousarray(scale, dtype=np.float32),
+        np.ascontiguousarray(bias, dtype=np.float32),
         out,
     )
     return out

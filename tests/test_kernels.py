@@ -10,13 +10,21 @@ from hypothesis import strategies as st
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
 from skdroso._encoding import (
     _floyd_indices,
+    _splitmix64,
     fly_projection_indices,
     n_connections,
     project,
     stack_projections,
 )
 from skdroso._inference import FlyStack
-from skdroso._kernels import LaneProjection, available, code_sums, floyd_indices
+from skdroso._kernels import (
+    SPLITMIX64,
+    LaneProjection,
+    available,
+    floyd_indices,
+    logits,
+    padded_rows,
+)
 from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
 
 needs_kernels = pytest.mark.skipif(
@@ -114,29 +122,69 @@ def test_lane_projection_rejects_overflow_like_the_reference():
 
 @needs_kernels
 @pytest.mark.parametrize("n_active", [1, 258, 259, 600])
-def test_code_sums_exact_in_int16_and_int32(n_active):
+def test_logits_exact_in_int16_and_int32(n_active):
     # above 258 ones, int16 could overflow: the kernel switches to int32
     rng = np.random.default_rng(n_active)
     n_neurons = 600
     weights = np.full((2, n_neurons, 3), 127, dtype=np.int8)
     weights[1] = -127
-    codes = np.zeros((40, 2, n_neurons), dtype=bool)  # batches too: FlyStack uses BLAS there
+    codes = np.zeros((40, 2, n_neurons), dtype=bool)
     for s in range(40):
         for m in range(2):
             codes[s, m, rng.choice(n_neurons, n_active, replace=False)] = True
-    sums = code_sums(weights, codes, n_active)
+    sums = logits(padded_rows(weights), codes, np.ones(2, np.float32), np.zeros((2, 3), np.float32))
     expected = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
     np.testing.assert_array_equal(sums, expected.astype(np.float32))
     assert sums[0, 0, 0] == 127 * n_active
 
 
 @needs_kernels
-def test_code_sums_rejects_mismatched_input():
-    weights = np.zeros((2, 5, 3), dtype=np.int8)
-    with pytest.raises(ValueError, match="int8 weights and boolean codes"):
-        code_sums(weights.astype(np.int16), np.zeros((1, 2, 5), bool), 2)
-    with pytest.raises(ValueError, match="int8 weights and boolean codes"):
-        code_sums(weights, np.zeros((1, 3, 5), bool), 2)
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    # members, neurons, classes (blocks of 256, 128, 64 and ragged ends), samples
+    shape=st.tuples(st.integers(1, 4), st.integers(1, 50), st.integers(1, 700),
+                    st.integers(0, 6)),
+    density=st.floats(0.0, 1.0),
+)
+def test_logits_match_plain_loops(seed, shape, density):
+    # the slow reference: the formula, one sample, member and class at a time
+    n_members, n_neurons, n_classes, n_samples = shape
+    rng = np.random.default_rng(seed)
+    weights = rng.integers(-127, 128, (n_members, n_neurons, n_classes), dtype=np.int8)
+    codes = rng.random((n_samples, n_members, n_neurons)) < density
+    scale = rng.uniform(1e-4, 1, n_members).astype(np.float32)
+    bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
+    fast = logits(padded_rows(weights), codes, scale, bias)
+    assert fast.shape == (n_members, n_samples, n_classes) and fast.dtype == np.float32
+    expected = np.empty_like(fast)
+    for m in range(n_members):
+        for s in range(n_samples):
+            rows = np.flatnonzero(codes[s, m])
+            for k in range(n_classes):
+                total = np.float32(sum(int(weights[m, j, k]) for j in rows))
+                expected[m, s, k] = np.float32(total * scale[m]) + bias[m, k]
+    np.testing.assert_array_equal(fast, expected)
+
+
+@needs_kernels
+def test_padded_rows_pad_to_the_kernel_alignment():
+    weights = np.arange(2 * 3 * 70, dtype=np.int64).reshape(2, 3, 70).astype(np.int8)
+    padded = padded_rows(weights)
+    np.testing.assert_array_equal(padded, weights)
+    assert padded.base.shape == (2, 3, 128) and not padded.base[..., 70:].any()
+
+
+@needs_kernels
+def test_logits_reject_mismatched_input():
+    weights = padded_rows(np.zeros((2, 5, 3), dtype=np.int8))
+    scale, bias = np.ones(2, np.float32), np.zeros((2, 3), np.float32)
+    with pytest.raises(ValueError, match="int8 weights from padded_rows and boolean codes"):
+        logits(np.zeros((2, 5, 3), dtype=np.int8), np.zeros((1, 2, 5), bool), scale, bias)
+    with pytest.raises(ValueError, match="int8 weights from padded_rows and boolean codes"):
+        logits(weights, np.zeros((1, 3, 5), bool), scale, bias)
+    with pytest.raises(ValueError, match="bias has"):
+        logits(weights, np.zeros((1, 2, 5), bool), scale, bias[:1])
 
 
 @needs_kernels
@@ -150,9 +198,20 @@ def test_raw_kernels_check_buffer_lengths():
         _ckernels.project_one(X, 3, 10, lanes, 3, 1, F)
     with pytest.raises(ValueError, match="F has"):
         _ckernels.project_many(X.T.copy(), 2, 10, lanes, 3, 1, np.zeros(3, np.float32))
+    one, zero = np.ones(1, np.float32), np.zeros(3, np.float32)
     with pytest.raises(ValueError, match="codes has"):
-        _ckernels.code_sums(np.zeros(6, np.int8), 1, 2, 3, np.zeros(3, np.uint8), 1, 1,
-                            np.zeros(3, np.float32))
+        _ckernels.logits(np.zeros(128, np.int8), 1, 2, 3, 64, np.zeros(3, np.uint8), 1, one,
+                         zero, zero)
+    with pytest.raises(ValueError, match="stride a multiple of 64"):
+        _ckernels.logits(np.zeros(6, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1, one,
+                         zero, zero)
+    mix = np.array(SPLITMIX64, np.uint64)
+    with pytest.raises(ValueError, match="splitmix64 has 40 bytes, expected 48"):
+        _ckernels.floyd_indices(mix[:5], np.zeros(1, np.uint64), 1, 2, 4, 2,
+                                np.zeros(4, np.int32))
+    mix[4] = 64
+    with pytest.raises(ValueError, match="shifts must be below 64"):
+        _ckernels.floyd_indices(mix, np.zeros(1, np.uint64), 1, 2, 4, 2, np.zeros(4, np.int32))
     with pytest.raises(TypeError):
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
     with pytest.raises(ValueError, match="scores has"):
@@ -208,6 +267,31 @@ def test_compiled_vote_blocks_members_like_the_reference():
     assert 20 > 2 * _MEMBER_BLOCK
     for r in (0, 5, 298, 299, 10**6):
         np.testing.assert_array_equal(range_vote(scores, r), _range_vote(scores, r, r >= 299))
+
+
+def test_splitmix64_constants_are_the_published_ones():
+    # Vigna's splitmix64.c: the outputs of the state 0, golden gamma increments
+    golden = np.uint64(SPLITMIX64[0])
+    with np.errstate(over="ignore"):
+        states = np.arange(1, 4, dtype=np.uint64) * golden
+    assert [hex(int(v)) for v in _splitmix64(states)] == [
+        "0xe220a8397b1dcdaf", "0x6e789e6aa1b965f4", "0x6c45d188009454f",
+    ]
+
+
+@needs_kernels
+def test_compiled_floyd_uses_the_constants_it_is_given():
+    # the C kernel holds no constant of its own: other constants, other pixels
+    from skdroso import _ckernels
+
+    seeds = np.arange(3, dtype=np.uint64)
+    out = np.empty((3, 4, 5), np.int32)
+    mix = np.array(SPLITMIX64, np.uint64)
+    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
+    np.testing.assert_array_equal(out, _floyd_indices(seeds, 4, 50, 5))
+    mix[1] += np.uint64(2)
+    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
+    assert not np.array_equal(out, _floyd_indices(seeds, 4, 50, 5))
 
 
 @needs_kernels
