@@ -1,8 +1,8 @@
 """Build the optional compiled kernels; everything else is in pyproject.toml.
 
-Without a C compiler the build skips ``skdroso._ckernels`` (``optional=True``)
+Without a C compiler the build skips ``skdroso._core._ckernels`` (``optional=True``)
 and skdroso runs the same computations in numpy and scipy, with the same
-results; see skdroso/_kernels.py.
+results; see skdroso/_core/kernels.py.
 """
 
 from setuptools import Extension, setup
@@ -27,7 +27,7 @@ class BuildKernels(build_ext):
 
 setup(
     ext_modules=[
-        Extension("skdroso._ckernels", sources=["skdroso/_ckernels.c"], optional=True)
+        Extension("skdroso._core._ckernels", sources=["skdroso/_core/_ckernels.c"], optional=True)
     ],
     cmdclass={"build_ext": BuildKernels},
 )

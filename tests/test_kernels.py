@@ -8,27 +8,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
-from skdroso._encoding import (
-    _floyd_indices,
-    _splitmix64,
-    fly_projection_indices,
-    n_connections,
-    project,
-    stack_projections,
-)
-from skdroso._inference import FlyStack
-from skdroso._kernels import (
-    SPLITMIX64,
-    LaneProjection,
+from skdroso._core import kernels
+from skdroso._core.encoding import fly_projection_indices, n_connections, project
+from skdroso._core.kernels import (
+    _MEMBER_BLOCK,
+    Int8Layers,
+    Projection,
     available,
     floyd_indices,
-    logits,
-    padded_rows,
+    range_vote,
+    splitmix64,
 )
-from skdroso._vote import _MEMBER_BLOCK, _range_vote, range_vote
+from skdroso._core.stack import FlyStack
 
 needs_kernels = pytest.mark.skipif(
-    not available(), reason="skdroso._ckernels did not build (no C compiler at install)"
+    not available(), reason="skdroso._core._ckernels did not build (no C compiler at install)"
 )
 
 
@@ -53,7 +47,17 @@ def _stack(rng, n_members, n_features, n_neurons, ratio, n_classes, n_active, qu
         scale = None
     bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
     args = (list(indices), n_features, n_active, weights, scale, bias)
-    return FlyStack(*args, compiled=True), FlyStack(*args, compiled=False)
+    fast = FlyStack(*args)
+    with kernels.backend("numpy"):
+        reference = FlyStack(*args)
+    assert fast.compiled and not reference.compiled
+    return fast, reference
+
+
+def numpy_reference(function, *args):
+    """``function(*args)`` on the numpy references of the kernels layer."""
+    with kernels.backend("numpy"):
+        return function(*args)
 
 
 @needs_kernels
@@ -83,9 +87,9 @@ def test_compiled_stack_matches_reference_bit_for_bit(
         X = (rng.standard_normal((n_samples, n_features)) * 10.0 ** rng.integers(-3, 4)).astype(
             np.float32
         )
-    np.testing.assert_array_equal(fast.codes(X), reference.codes(X))
+    np.testing.assert_array_equal(fast.codes(X), numpy_reference(reference.codes, X))
     logits = fast.logits(X)
-    np.testing.assert_array_equal(logits, reference.logits(X))
+    np.testing.assert_array_equal(logits, numpy_reference(reference.logits, X))
     # one row at a time (the frame-by-frame kernel) gives the batch's bits
     for i in range(n_samples):
         np.testing.assert_array_equal(fast.logits(X[i : i + 1])[:, 0], logits[:, i])
@@ -97,17 +101,21 @@ def test_lane_projection_is_the_sparse_product(n_samples):
     rng = np.random.default_rng(n_samples)
     parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
     X = rng.random((n_samples, 257), dtype=np.float32)
-    F = project(X, LaneProjection(list(parts), 257))
+    F = project(X, Projection(list(parts), 257))
     assert F.shape == (n_samples, 63) and F.dtype == np.float32
-    np.testing.assert_array_equal(F, project(X, stack_projections(list(parts), 257)))
+    reference = numpy_reference(Projection, list(parts), 257)
+    assert not reference.compiled
+    np.testing.assert_array_equal(F, project(X, reference))
 
 
 @needs_kernels
 def test_lane_projection_memory_is_two_bytes_per_connection():
     parts = fly_projection_indices(2048, 192, 0.1, list(range(64)))
-    lanes = LaneProjection(list(parts), 2048)
-    assert lanes.nbytes == 64 * 192 * 205 * 2
-    assert lanes.nbytes * 4 == stack_projections(list(parts), 2048).data.nbytes * 2
+    lanes = Projection(list(parts), 2048)
+    assert lanes.compiled and lanes.nbytes == 64 * 192 * 205 * 2
+    # the reference: a float32 weight and an int32 index per connection, and indptr
+    reference = numpy_reference(Projection, list(parts), 2048)
+    assert reference.nbytes == 64 * 192 * 205 * 8 + (64 * 192 + 1) * 4
 
 
 @needs_kernels
@@ -115,24 +123,35 @@ def test_lane_projection_rejects_overflow_like_the_reference():
     parts = fly_projection_indices(50, 8, 0.5, [1])
     X = np.full((1, 50), 3e37, dtype=np.float32)
     with pytest.raises(ValueError, match="overflows float32"):
-        project(X, LaneProjection(list(parts), 50))
+        project(X, Projection(list(parts), 50))
     with pytest.raises(ValueError, match="overflows float32"):
-        project(X, stack_projections(list(parts), 50))
+        project(X, numpy_reference(Projection, list(parts), 50))
+
+
+def _unit_layers(weights):
+    # logits with scale 1 and bias 0: the integer sums themselves
+    n_members, _, n_classes = weights.shape
+    return Int8Layers(weights, np.ones(n_members), np.zeros((n_members, n_classes)))
 
 
 @needs_kernels
 @pytest.mark.parametrize("n_active", [1, 258, 259, 600])
-def test_logits_exact_in_int16_and_int32(n_active):
+def test_int8_layers_exact_in_int16_and_int32(n_active):
     # above 258 ones, int16 could overflow: the kernel switches to int32
     rng = np.random.default_rng(n_active)
     n_neurons = 600
     weights = np.full((2, n_neurons, 3), 127, dtype=np.int8)
     weights[1] = -127
-    codes = np.zeros((40, 2, n_neurons), dtype=bool)
+    codes = np.zeros((40, 2, n_neurons), dtype=bool)  # batches too: the reference uses BLAS there
     for s in range(40):
         for m in range(2):
             codes[s, m, rng.choice(n_neurons, n_active, replace=False)] = True
-    sums = logits(padded_rows(weights), codes, np.ones(2, np.float32), np.zeros((2, 3), np.float32))
+    layers = _unit_layers(weights)
+    assert layers.compiled
+    sums = layers(codes)
+    reference = numpy_reference(_unit_layers, weights)
+    for rows in (slice(0, 3), slice(None)):  # the reference's gathers, then BLAS
+        np.testing.assert_array_equal(reference(codes[rows]), sums[:, rows])
     expected = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
     np.testing.assert_array_equal(sums, expected.astype(np.float32))
     assert sums[0, 0, 0] == 127 * n_active
@@ -147,15 +166,16 @@ def test_logits_exact_in_int16_and_int32(n_active):
                     st.integers(0, 6)),
     density=st.floats(0.0, 1.0),
 )
-def test_logits_match_plain_loops(seed, shape, density):
-    # the slow reference: the formula, one sample, member and class at a time
+def test_int8_layers_match_plain_loops(seed, shape, density):
+    # the slow reference: the formula, one sample, member and class at a time,
+    # with codes of any number of ones (the numpy path's per-member gathers)
     n_members, n_neurons, n_classes, n_samples = shape
     rng = np.random.default_rng(seed)
     weights = rng.integers(-127, 128, (n_members, n_neurons, n_classes), dtype=np.int8)
     codes = rng.random((n_samples, n_members, n_neurons)) < density
     scale = rng.uniform(1e-4, 1, n_members).astype(np.float32)
     bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
-    fast = logits(padded_rows(weights), codes, scale, bias)
+    fast = Int8Layers(weights, scale, bias)(codes)
     assert fast.shape == (n_members, n_samples, n_classes) and fast.dtype == np.float32
     expected = np.empty_like(fast)
     for m in range(n_members):
@@ -165,31 +185,33 @@ def test_logits_match_plain_loops(seed, shape, density):
                 total = np.float32(sum(int(weights[m, j, k]) for j in rows))
                 expected[m, s, k] = np.float32(total * scale[m]) + bias[m, k]
     np.testing.assert_array_equal(fast, expected)
+    reference = numpy_reference(Int8Layers, weights, scale, bias)
+    np.testing.assert_array_equal(reference(codes), expected)
 
 
 @needs_kernels
-def test_padded_rows_pad_to_the_kernel_alignment():
+def test_int8_layers_pad_rows_to_the_kernel_alignment():
     weights = np.arange(2 * 3 * 70, dtype=np.int64).reshape(2, 3, 70).astype(np.int8)
-    padded = padded_rows(weights)
-    np.testing.assert_array_equal(padded, weights)
-    assert padded.base.shape == (2, 3, 128) and not padded.base[..., 70:].any()
+    layers = _unit_layers(weights)
+    np.testing.assert_array_equal(layers.weights, weights)
+    assert layers.weights.base.shape == (2, 3, 128) and not layers.weights.base[..., 70:].any()
+    assert layers.nbytes == 2 * 3 * 128 + 2 * 4 + 2 * 70 * 4
+    assert numpy_reference(_unit_layers, weights).weights.base is None
 
 
-@needs_kernels
-def test_logits_reject_mismatched_input():
-    weights = padded_rows(np.zeros((2, 5, 3), dtype=np.int8))
-    scale, bias = np.ones(2, np.float32), np.zeros((2, 3), np.float32)
-    with pytest.raises(ValueError, match="int8 weights from padded_rows and boolean codes"):
-        logits(np.zeros((2, 5, 3), dtype=np.int8), np.zeros((1, 2, 5), bool), scale, bias)
-    with pytest.raises(ValueError, match="int8 weights from padded_rows and boolean codes"):
-        logits(weights, np.zeros((1, 3, 5), bool), scale, bias)
-    with pytest.raises(ValueError, match="bias has"):
-        logits(weights, np.zeros((1, 2, 5), bool), scale, bias[:1])
+def test_int8_layers_reject_mismatched_input():
+    with pytest.raises(ValueError, match="needs int8 weights"):
+        _unit_layers(np.zeros((2, 5, 3), dtype=np.int16))
+    layers = _unit_layers(np.zeros((2, 5, 3), dtype=np.int8))
+    with pytest.raises(ValueError, match=r"boolean codes of shape \(n_samples, 2, 5\)"):
+        layers(np.zeros((1, 3, 5), bool))
+    with pytest.raises(ValueError, match="boolean codes"):
+        layers(np.zeros((1, 2, 5), np.uint8))
 
 
 @needs_kernels
 def test_raw_kernels_check_buffer_lengths():
-    from skdroso import _ckernels
+    from skdroso._core import _ckernels
 
     X = np.zeros((2, 10), np.float32)
     lanes = np.zeros((1, 3, _ckernels.LANES), np.uint16)
@@ -205,7 +227,7 @@ def test_raw_kernels_check_buffer_lengths():
     with pytest.raises(ValueError, match="stride a multiple of 64"):
         _ckernels.logits(np.zeros(6, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1, one,
                          zero, zero)
-    mix = np.array(SPLITMIX64, np.uint64)
+    mix = kernels._SPLITMIX64_C.copy()
     with pytest.raises(ValueError, match="splitmix64 has 40 bytes, expected 48"):
         _ckernels.floyd_indices(mix[:5], np.zeros(1, np.uint64), 1, 2, 4, 2,
                                 np.zeros(4, np.int32))
@@ -234,7 +256,8 @@ def test_compiled_floyd_draws_the_reference_pixels(seeds, n_neurons, n_features,
     c = n_connections(n_features, ratio)
     fast = floyd_indices(seeds, n_neurons, n_features, c)
     assert fast.dtype == np.int32 and fast.shape == (len(seeds), n_neurons, c)
-    np.testing.assert_array_equal(fast, _floyd_indices(seeds, n_neurons, n_features, c))
+    reference = numpy_reference(floyd_indices, seeds, n_neurons, n_features, c)
+    np.testing.assert_array_equal(fast, reference)
 
 
 @needs_kernels
@@ -256,7 +279,7 @@ def test_compiled_vote_adds_like_the_reference(seed, n_members, n_queries, n_pla
         scores = rng.dirichlet(np.ones(n_places), (n_members, n_queries)).astype(np.float32)
     f = range_vote(scores, r)
     assert f.dtype == np.float32
-    np.testing.assert_array_equal(f, _range_vote(scores, r, r >= n_places - 1))
+    np.testing.assert_array_equal(f, numpy_reference(range_vote, scores, r))
 
 
 @needs_kernels
@@ -266,32 +289,7 @@ def test_compiled_vote_blocks_members_like_the_reference():
     scores = rng.random((20, 7, 300), dtype=np.float32) * 10.0 ** rng.integers(-8, 8, (20, 1, 1))
     assert 20 > 2 * _MEMBER_BLOCK
     for r in (0, 5, 298, 299, 10**6):
-        np.testing.assert_array_equal(range_vote(scores, r), _range_vote(scores, r, r >= 299))
-
-
-def test_splitmix64_constants_are_the_published_ones():
-    # Vigna's splitmix64.c: the outputs of the state 0, golden gamma increments
-    golden = np.uint64(SPLITMIX64[0])
-    with np.errstate(over="ignore"):
-        states = np.arange(1, 4, dtype=np.uint64) * golden
-    assert [hex(int(v)) for v in _splitmix64(states)] == [
-        "0xe220a8397b1dcdaf", "0x6e789e6aa1b965f4", "0x6c45d188009454f",
-    ]
-
-
-@needs_kernels
-def test_compiled_floyd_uses_the_constants_it_is_given():
-    # the C kernel holds no constant of its own: other constants, other pixels
-    from skdroso import _ckernels
-
-    seeds = np.arange(3, dtype=np.uint64)
-    out = np.empty((3, 4, 5), np.int32)
-    mix = np.array(SPLITMIX64, np.uint64)
-    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
-    np.testing.assert_array_equal(out, _floyd_indices(seeds, 4, 50, 5))
-    mix[1] += np.uint64(2)
-    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
-    assert not np.array_equal(out, _floyd_indices(seeds, 4, 50, 5))
+        np.testing.assert_array_equal(range_vote(scores, r), numpy_reference(range_vote, scores, r))
 
 
 @needs_kernels
@@ -305,9 +303,56 @@ def test_stack_falls_back_where_the_kernels_do_not_apply():
     parts = fly_projection_indices(70000, 4, 0.001, [9])
     args = (list(parts), 70000, 2, np.ones((1, 4, 3), np.int8), np.ones(1, np.float32),
             np.zeros((1, 3), np.float32))
-    assert not FlyStack(*args).compiled
-    with pytest.raises(ValueError, match="not installed or do not apply"):
-        FlyStack(*args, compiled=True)
+    stack = FlyStack(*args)
+    assert not stack.compiled
+    X = np.random.default_rng(0).random((3, 70000), dtype=np.float32)
+    np.testing.assert_array_equal(stack.logits(X), numpy_reference(stack.logits, X))
+
+
+def test_numpy_backend_is_scoped_and_checked():
+    before = kernels.compiled()
+    with kernels.backend("numpy"):
+        assert not kernels.compiled()
+        with kernels.backend("auto"):
+            assert kernels.compiled() == available()
+    assert kernels.compiled() == before
+    with pytest.raises(ValueError, match="'auto' or 'numpy'"):
+        with kernels.backend("cuda"):
+            pass
+
+
+@needs_kernels
+def test_splitmix64_constants_are_the_compiled_ones():
+    # the numpy reference and C draw the same pixels only with the same mixing
+    seeds = np.arange(5, dtype=np.uint64) * np.uint64(0x123456789)
+    np.testing.assert_array_equal(
+        floyd_indices(seeds, 3, 5000, 40), numpy_reference(floyd_indices, seeds, 3, 5000, 40)
+    )
+
+
+def test_splitmix64_constants_are_the_published_ones():
+    # Vigna's splitmix64.c: its first outputs from the state 0 (golden increments)
+    golden = np.uint64(kernels.SPLITMIX64_GOLDEN)
+    with np.errstate(over="ignore"):
+        states = np.arange(1, 4, dtype=np.uint64) * golden
+    assert [hex(int(v)) for v in splitmix64(states)] == [
+        "0xe220a8397b1dcdaf", "0x6e789e6aa1b965f4", "0x6c45d188009454f",
+    ]
+
+
+@needs_kernels
+def test_compiled_floyd_uses_the_constants_it_is_given():
+    # the C kernel holds no constant of its own: other constants, other pixels
+    from skdroso._core import _ckernels
+
+    seeds = np.arange(3, dtype=np.uint64)
+    out = np.empty((3, 4, 5), np.int32)
+    mix = kernels._SPLITMIX64_C.copy()
+    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
+    np.testing.assert_array_equal(out, numpy_reference(floyd_indices, seeds, 4, 50, 5))
+    mix[1] += np.uint64(2)
+    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
+    assert not np.array_equal(out, numpy_reference(floyd_indices, seeds, 4, 50, 5))
 
 
 @needs_kernels
@@ -330,7 +375,7 @@ def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeyp
     X_query = X + np.float32(0.1) * rng.standard_normal(X.shape, dtype=np.float32)
     fast = estimator.predict_proba(X_query)
     assert estimator._stack().compiled
-    monkeypatch.setattr("skdroso._kernels._ckernels", None)
+    monkeypatch.setattr("skdroso._core.kernels._ckernels", None)
     estimator._reset_derived_state()
     assert not estimator._stack().compiled  # and the pixels are drawn by numpy
     np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)

@@ -1,8 +1,8 @@
 /*
- * Compiled inner loops of the fly models: skdroso._ckernels.
+ * Compiled inner loops of the fly models: skdroso._core._ckernels.
  *
  * Loops that numpy and scipy can only run with large temporaries or 8 bytes
- * per projection entry; the Python side (skdroso/_kernels.py) builds
+ * per projection entry; the Python side (skdroso/_core/kernels.py) builds
  * the layouts, checks every array, and falls back to numpy and scipy where
  * this module did not build. Both give the same bits:
  *
@@ -18,10 +18,10 @@
  *   compiles with -ffp-contract=off so that no compiler fuses the two into an
  *   FMA (one rounding instead of two).
  * - range_vote sums the members' scores inside their windows in the order of
- *   skdroso._vote.range_vote: members in blocks, each block summed member by
+ *   skdroso._core.kernels._range_vote_numpy: members in blocks, each block summed member by
  *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
- *   arithmetic of skdroso._encoding.fly_projection_indices (SplitMix64 of a
+ *   arithmetic of skdroso._core.encoding.fly_projection_indices (SplitMix64 of a
  *   counter, Lemire's multiply-shift, Floyd's algorithm, ascending order).
  *   SplitMix64's constants come from the caller (one source of truth, in
  *   Python): this file holds none.
@@ -177,20 +177,21 @@ DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
                 counts[s] = n;                                                                  \
             }                                                                                   \
             const float *bm = bias + m * n_classes;                                             \
-            Py_ssize_t k0 = 0;                                                                  \
-            for (; k0 + WIDE_WIDTH <= stride && k0 < n_classes; k0 += WIDE_WIDTH) {             \
-                Py_ssize_t n_out = n_classes - k0 < WIDE_WIDTH ? n_classes - k0 : WIDE_WIDTH;   \
+            /* WIDE blocks while the padded row holds one, then NARROW ones */                  \
+            for (Py_ssize_t k0 = 0; k0 < n_classes;) {                                          \
+                int wide = k0 + WIDE_WIDTH <= stride;                                           \
+                Py_ssize_t width = wide ? WIDE_WIDTH : NARROW;                                  \
+                Py_ssize_t n_out = n_classes - k0 < width ? n_classes - k0 : width;             \
                 for (Py_ssize_t s = 0; s < n_samples; s++) {                                    \
-                    WIDE_SUMS(Wm + k0, offsets + s * n_neurons, counts[s], scale[m], bm + k0,   \
-                              n_out, out + (m * n_samples + s) * n_classes + k0);               \
+                    const Py_ssize_t *rows = offsets + s * n_neurons;                           \
+                    float *o = out + (m * n_samples + s) * n_classes + k0;                      \
+                    if (wide) {                                                                 \
+                        WIDE_SUMS(Wm + k0, rows, counts[s], scale[m], bm + k0, n_out, o);       \
+                    } else {                                                                    \
+                        NARROW_SUMS(Wm + k0, rows, counts[s], scale[m], bm + k0, n_out, o);     \
+                    }                                                                           \
                 }                                                                               \
-            }                                                                                   \
-            for (; k0 < n_classes; k0 += NARROW) {                                              \
-                Py_ssize_t n_out = n_classes - k0 < NARROW ? n_classes - k0 : NARROW;           \
-                for (Py_ssize_t s = 0; s < n_samples; s++) {                                    \
-                    NARROW_SUMS(Wm + k0, offsets + s * n_neurons, counts[s], scale[m], bm + k0, \
-                                n_out, out + (m * n_samples + s) * n_classes + k0);             \
-                }                                                                               \
+                k0 += width;                                                                    \
             }                                                                                   \
         }                                                                                       \
     }
@@ -245,7 +246,7 @@ typedef struct {
     unsigned shift1, shift2, shift3;
 } SplitMix64;
 
-/* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._encoding._splitmix64 */
+/* SplitMix64 finaliser (wrapping uint64 arithmetic), as skdroso._core.kernels.splitmix64 */
 static inline uint64_t splitmix64(const SplitMix64 *k, uint64_t z)
 {
     z = (z ^ (z >> k->shift1)) * k->mul1;
@@ -543,8 +544,8 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "skdroso._ckernels",
-    "Compiled inner loops of fly inference (see skdroso/_kernels.py).", -1, methods,
+    PyModuleDef_HEAD_INIT, "skdroso._core._ckernels",
+    "Compiled inner loops of fly inference (see skdroso/_core/kernels.py).", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__ckernels(void)
