@@ -21,11 +21,12 @@ from _common import header, markdown_table
 from skdroso import VotingDrosoEnsemble
 from skdroso._core import kernels
 from skdroso._core.encoding import binarize_top, project
-from skdroso._core.kernels import range_vote
-from skdroso._core.softmax import softmax
+from skdroso._core.kernels import softmax_vote
 from skdroso._core.stack import FlyStack
 
-STAGES = ("projection", "binarisation", "logits, scale and bias", "softmax", "vote")
+# compiled, the logits kernel scales and shifts in its pass, and the softmax's
+# normalisation runs inside the vote's pass: those stages are timed together
+STAGES = ("projection", "binarisation", "logits, scale and bias", "softmax and vote")
 
 
 def _stage_times(stack, X, r, n_rows, repeats):
@@ -48,12 +49,10 @@ def _stage_times(stack, X, r, n_rows, repeats):
         O = binarize_top(F.reshape(-1, stack.n_neurons), stack.n_active)
         codes = O.reshape(len(x), stack.n_members, stack.n_neurons)
         lap("binarisation")
-        acc = stack.logits_of_codes(codes)  # the kernel scales and shifts in the same pass
+        acc = stack.logits_of_codes(codes)
         lap("logits, scale and bias")
-        softmax(acc.reshape(-1, stack.n_classes), copy=False)
-        lap("softmax")
-        f = range_vote(acc, r)
-        lap("vote")
+        f = softmax_vote(acc, r)
+        lap("softmax and vote")
         times["total"].append((time.perf_counter() - start) / len(x))
         if i < 3:
             outputs.append(f)

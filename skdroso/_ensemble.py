@@ -595,6 +595,9 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         return np.concatenate(parts)
 
     def _vote_rows(self, X):
+        stack = self._stack()
+        if stack is not None and self.n_candidates == 1:
+            return stack.vote(X, self.vote_range_)  # the paper's vote, softmax fused into it
         return candidate_vote(self._member_scores(X), self.vote_range_, self.n_candidates)
 
     def _vote_scale(self):

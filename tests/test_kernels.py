@@ -17,6 +17,7 @@ from skdroso._core.kernels import (
     available,
     floyd_indices,
     range_vote,
+    softmax_vote,
     splitmix64,
 )
 from skdroso._core.stack import FlyStack
@@ -290,6 +291,54 @@ def test_compiled_vote_blocks_members_like_the_reference():
     assert 20 > 2 * _MEMBER_BLOCK
     for r in (0, 5, 298, 299, 10**6):
         np.testing.assert_array_equal(range_vote(scores, r), numpy_reference(range_vote, scores, r))
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 3000), seed=st.integers(0, 2**32 - 1), scale=st.integers(-20, 20))
+def test_compiled_pairwise_sum_is_numpys(n, seed, scale):
+    # the fused vote's row sums must be numpy's to the bit: its pairwise order
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(seed)
+    rows = (rng.standard_normal((3, n)) * 2.0**scale).astype(np.float32)
+    for row, total in zip(rows, rows.sum(axis=1, keepdims=True)[:, 0]):
+        assert np.float32(_ckernels.pairwise_sum(row, n)) == total
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 20), st.integers(1, 4), st.integers(1, 300)),
+    r=st.integers(0, 310),
+    ties=st.booleans(),
+)
+def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
+    rng = np.random.default_rng(seed)
+    if ties:
+        # equal logits: equal maxima, and the first opens the window on both paths
+        logits = rng.integers(-2, 3, shape).astype(np.float32)
+    else:
+        logits = (rng.standard_normal(shape) * 10.0 ** rng.integers(-2, 3)).astype(np.float32)
+    scores = logits.copy()
+    f = softmax_vote(scores, r)
+    expected_scores = logits.copy()
+    expected = numpy_reference(softmax_vote, expected_scores, r)
+    assert f.dtype == np.float32
+    np.testing.assert_array_equal(f, expected)
+    np.testing.assert_array_equal(scores, expected_scores)  # the softmax, in place
+
+
+@needs_kernels
+def test_compiled_softmax_vote_needs_writable_scores():
+    from skdroso._core import _ckernels
+
+    scores = np.zeros(6, np.float32)
+    with pytest.raises(TypeError):
+        _ckernels.normalise_vote(scores.tobytes(), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
+    with pytest.raises(ValueError, match="A has 24 bytes, expected 28"):
+        _ckernels.shift_rows(scores, 1, 7)
 
 
 @needs_kernels

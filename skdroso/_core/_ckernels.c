@@ -199,12 +199,67 @@ DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
 DEFINE_LOGITS(logits16, wide16, narrow16, WIDE)
 DEFINE_LOGITS(logits32, wide32, narrow32, WIDE / 2)
 
+/* numpy's pairwise summation of float32 (pairwise_sum in numpy's
+ * numpy/_core/src/umath/loops_utils.h.src, which np.add.reduce runs on a
+ * contiguous row): the same additions in the same order, so the same bits;
+ * tests/test_kernels.py checks it against numpy for many lengths. */
+static float pairwise_sum(const float *a, Py_ssize_t n)
+{
+    if (n < 8) {
+        float res = 0.0f;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            res += a[i];
+        }
+        return res;
+    }
+    if (n <= 128) {
+        float r[8];
+        for (int k = 0; k < 8; k++) {
+            r[k] = a[k];
+        }
+        Py_ssize_t i;
+        for (i = 8; i < n - (n % 8); i += 8) {
+            for (int k = 0; k < 8; k++) {
+                r[k] += a[i + k];
+            }
+        }
+        float res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; i++) {
+            res += a[i];
+        }
+        return res;
+    }
+    Py_ssize_t n2 = n / 2;
+    n2 -= n2 % 8;
+    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+}
+
+/* A[row, :] -= max(A[row, :]) for every row of n values (a NaN is the maximum,
+ * as numpy's max): the first step of softmax.py's softmax. */
+SKD_CLONES
+static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        float *a = A + row * n;
+        float peak = a[0];
+        for (Py_ssize_t i = 1; i < n; i++) {
+            peak = a[i] > peak || a[i] != a[i] ? a[i] : peak;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            a[i] -= peak;
+        }
+    }
+}
+
 /* f[q, :] = sum over blocks of (sum over members d of the block of s[d, q, :]
  * inside [best_d - r, best_d + r]); best_d = first argmax of s[d, q, :], as numpy's
- * (a NaN counts as the maximum). `block` holds n_places floats of scratch. */
-static void range_vote(const float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
+ * (a NaN counts as the maximum). `block` holds n_places floats of scratch.
+ * With `normalise`, each row s[d, q, :] first becomes s / sum(s) in place
+ * (numpy's pairwise sum, then one division per value): the last step of
+ * softmax.py's softmax, on the row while it is in cache. */
+static void range_vote(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
                        Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t members_per_block,
-                       float *block, float *f)
+                       int normalise, float *block, float *f)
 {
     for (Py_ssize_t q = 0; q < n_queries; q++) {
         float *fq = f + q * n_places;
@@ -217,7 +272,13 @@ static void range_vote(const float *scores, Py_ssize_t n_members, Py_ssize_t n_q
                 block[i] = 0.0f;
             }
             for (Py_ssize_t d = lo; d < hi; d++) {
-                const float *sd = scores + (d * n_queries + q) * n_places;
+                float *sd = scores + (d * n_queries + q) * n_places;
+                if (normalise) {
+                    float total = pairwise_sum(sd, n_places);
+                    for (Py_ssize_t i = 0; i < n_places; i++) {
+                        sd[i] /= total;
+                    }
+                }
                 Py_ssize_t best = 0;
                 float top = sd[0];
                 for (Py_ssize_t i = 1; i < n_places && top == top; i++) {
@@ -463,13 +524,15 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-static PyObject *py_range_vote(PyObject *self, PyObject *args)
+/* Parse (scores, n_members, n_queries, n_places, r, members_per_block, f) and
+ * run the vote; `normalise` (scores writable) divides each row by its sum first. */
+static PyObject *run_vote(PyObject *args, int normalise)
 {
     Call call = {.n_args = 2};
     Py_buffer *scores = &call.args[0].view, *f = &call.args[1].view;
     Py_ssize_t n_members, n_queries, n_places, r, members_per_block;
-    if (!PyArg_ParseTuple(args, "y*nnnnnw*", scores, &n_members, &n_queries, &n_places, &r,
-                          &members_per_block, f)) {
+    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnnw*" : "y*nnnnnw*", scores, &n_members,
+                          &n_queries, &n_places, &r, &members_per_block, f)) {
         return NULL;
     }
     expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
@@ -487,10 +550,60 @@ static PyObject *py_range_vote(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    range_vote(scores->buf, n_members, n_queries, n_places, r, members_per_block, call.scratch,
-               f->buf);
+    /* without normalise the scores are only read */
+    range_vote(scores->buf, n_members, n_queries, n_places, r, members_per_block, normalise,
+               call.scratch, f->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
+}
+
+static PyObject *py_range_vote(PyObject *self, PyObject *args)
+{
+    return run_vote(args, 0);
+}
+
+static PyObject *py_normalise_vote(PyObject *self, PyObject *args)
+{
+    return run_vote(args, 1);
+}
+
+static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 1};
+    Py_buffer *A = &call.args[0].view;
+    Py_ssize_t n_rows, n;
+    if (!PyArg_ParseTuple(args, "w*nn", A, &n_rows, &n)) {
+        return NULL;
+    }
+    expect(&call, 0, "A", n_rows * n, sizeof(float));
+    if (n < 1) {
+        PyErr_SetString(PyExc_ValueError, "need rows of at least one value");
+        return finish(&call, 0);
+    }
+    if (prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    shift_rows(A->buf, n_rows, n);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+static PyObject *py_pairwise_sum(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 1};
+    Py_buffer *a = &call.args[0].view;
+    Py_ssize_t n;
+    if (!PyArg_ParseTuple(args, "y*n", a, &n)) {
+        return NULL;
+    }
+    expect(&call, 0, "a", n, sizeof(float));
+    if (check_lengths(&call) < 0) {
+        return finish(&call, 0);
+    }
+    float total = pairwise_sum(a->buf, n);
+    Py_DECREF(finish(&call, 1)); /* None: the buffer released */
+    return PyFloat_FromDouble(total);
 }
 
 static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
@@ -537,6 +650,13 @@ static PyMethodDef methods[] = {
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
     {"range_vote", py_range_vote, METH_VARARGS,
      "range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f): the vote."},
+    {"normalise_vote", py_normalise_vote, METH_VARARGS,
+     "normalise_vote(E, n_members, n_queries, n_places, r, members_per_block, f): each row"
+     " of E divided by its sum in place, then the vote."},
+    {"shift_rows", py_shift_rows, METH_VARARGS,
+     "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
+    {"pairwise_sum", py_pairwise_sum, METH_VARARGS,
+     "pairwise_sum(a, n): the float32 sum of a, in numpy's pairwise order (for the tests)."},
     {"floyd_indices", py_floyd_indices, METH_VARARGS,
      "floyd_indices(splitmix64, seeds, n_seeds, n_neurons, n_features, c, out): projection"
      " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},

@@ -3,7 +3,8 @@
 This module is the only place that chooses between the two implementations
 of a loop; its callers (the encoding, the stacked inference, the vote) never
 ask which one runs. It is a leaf: it imports nothing from skdroso but the
-optional C extension ``skdroso._core._ckernels``.
+optional C extension ``skdroso._core._ckernels`` and the row softmax of
+:mod:`skdroso._core.softmax` (numpy only), the reference of :func:`softmax_vote`.
 
 ==================  ===========================  ===============================
 operation           numpy reference              compiled (``_ckernels``)
@@ -12,6 +13,8 @@ operation           numpy reference              compiled (``_ckernels``)
 :class:`Projection`    scipy CSR product         ``project_one``/``project_many``
 :class:`Int8Layers`    gathers or BLAS, scaled   ``logits``
 :func:`range_vote`     ``_range_vote_numpy``     ``range_vote``
+:func:`softmax_vote`   softmax, then range_vote  ``shift_rows``, ``np.exp``,
+                                                 ``normalise_vote``
 ==================  ===========================  ===============================
 
 The extension is optional. Where it did not build (no compiler at install
@@ -25,6 +28,8 @@ close values:
   multiplication and one addition, each rounded (the extension is compiled
   with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
+- the fused softmax and vote subtracts the same maxima, runs numpy's own
+  ``exp``, and sums each row in numpy's pairwise order before dividing;
 - the pixels are drawn with the same integer arithmetic.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs,
@@ -40,6 +45,8 @@ from contextlib import contextmanager
 
 import numpy as np
 import scipy.sparse as sp
+
+from .softmax import softmax
 
 try:
     from . import _ckernels
@@ -447,6 +454,49 @@ def range_vote(scores, r):
     block = max(1, n_members) if unbounded else _MEMBER_BLOCK
     f = np.empty((n_queries, n_places), dtype=np.float32)
     _ckernels.range_vote(scores, n_members, n_queries, n_places, r, block, f)
+    return f
+
+
+def softmax_vote(logits, r):
+    """Every member's softmax scores, in place, and their range vote.
+
+    The same numbers as ``softmax`` of every row, then :func:`range_vote`,
+    bit for bit; compiled, the normalisation of each row and its vote run
+    while the row is in cache (one pass over the scores instead of four).
+
+    Parameters
+    ----------
+    logits : ndarray of shape (n_members, n_queries, n_places)
+        Overwritten with the softmax scores where C-contiguous (the compiled
+        path needs float32 C-contiguous logits; others take the reference).
+    r : int
+        Window half-width in places, at least 0.
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places)
+        The vote score of each query, in the dtype of ``logits``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import softmax_vote
+    >>> logits = np.log(np.array([[[1, 6, 2, 1]], [[1, 1, 1, 7]]], dtype=np.float32))
+    >>> softmax_vote(logits, r=1).round(2)
+    array([[0.1, 0.6, 0.3, 0.7]], dtype=float32)
+    """
+    n_members, n_queries, n_places = logits.shape
+    if not (
+        compiled() and logits.dtype == np.float32 and logits.flags.c_contiguous and n_places > 0
+    ):
+        scores = softmax(logits.reshape(-1, n_places), copy=False)
+        return range_vote(scores.reshape(logits.shape), r)
+    r = min(r, n_places)
+    block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
+    _ckernels.shift_rows(logits, n_members * n_queries, n_places)
+    np.exp(logits, out=logits)
+    f = np.empty((n_queries, n_places), dtype=np.float32)
+    _ckernels.normalise_vote(logits, n_members, n_queries, n_places, r, block, f)
     return f
 
 

@@ -22,7 +22,7 @@ A single DrosoNet is a stack of one member: there is one inference path.
 import numpy as np
 
 from .encoding import binarize_top, fly_projection_indices, project
-from .kernels import Int8Layers, Projection
+from .kernels import Int8Layers, Projection, softmax_vote
 from .softmax import softmax
 
 
@@ -157,6 +157,15 @@ class FlyStack:
         O = codes.transpose(1, 0, 2)
         acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
         return acc + self.bias[:, None, :]
+
+    def vote(self, X, r):
+        """The members' range vote of every row, shape (n_samples, n_classes).
+
+        :func:`~skdroso._core.kernels.range_vote` of :meth:`proba`, the same
+        bits, with the softmax and the vote fused
+        (:func:`~skdroso._core.kernels.softmax_vote`).
+        """
+        return softmax_vote(self.logits(X), r)
 
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
