@@ -15,10 +15,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from sklearn.base import BaseEstimator, ClassifierMixin
-from sklearn.utils.validation import check_is_fitted, validate_data
 
-from skdroso._bench import markdown_table  # one table formatter for CLI and benchmarks
+# one table formatter and one cosine 1-NN baseline for the CLI and the benchmarks
+from skdroso._bench import NearestReferenceClassifier, markdown_table
 from skdroso.datasets import load_traversal_pair
 from skdroso.metrics import recall_at_1, sequential_pr_auc
 from skdroso.metrics._scorer import _predict_with_confidence
@@ -196,37 +195,3 @@ def mean_std_rows(runs, keys):
         out[key], out[f"{key}_std"] = mean, std
         out[f"{key}_text"] = f"{mean:.3f}" if len(runs) == 1 else f"{mean:.3f} ± {std:.3f}"
     return out
-
-
-class NearestReferenceClassifier(ClassifierMixin, BaseEstimator):
-    """1-nearest-neighbour place recognition with cosine similarity as its score.
-
-    ``decision_function`` is the negative cosine distance ``cos - 1`` of a
-    query to the closest reference image of each place, so the confidence of
-    a match (the row maximum) is a real score, unlike the all-ones
-    ``predict_proba`` of ``KNeighborsClassifier(n_neighbors=1)``. ``predict``
-    is the place of the nearest reference (the same as
-    ``KNeighborsClassifier(n_neighbors=1, metric="cosine")`` up to ties).
-    """
-
-    def fit(self, X, y):
-        X, y = validate_data(self, X, y, dtype=np.float32)
-        self.classes_, self._y_index = np.unique(y, return_inverse=True)
-        self._references = _unit_rows(X)
-        return self
-
-    def decision_function(self, X):
-        check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float32, reset=False)
-        similarity = _unit_rows(X) @ self._references.T  # (n_queries, n_references)
-        scores = np.full((len(X), len(self.classes_)), -np.inf, dtype=np.float32)
-        np.maximum.at(scores.T, self._y_index, similarity.T)
-        return scores - 1
-
-    def predict(self, X):
-        return self.classes_[np.argmax(self.decision_function(X), axis=1)]
-
-
-def _unit_rows(X):
-    norms = np.linalg.norm(X, axis=1, keepdims=True)
-    return X / np.where(norms > 0, norms, 1)

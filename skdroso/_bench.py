@@ -11,12 +11,18 @@ import os
 import pickle
 import tempfile
 import time
-from importlib.util import find_spec
+import warnings
 
 import numpy as np
-from sklearn.base import clone
+from sklearn.base import BaseEstimator, ClassifierMixin, clone
+from sklearn.ensemble import BaggingClassifier
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.frozen import FrozenEstimator
+from sklearn.linear_model import LogisticRegression
+from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import make_pipeline
+from sklearn.random_projection import SparseRandomProjection
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._classifier import DrosoNetClassifier, FlyNetClassifier
 from ._ensemble import VotingDrosoEnsemble
@@ -28,6 +34,11 @@ from .sequence import SequenceMatcher
 #: Table "Inference times and memory usage comparison" of Arcanjo et al. (2022):
 #: prediction time per frame (ms), frames per second and memory size (MB) on a
 #: Ryzen 7 4000 CPU, 1000 places of 2048 pixels, 64 voting members.
+# iterations of each bagging member's logistic regression: lbfgs's default of
+# 100 takes about 4 s of CPU per member at 1000 places; 30 (DrosoNet's epochs)
+# fit the peers of the resources table in about a minute on two cores
+_PEER_LR_ITER = 30
+
 PAPER_RESOURCES = {
     "FlyNet": {"paper_ms": 1.0, "paper_fps": 1000, "paper_mb": 0.26},
     "DrosoNet": {"paper_ms": 1.0, "paper_fps": 1000, "paper_mb": 0.19},
@@ -116,21 +127,122 @@ def model_size(model):
     -------
     n_bytes : int
         Size of the file :func:`skdroso.io.save` writes, or of
-        ``pickle.dumps(model)`` where :mod:`skdroso.io` is not installed.
+        ``pickle.dumps(model)`` for a model that format does not store (the
+        scikit-learn peers of :func:`peer_models`).
 
     file_format : {"skdroso.io", "pickle"}
         Which of the two was measured.
     """
-    if find_spec("skdroso.io") is None:
-        buffer = io.BytesIO()
-        pickle.dump(model, buffer, protocol=pickle.HIGHEST_PROTOCOL)
-        return buffer.tell(), "pickle"
     from . import io as model_io
 
     with tempfile.TemporaryDirectory() as folder:
         path = os.path.join(folder, "model")
-        model_io.save(model, path)
+        try:
+            model_io.save(model, path)
+        except TypeError:  # a class the skdroso format does not store
+            buffer = io.BytesIO()
+            pickle.dump(model, buffer, protocol=pickle.HIGHEST_PROTOCOL)
+            return buffer.tell(), "pickle"
         return os.path.getsize(path), "skdroso.io"
+
+
+class NearestReferenceClassifier(ClassifierMixin, BaseEstimator):
+    """1-nearest-neighbour place recognition with cosine similarity as its score.
+
+    The references are normalised once; a query's scores are one matrix
+    product with them. ``decision_function`` is the negative cosine distance
+    ``cos - 1`` of a query to the closest reference image of each place, so
+    the confidence of a match (the row maximum) is a real score, unlike the
+    all-ones ``predict_proba`` of ``KNeighborsClassifier(n_neighbors=1)``.
+    ``predict`` is the place of the nearest reference (the same as
+    ``KNeighborsClassifier(n_neighbors=1, metric="cosine")`` up to ties).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._bench import NearestReferenceClassifier
+    >>> X = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    >>> model = NearestReferenceClassifier().fit(X, ["a", "b", "a"])
+    >>> model.predict([[0.9, 0.1], [0.1, 0.9]]).tolist()
+    ['a', 'b']
+    """
+
+    def fit(self, X, y):
+        """Normalise and keep the reference rows ``X`` of places ``y``."""
+        X, y = validate_data(self, X, y, dtype=np.float32)
+        self.classes_, y_index = np.unique(y, return_inverse=True)
+        # references sorted by place: one maximum over each place's columns
+        order = np.argsort(y_index, kind="stable")
+        self._references = _unit_rows(X[order])
+        self._starts = np.searchsorted(y_index[order], np.arange(len(self.classes_)))
+        return self
+
+    def decision_function(self, X):
+        """``cos - 1`` of each query to the closest reference of each place."""
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float32, reset=False)
+        similarity = _unit_rows(X) @ self._references.T  # (n_queries, n_references)
+        if len(self._starts) < similarity.shape[1]:
+            similarity = np.maximum.reduceat(similarity, self._starts, axis=1)
+        similarity -= 1
+        return similarity
+
+    def predict(self, X):
+        """The place of the nearest reference of each query."""
+        return self.classes_[np.argmax(self.decision_function(X), axis=1)]
+
+
+def _unit_rows(X):
+    norms = np.linalg.norm(X, axis=1, keepdims=True)
+    return X / np.where(norms > 0, norms, 1)
+
+
+def peer_models(*, n_estimators=64, n_components=192, random_state=None, n_jobs=None):
+    """What a user might pick instead of the fly models, for the resources table.
+
+    Parameters
+    ----------
+    n_estimators : int, default=64
+        Members of the bagging ensemble (as many as the voting ensemble's).
+
+    n_components : int, default=192
+        Dimensions of each bagging member's random projection (DrosoNet's
+        neurons).
+
+    random_state : int or None, default=None
+        Seed of the bagging ensemble.
+
+    n_jobs : int or None, default=None
+        Parallel jobs of the bagging ensemble's fit.
+
+    Returns
+    -------
+    models : dict of str to estimator
+        ``"1-NN cosine (numpy)"`` (:class:`NearestReferenceClassifier`),
+        ``"sklearn 1-NN (brute)"`` (``KNeighborsClassifier(1, algorithm="brute")``)
+        and ``"sklearn bagging (n)"``: ``BaggingClassifier`` (without
+        bootstrap) of ``SparseRandomProjection(n_components)`` +
+        ``LogisticRegression(max_iter=30)``.
+
+    Examples
+    --------
+    >>> from skdroso._bench import peer_models
+    >>> list(peer_models(n_estimators=4))
+    ['1-NN cosine (numpy)', 'sklearn 1-NN (brute)', 'sklearn bagging (4)']
+    """
+    member = make_pipeline(
+        SparseRandomProjection(n_components), LogisticRegression(max_iter=_PEER_LR_ITER)
+    )
+    return {
+        "1-NN cosine (numpy)": NearestReferenceClassifier(),
+        "sklearn 1-NN (brute)": KNeighborsClassifier(n_neighbors=1, algorithm="brute"),
+        # every member sees every place (a bootstrap would hide a third of the
+        # places from each, one image a place): members differ by projection
+        f"sklearn bagging ({n_estimators})": BaggingClassifier(
+            member, n_estimators=n_estimators, bootstrap=False, random_state=random_state,
+            n_jobs=n_jobs,
+        ),
+    }
 
 
 def _timed(function, *args):
@@ -302,13 +414,15 @@ def vpr_figures(model, X, y, *, tolerance, recall="matches", ks=(5, 10)):
 
 def resource_rows(
     n_places=1000, n_pixels=2048, *, n_estimators=64, random_state=0, n_jobs=None,
-    progress=None,
+    progress=None, peers=True, noise=0.05,
 ):
-    """Time and size FlyNet, DrosoNet and the voting ensemble as the paper did.
+    """Time, size and score the fly models as the paper did, beside their peers.
 
     The models are the bare classifiers (no image preprocessing) fitted on
     ``n_places`` random rows of ``n_pixels`` pixels, one row per place, and
-    asked to predict the same rows with noise added.
+    asked to predict the same rows with Gaussian noise added; the peers of
+    :func:`peer_models` (a nearest neighbour, a bagging ensemble) are measured
+    in the same run on the same rows.
 
     Parameters
     ----------
@@ -319,16 +433,25 @@ def resource_rows(
         Pixels per row (the paper's 64 x 32 images).
 
     n_estimators : int, default=64
-        Members of the voting ensemble.
+        Members of the voting ensemble (and of the bagging peer).
 
     random_state : int, default=0
         Seed of the rows and of the models.
 
     n_jobs : int or None, default=None
-        Parallel jobs of the ensemble's fit (prediction is timed on one core).
+        Parallel jobs of the ensembles' fits, and of the voting ensemble's
+        batched prediction (its threads share the chunks of queries); the
+        bagging peer predicts on one job (its processes would time their
+        start-up).
 
     progress : callable or None, default=None
         Called with a short message before and after each fit.
+
+    peers : bool, default=True
+        Measure the peers of :func:`peer_models` too.
+
+    noise : float, default=0.05
+        Standard deviation of the noise on the query rows (pixels in [0, 1)).
 
     Returns
     -------
@@ -336,41 +459,61 @@ def resource_rows(
         One per model: ``method``, ``fit_s``, ``ms_per_frame`` (one frame at a
         time, median), ``ms_per_frame_batched`` (all rows in one call, divided
         by their number), ``fps`` (frames per second one at a time),
-        ``size_mb`` (MB of 10**6 bytes), ``size_format``, and the paper's
-        ``paper_ms``, ``paper_fps`` and ``paper_mb``.
+        ``fps_batched``, ``size_mb`` (MB of 10**6 bytes), ``size_format``,
+        ``recall_at_1`` and ``pr_auc`` (matches, no tolerance) of the noisy
+        rows, and the paper's ``paper_ms``, ``paper_fps`` and ``paper_mb``
+        (None for the peers).
 
     Examples
     --------
     >>> from skdroso._bench import resource_rows
     >>> rows = resource_rows(20, 64, n_estimators=2)
-    >>> [row["method"] for row in rows]
-    ['FlyNet', 'DrosoNet', 'Voting (2)']
-    >>> rows[2]["paper_mb"]
-    12.16
+    >>> [row["method"] for row in rows]  # doctest: +NORMALIZE_WHITESPACE
+    ['FlyNet', 'DrosoNet', 'Voting (2)', '1-NN cosine (numpy)', 'sklearn 1-NN (brute)',
+     'sklearn bagging (2)']
+    >>> rows[2]["paper_mb"], rows[3]["paper_mb"]
+    (12.16, None)
     """
     say = _progress_or_silent(progress)
     rng = np.random.default_rng(random_state)
     X = rng.random((n_places, n_pixels), dtype=np.float32)
     y = np.arange(n_places)
-    X_query = X + np.float32(0.05) * rng.standard_normal(X.shape, dtype=np.float32)
+    X_query = X + np.float32(noise) * rng.standard_normal(X.shape, dtype=np.float32)
     models = fly_models(
         n_estimators=n_estimators, random_state=random_state, n_jobs=n_jobs, images=False
     )
+    if peers:
+        models.update(peer_models(
+            n_estimators=n_estimators, n_components=min(192, n_pixels),
+            random_state=random_state, n_jobs=n_jobs,
+        ))
     rows = []
     for name, model in models.items():
-        fit_s = _fit(name, model, X, y, say)
+        with warnings.catch_warnings():
+            # the bagging's logistic regressions stop at _PEER_LR_ITER, as meant;
+            # one image a place is the setting, not a regression problem
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            warnings.filterwarnings("ignore", "The number of unique classes is greater")
+            fit_s = _fit(name, model, X, y, say)
+        if isinstance(model, BaggingClassifier):
+            model.set_params(n_jobs=None)
         single = ms_per_frame(model, X_query, n_frames=50)
         _, batched = _timed(model.predict, X_query)
         size, size_format = model_size(model)
+        figures = vpr_figures(model, X_query, y, tolerance=0, ks=())
+        paper = PAPER_RESOURCES.get(name.split(" ")[0], {})
         rows.append({
             "method": name,
             "fit_s": fit_s,
             "ms_per_frame": single,
             "ms_per_frame_batched": 1e3 * batched / n_places,
             "fps": 1e3 / single,
+            "fps_batched": n_places / batched,
             "size_mb": size / 1e6,
             "size_format": size_format,
-            **PAPER_RESOURCES[name.split(" ")[0]],
+            "recall_at_1": figures["recall_at_1"],
+            "pr_auc": figures["pr_auc"],
+            **{key: paper.get(key) for key in ("paper_ms", "paper_fps", "paper_mb")},
         })
     return rows
 

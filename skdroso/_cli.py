@@ -56,7 +56,10 @@ _RESOURCE_COLUMNS = [
     ("ms_per_frame", "ms/frame", ".2f"),
     ("ms_per_frame_batched", "ms/frame batched", ".3f"),
     ("fps", "FPS", ".0f"),
+    ("fps_batched", "FPS batched", ".0f"),
     ("size_mb", "size (MB)", ".2f"),
+    ("recall_at_1", "recall@1", ".3f"),
+    ("pr_auc", "PR-AUC", ".3f"),
     ("paper_ms", "paper ms/frame", ".0f"),
     ("paper_fps", "paper FPS", ".0f"),
     ("paper_mb", "paper MB", ".2f"),
@@ -740,13 +743,17 @@ def _cmd_bench(args):
     )
     rows = resource_rows(
         n_places, n_pixels, n_estimators=n_estimators, random_state=args.random_state,
-        n_jobs=args.n_jobs, progress=_progress(args),
+        n_jobs=args.n_jobs, progress=_progress(args), peers=not args.no_peers,
     )
     print(
         f"skdroso bench: {n_places} places x {n_pixels} pixels of random rows, bare "
-        f"classifiers (no image preprocessing), {n_estimators} voting members. "
-        "ms/frame: predict one row at a time, median of 50; batched: all rows in one "
-        f"call, per row. size: {rows[0]['size_format']} bytes / 10**6.\n"
+        f"classifiers (no image preprocessing), {n_estimators} voting members"
+        + ("" if args.no_peers else
+           f", beside a nearest neighbour and scikit-learn's bagging of {n_estimators}")
+        + ". ms/frame: predict one row at a time, median of 50; batched: all rows in one "
+        "call, per row. size: bytes of the skdroso.io file (pickle for scikit-learn "
+        "models) / 10**6. recall@1 and PR-AUC: the rows with noise (sd 0.05) as "
+        "queries.\n"
         "paper: Arcanjo et al. (2022), table \"Inference times and memory usage "
         "comparison\" (Ryzen 7 4000 CPU, 1000 places, 64 members).\n"
         + (
@@ -1090,12 +1097,19 @@ def build_parser():
         "batched), frames per second and model size, beside the paper's figures "
         "(FlyNet 1 ms / 0.26 MB, DrosoNet 1 ms / 0.19 MB, Voting 30 ms / 12.16 MB). "
         "The defaults (1000 places, 2048 pixels, 64 members) match the paper and "
-        "take about half a minute on two cores.",
+        "take about two minutes on two cores (half a minute with --no-peers); "
+        "a nearest neighbour and scikit-learn's bagging are measured beside them.",
         _cmd_bench,
     )
     bench.add_argument(
         "--quick", action="store_true",
         help="Smaller defaults: 200 places, 8 members (a few seconds).",
+    )
+    bench.add_argument(
+        "--no-peers", action="store_true",
+        help="Skip the peers (a numpy cosine 1-NN, scikit-learn's 1-NN and a bagging of "
+        "random projections and logistic regressions); the bagging's fit takes most "
+        "of a full run.",
     )
     bench.add_argument(
         "--n-places", type=_count(2), metavar="N",

@@ -239,8 +239,15 @@ def test_sequence_length_in_train_predict_and_evaluate(traversal, tmp_path):
 
 def test_bench_quick():
     out = _run("bench", "--quick", "--n-places", 30, "--n-pixels", 256, "-q").stdout
-    assert "ms/frame batched" in out and "paper MB" in out
+    assert "ms/frame batched" in out and "paper MB" in out and "PR-AUC" in out
     assert "| Voting (8)" in out and "12.16" in out
+    # the peers, measured in the same run, without paper figures
+    for peer in ("1-NN cosine (numpy)", "sklearn 1-NN (brute)", "sklearn bagging (8)"):
+        assert f"| {peer}" in out
+    assert "scikit-learn's bagging of 8" in out
+    out = _run("bench", "--quick", "--n-places", 30, "--n-pixels", 256, "--no-peers",
+               "-q").stdout
+    assert "| Voting (8)" in out and "bagging" not in out
 
 
 def _problem_folders(root, traversal):
