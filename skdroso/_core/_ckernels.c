@@ -35,7 +35,9 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 #define LANES 8
 
@@ -234,6 +236,46 @@ static float pairwise_sum(const float *a, Py_ssize_t n)
     return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
 }
 
+/* The largest of a[0..n) (n >= 1), or NaN where one is NaN (numpy's max). The
+ * floats are compared through integers that sort as they do (-0 below +0, NaN
+ * bits outside), a max the compiler vectorises without -ffast-math. */
+SKD_INLINE float row_max(const float *a, Py_ssize_t n)
+{
+    int32_t top = INT32_MIN;
+    uint32_t nan = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, a + i, sizeof u);
+        int32_t key = (int32_t)(u ^ ((0u - (u >> 31)) >> 1));
+        top = key > top ? key : top;
+        nan |= (u & 0x7fffffffu) > 0x7f800000u;
+    }
+    if (nan) {
+        return NAN;
+    }
+    uint32_t u = (uint32_t)top ^ ((0u - ((uint32_t)top >> 31)) >> 1);
+    float peak;
+    memcpy(&peak, &u, sizeof peak);
+    return peak;
+}
+
+/* numpy's argmax of a[0..n): the first maximum, or the first NaN. */
+SKD_INLINE Py_ssize_t row_argmax(const float *a, Py_ssize_t n)
+{
+    float peak = row_max(a, n);
+    Py_ssize_t i = 0;
+    if (peak != peak) {
+        while (a[i] == a[i]) {
+            i++;
+        }
+    } else {
+        while (a[i] != peak) { /* -0 == +0: the first of either, as numpy */
+            i++;
+        }
+    }
+    return i;
+}
+
 /* A[row, :] -= max(A[row, :]) for every row of n values (a NaN is the maximum,
  * as numpy's max): the first step of softmax.py's softmax. */
 SKD_CLONES
@@ -241,10 +283,7 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
 {
     for (Py_ssize_t row = 0; row < n_rows; row++) {
         float *a = A + row * n;
-        float peak = a[0];
-        for (Py_ssize_t i = 1; i < n; i++) {
-            peak = a[i] > peak || a[i] != a[i] ? a[i] : peak;
-        }
+        float peak = row_max(a, n);
         for (Py_ssize_t i = 0; i < n; i++) {
             a[i] -= peak;
         }
@@ -257,6 +296,7 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
  * With `normalise`, each row s[d, q, :] first becomes s / sum(s) in place
  * (numpy's pairwise sum, then one division per value): the last step of
  * softmax.py's softmax, on the row while it is in cache. */
+SKD_CLONES
 static void range_vote(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
                        Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t members_per_block,
                        int normalise, float *block, float *f)
@@ -279,14 +319,7 @@ static void range_vote(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries
                         sd[i] /= total;
                     }
                 }
-                Py_ssize_t best = 0;
-                float top = sd[0];
-                for (Py_ssize_t i = 1; i < n_places && top == top; i++) {
-                    if (sd[i] > top || sd[i] != sd[i]) {
-                        top = sd[i];
-                        best = i;
-                    }
-                }
+                Py_ssize_t best = row_argmax(sd, n_places);
                 Py_ssize_t first = best - r > 0 ? best - r : 0;
                 Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
                 for (Py_ssize_t i = first; i <= last; i++) {
