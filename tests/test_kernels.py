@@ -97,7 +97,7 @@ def test_compiled_stack_matches_reference_bit_for_bit(
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_samples", [1, 8, 9, 37])
+@pytest.mark.parametrize("n_samples", [1, 8, 9, 37, 64, 65, 130])  # blocks of 64 samples
 def test_lane_projection_is_the_sparse_product(n_samples):
     rng = np.random.default_rng(n_samples)
     parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
@@ -220,7 +220,8 @@ def test_raw_kernels_check_buffer_lengths():
     with pytest.raises(ValueError, match="X has 80 bytes, expected 120"):
         _ckernels.project_one(X, 3, 10, lanes, 3, 1, F)
     with pytest.raises(ValueError, match="F has"):
-        _ckernels.project_many(X.T.copy(), 2, 10, lanes, 3, 1, np.zeros(3, np.float32))
+        _ckernels.project_many(np.zeros((10, 64), np.float32), 2, 10, lanes, 3, 1,
+                               np.zeros(3, np.float32))
     one, zero = np.ones(1, np.float32), np.zeros(3, np.float32)
     with pytest.raises(ValueError, match="codes has"):
         _ckernels.logits(np.zeros(128, np.int8), 1, 2, 3, 64, np.zeros(3, np.uint8), 1, one,

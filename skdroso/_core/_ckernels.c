@@ -82,32 +82,44 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
     }
 }
 
-/* F[s, i] = sum_j XT[pixel_j(i), s]: the same sums, vectorised over samples
- * into `sums` (LANES x n_samples floats of scratch), then written row by row.
- * No restrict here: with it, GCC 12 at -O3 reorders the loops and runs 3x slower. */
-SKD_CLONES
-static void project_many(const float *XT, Py_ssize_t n_samples, const uint16_t *lanes,
-                         Py_ssize_t c, Py_ssize_t n_groups, float *sums, float *F)
+/* GCC's -O3 unroll-and-jam fuses two neighbouring rows of a loop nest like
+ * project_many's into one scalar loop that it then does not vectorise (3x
+ * slower); this keeps the nest as written. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define SKD_NO_JAM __attribute__((optimize("no-loop-unroll-and-jam")))
+#else
+#define SKD_NO_JAM
+#endif
+
+/* Samples whose sums the batch projection keeps in vector registers at once;
+ * the caller pads the transposed pixels to a multiple of it. */
+#define SAMPLE_BLOCK 64
+
+/* F[s, i] = sum_j XT[pixel_j(i), s]: the same sums, vectorised over a block of
+ * SAMPLE_BLOCK samples whose partial sums stay in registers while the
+ * neuron's pixel rows stream past; XT rows are `stride` floats (n_samples
+ * rounded up to SAMPLE_BLOCK, the padding summed and never written out). */
+SKD_CLONES_512 SKD_NO_JAM
+static void project_many(const float *XT, Py_ssize_t n_samples, Py_ssize_t stride,
+                         const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups, float *F)
 {
     Py_ssize_t width = n_groups * LANES;
     for (Py_ssize_t g = 0; g < n_groups; g++) {
         for (int l = 0; l < LANES; l++) {
             const uint16_t *ix = lanes + g * c * LANES + l;
-            float *y = sums + l * n_samples;
-            for (Py_ssize_t s = 0; s < n_samples; s++) {
-                y[s] = 0.0f;
-            }
-            for (Py_ssize_t j = 0; j < c; j++) {
-                const float *row = XT + (Py_ssize_t)ix[j * LANES] * n_samples;
-                for (Py_ssize_t s = 0; s < n_samples; s++) {
-                    y[s] += row[s];
+            float *f = F + g * LANES + l;
+            for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += SAMPLE_BLOCK) {
+                float acc[SAMPLE_BLOCK] = {0.0f};
+                for (Py_ssize_t j = 0; j < c; j++) {
+                    const float *row = XT + (Py_ssize_t)ix[j * LANES] * stride + s0;
+                    for (int k = 0; k < SAMPLE_BLOCK; k++) {
+                        acc[k] += row[k];
+                    }
                 }
-            }
-        }
-        /* the group's LANES activations are adjacent in every row of F */
-        for (Py_ssize_t s = 0; s < n_samples; s++) {
-            for (int l = 0; l < LANES; l++) {
-                F[s * width + g * LANES + l] = sums[l * n_samples + s];
+                Py_ssize_t n = n_samples - s0 < SAMPLE_BLOCK ? n_samples - s0 : SAMPLE_BLOCK;
+                for (Py_ssize_t k = 0; k < n; k++) {
+                    f[(s0 + k) * width] = acc[k];
+                }
             }
         }
     }
@@ -474,7 +486,8 @@ static void expect(Call *call, int i, const char *name, Py_ssize_t count, Py_ssi
 }
 
 /* Parse (X, n_samples, n_features, lanes, c, n_groups, F), check the lengths and
- * run the frame-by-frame (many == 0) or the batch kernel (X transposed). */
+ * run the frame-by-frame (many == 0) or the batch kernel (X transposed, its
+ * rows padded to a multiple of SAMPLE_BLOCK samples). */
 static PyObject *run_projection(PyObject *args, int many)
 {
     Call call = {.n_args = 3};
@@ -484,15 +497,17 @@ static PyObject *run_projection(PyObject *args, int many)
                           F)) {
         return NULL;
     }
-    expect(&call, 0, many ? "XT" : "X", n_samples * n_features, sizeof(float));
+    Py_ssize_t stride = (n_samples + SAMPLE_BLOCK - 1) / SAMPLE_BLOCK * SAMPLE_BLOCK;
+    expect(&call, 0, many ? "XT" : "X", (many ? stride : n_samples) * n_features,
+           sizeof(float));
     expect(&call, 1, "lanes", n_groups * c * LANES, sizeof(uint16_t));
     expect(&call, 2, "F", n_samples * n_groups * LANES, sizeof(float));
-    if (prepare(&call, many ? n_samples * LANES * (Py_ssize_t)sizeof(float) : 0) < 0) {
+    if (prepare(&call, 0) < 0) {
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
     if (many) {
-        project_many(X->buf, n_samples, lanes->buf, c, n_groups, call.scratch, F->buf);
+        project_many(X->buf, n_samples, stride, lanes->buf, c, n_groups, F->buf);
     } else {
         project_one(X->buf, n_samples, n_features, lanes->buf, c, n_groups, F->buf);
     }
@@ -677,7 +692,7 @@ static PyMethodDef methods[] = {
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
     {"project_many", py_project_many, METH_VARARGS,
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
-     " from its transposed pixels."},
+     " from its transposed pixels, rows padded to a multiple of SAMPLE_BLOCK samples."},
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
@@ -705,7 +720,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
 {
     PyObject *m = PyModule_Create(&module);
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
-                      PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0)) {
+                      PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
+                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

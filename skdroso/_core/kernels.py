@@ -289,7 +289,11 @@ class Projection:
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
         else:
-            _ckernels.project_many(np.ascontiguousarray(X.T), *shape)
+            # the kernel's blocks of samples: rows of XT padded with zeros
+            stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
+            XT = np.zeros((self.n_features, stride), dtype=np.float32)
+            XT[:, :n_samples] = X.T
+            _ckernels.project_many(XT, *shape)
         return F[:, : self.n_neurons]
 
     @property
