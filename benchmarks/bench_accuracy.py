@@ -18,11 +18,6 @@ import time
 import warnings
 from pathlib import Path
 
-from sklearn.ensemble import BaggingClassifier
-from sklearn.linear_model import LogisticRegression
-from sklearn.pipeline import make_pipeline
-from sklearn.random_projection import SparseRandomProjection
-
 from _common import (
     DATASETS,
     SPREAD_COLUMNS,
@@ -34,6 +29,7 @@ from _common import (
     mean_std_rows,
 )
 from skdroso import DrosoNetClassifier, FlyNetClassifier, VotingDrosoEnsemble
+from skdroso._bench import bagging_peer
 
 IMAGES = Path(__file__).resolve().parents[1] / "docs" / "images"
 
@@ -43,28 +39,13 @@ METHODS = ("flynet", "drosonet", "voting", "bagging", "1nn")
 
 
 def bagging(random_state, n_members=BAGGING_MEMBERS):
-    """Bagged random projections + logistic regression, the nearest stock analogue.
+    """:func:`skdroso._bench.bagging_peer` with two jobs (its docstring says why ``max_iter=10``).
 
-    Every member sees every place (``bootstrap=False``, all samples: with one
-    image per place a bootstrap would drop a third of the places from each
-    member) and differs by its projection seed. ``max_iter=10`` stops lbfgs
-    early on purpose, as a regulariser: with one image per place, one member
-    on Nordland scored recall@1 / PR-AUC 0.120 / 0.265 after 10 iterations,
-    0.118 / 0.183 after 20 and 0.027 / 0.022 after 100 (C=1); C=0.01 run to
-    convergence gave 0.124 / 0.291 at five times the cost. These were measured
-    on the Nordland queries, so the choice favours the baseline. 16 members,
-    not 64, kept the five seeds within the time budget of this machine while
-    it was loaded (about 5 s per member); ``--bagging-members 64`` runs the
-    full-size baseline.
+    16 members, not 64, kept the five seeds within the time budget of this
+    machine while it was loaded (about 5 s per member); ``--bagging-members
+    64`` runs the full-size baseline.
     """
-    member = make_pipeline(
-        SparseRandomProjection(n_components=192),
-        LogisticRegression(max_iter=10),
-    )
-    return BaggingClassifier(
-        member, n_estimators=n_members, bootstrap=False, max_samples=1.0,
-        random_state=random_state, n_jobs=2,
-    )
+    return bagging_peer(n_estimators=n_members, random_state=random_state, n_jobs=2)
 
 
 def methods(random_state, selected=METHODS, bagging_members=BAGGING_MEMBERS):

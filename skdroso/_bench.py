@@ -34,10 +34,8 @@ from .sequence import SequenceMatcher
 #: Table "Inference times and memory usage comparison" of Arcanjo et al. (2022):
 #: prediction time per frame (ms), frames per second and memory size (MB) on a
 #: Ryzen 7 4000 CPU, 1000 places of 2048 pixels, 64 voting members.
-# iterations of each bagging member's logistic regression: lbfgs's default of
-# 100 takes about 4 s of CPU per member at 1000 places; 30 (DrosoNet's epochs)
-# fit the peers of the resources table in about a minute on two cores
-_PEER_LR_ITER = 30
+# iterations of each bagging member's logistic regression (see bagging_peer)
+_PEER_LR_ITER = 10
 
 PAPER_RESOURCES = {
     "FlyNet": {"paper_ms": 1.0, "paper_fps": 1000, "paper_mb": 0.26},
@@ -197,32 +195,65 @@ def _unit_rows(X):
     return X / np.where(norms > 0, norms, 1)
 
 
+def bagging_peer(*, n_estimators=64, n_components=192, random_state=None, n_jobs=None):
+    """Bagged random projections + logistic regression, the nearest stock analogue.
+
+    Every member sees every place (``bootstrap=False``: with one image per
+    place a bootstrap would drop a third of the places from each member) and
+    differs by its projection. ``max_iter=10`` stops lbfgs early on purpose,
+    as a regulariser: with one image per place, one member on Nordland scored
+    recall@1 / PR-AUC 0.120 / 0.265 after 10 iterations, 0.118 / 0.183 after
+    20 and 0.027 / 0.022 after 100 (``C=1``); ``C=0.01`` run to convergence
+    gave 0.124 / 0.291 at five times the cost. These were measured on the
+    Nordland queries, so the choice favours the baseline.
+
+    Parameters
+    ----------
+    n_estimators : int, default=64
+        Members.
+
+    n_components : int, default=192
+        Dimensions of each member's random projection (DrosoNet's neurons).
+
+    random_state : int or None, default=None
+        Seed of the members' projections.
+
+    n_jobs : int or None, default=None
+        Parallel jobs of the fit and of the predictions.
+
+    Returns
+    -------
+    bagging : sklearn.ensemble.BaggingClassifier
+
+    Examples
+    --------
+    >>> from skdroso._bench import bagging_peer
+    >>> bagging_peer(n_estimators=4).bootstrap
+    False
+    """
+    member = make_pipeline(
+        SparseRandomProjection(n_components), LogisticRegression(max_iter=_PEER_LR_ITER)
+    )
+    return BaggingClassifier(
+        member, n_estimators=n_estimators, bootstrap=False, random_state=random_state,
+        n_jobs=n_jobs,
+    )
+
+
 def peer_models(*, n_estimators=64, n_components=192, random_state=None, n_jobs=None):
     """What a user might pick instead of the fly models, for the resources table.
 
     Parameters
     ----------
-    n_estimators : int, default=64
-        Members of the bagging ensemble (as many as the voting ensemble's).
-
-    n_components : int, default=192
-        Dimensions of each bagging member's random projection (DrosoNet's
-        neurons).
-
-    random_state : int or None, default=None
-        Seed of the bagging ensemble.
-
-    n_jobs : int or None, default=None
-        Parallel jobs of the bagging ensemble's fit.
+    n_estimators, n_components, random_state, n_jobs
+        Of the bagging peer, see :func:`bagging_peer`.
 
     Returns
     -------
     models : dict of str to estimator
         ``"1-NN cosine (numpy)"`` (:class:`NearestReferenceClassifier`),
         ``"sklearn 1-NN (brute)"`` (``KNeighborsClassifier(1, algorithm="brute")``)
-        and ``"sklearn bagging (n)"``: ``BaggingClassifier`` (without
-        bootstrap) of ``SparseRandomProjection(n_components)`` +
-        ``LogisticRegression(max_iter=30)``.
+        and ``"sklearn bagging (n)"`` (:func:`bagging_peer`).
 
     Examples
     --------
@@ -230,17 +261,12 @@ def peer_models(*, n_estimators=64, n_components=192, random_state=None, n_jobs=
     >>> list(peer_models(n_estimators=4))
     ['1-NN cosine (numpy)', 'sklearn 1-NN (brute)', 'sklearn bagging (4)']
     """
-    member = make_pipeline(
-        SparseRandomProjection(n_components), LogisticRegression(max_iter=_PEER_LR_ITER)
-    )
     return {
         "1-NN cosine (numpy)": NearestReferenceClassifier(),
         "sklearn 1-NN (brute)": KNeighborsClassifier(n_neighbors=1, algorithm="brute"),
-        # every member sees every place (a bootstrap would hide a third of the
-        # places from each, one image a place): members differ by projection
-        f"sklearn bagging ({n_estimators})": BaggingClassifier(
-            member, n_estimators=n_estimators, bootstrap=False, random_state=random_state,
-            n_jobs=n_jobs,
+        f"sklearn bagging ({n_estimators})": bagging_peer(
+            n_estimators=n_estimators, n_components=n_components,
+            random_state=random_state, n_jobs=n_jobs,
         ),
     }
 
