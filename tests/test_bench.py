@@ -1,5 +1,7 @@
 """The measuring helpers behind ``python -m skdroso bench`` and benchmarks/."""
 
+import pickle
+
 import numpy as np
 import pytest
 from sklearn.neighbors import KNeighborsClassifier
@@ -29,9 +31,10 @@ def test_nearest_reference_scores_are_the_best_cosine_per_place():
 def test_model_size_of_a_peer_is_its_pickle():
     rng = np.random.default_rng(0)
     X, y = rng.random((20, 16)), np.arange(20)
-    assert model_size(NearestReferenceClassifier().fit(X, y))[1] == "pickle"
-    size, file_format = model_size(DrosoNetClassifier(n_neurons=8, max_iter=2).fit(X, y))
-    assert file_format == "skdroso.io" and size > 8 * 20
+    peer = NearestReferenceClassifier().fit(X, y)
+    assert model_size(peer) == len(pickle.dumps(peer, protocol=pickle.HIGHEST_PROTOCOL))
+    fly = DrosoNetClassifier(n_neurons=8, max_iter=2).fit(X, y)
+    assert model_size(fly) > 8 * 20  # the skdroso.io file: its int8 weights at least
 
 
 def test_bagging_peer_members_see_every_place():

@@ -6,7 +6,6 @@ The work per image is done by OpenCV (``cv2.imdecode``, ``cv2.cvtColor``,
 
 import os
 from numbers import Integral
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -18,12 +17,7 @@ from sklearn.utils._param_validation import (
     StrOptions,
 )
 
-_INTERPOLATIONS = {
-    "area": cv2.INTER_AREA,
-    "linear": cv2.INTER_LINEAR,
-    "nearest": cv2.INTER_NEAREST,
-    "cubic": cv2.INTER_CUBIC,
-}
+from .._utils.images import FULL_SCALES, INTERPOLATIONS, read_image
 
 # (number of channels, channel order) -> OpenCV code to grey, and to RGB.
 _TO_GREY = {
@@ -39,39 +33,10 @@ _TO_RGB = {
     (4, "rgb"): cv2.COLOR_RGBA2RGB,
     (4, "bgr"): cv2.COLOR_BGRA2RGB,
 }
-_SCALES = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
 
 # A patch whose spread is this small relative to its magnitude is flat: what
 # is left is float32 rounding from the resize, not image content.
 _FLAT_RTOL = 1e-5
-
-
-def _read_image(path):
-    """Read an image file as OpenCV stores it (BGR or BGRA, any bit depth).
-
-    ``np.fromfile`` + ``cv2.imdecode`` instead of ``cv2.imread`` tells a
-    missing file from an undecodable one and reads non-ASCII paths everywhere.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"Image file not found or not a file: '{path}'.")
-    try:
-        buffer = np.fromfile(path, dtype=np.uint8)
-    except OSError as exc:
-        raise OSError(f"Image file cannot be read: '{path}' ({exc}).") from exc
-    image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED) if buffer.size else None
-    if image is None:
-        raise ValueError(f"Image file cannot be decoded by OpenCV: '{path}'.")
-    return image
-
-
-def _bgr_to_rgb(image):
-    """Return an image read by OpenCV in RGB(A) channel order."""
-    if image.ndim == 3 and image.shape[2] == 3:
-        return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-    if image.ndim == 3 and image.shape[2] == 4:
-        return cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
-    return image
 
 
 def _as_image_list(X):
@@ -121,8 +86,8 @@ def _to_float(image, index):
         )
     if image.shape[0] == 0 or image.shape[1] == 0:
         raise ValueError(f"Image {index} is empty: shape {image.shape}.")
-    if image.dtype in _SCALES:
-        return image.astype(np.float32) / np.float32(_SCALES[image.dtype])
+    if image.dtype in FULL_SCALES:
+        return image.astype(np.float32) / np.float32(FULL_SCALES[image.dtype])
     if image.dtype.kind != "f":
         raise TypeError(
             f"Image {index} has dtype {image.dtype}: expected uint8, uint16 or "
@@ -142,7 +107,7 @@ def _to_float(image, index):
 def _load(item, index, channel_order):
     """Return image ``index`` of ``X`` as a float32 array and its channel order."""
     if isinstance(item, (str, os.PathLike)):
-        return _to_float(_read_image(item), index), "bgr"
+        return _to_float(read_image(item), index), "bgr"
     if isinstance(item, (bytes, bytearray)):
         raise TypeError(f"Image {index} is bytes: pass a str or pathlib.Path.")
     image = np.asarray(item)
@@ -280,7 +245,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
         "size": [tuple, list],
         "grayscale": ["boolean"],
         "patch_normalization": [None, Interval(Integral, 2, None, closed="left")],
-        "interpolation": [StrOptions(set(_INTERPOLATIONS))],
+        "interpolation": [StrOptions(set(INTERPOLATIONS))],
         "dtype": [Options(type, {np.float32, np.float64})],
         "channel_order": [StrOptions({"rgb", "bgr"})],
     }
@@ -357,7 +322,7 @@ class ImagePreprocessor(TransformerMixin, BaseEstimator):
             self._validate_params()  # fit's validation, once per unfitted call
         width, height = self._output_size()
         channels = 1 if self.grayscale else 3
-        interpolation = _INTERPOLATIONS[self.interpolation]
+        interpolation = INTERPOLATIONS[self.interpolation]
         images = _as_image_list(X)
         out = np.empty((len(images), height, width, channels), dtype=np.float32)
         for index, item in enumerate(images):
