@@ -595,8 +595,10 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
 
     def _vote_rows(self, X):
         stack = self._stack()
-        if stack is not None and self.n_candidates == 1:
-            return stack.vote(X, self.vote_range_)  # the paper's vote, softmax fused into it
+        # one stack of every member (not a subclass's stacks of regions): the
+        # paper's vote with the softmax fused into it, the same bits
+        if isinstance(stack, FlyStack) and self.n_candidates == 1:
+            return stack.vote(X, self.vote_range_)
         return candidate_vote(self._member_scores(X), self.vote_range_, self.n_candidates)
 
     def _vote_scale(self):
