@@ -18,7 +18,6 @@ from ._base import (
     check_first_classes,
     check_place_targets,
     chunk_slices,
-    fill_doc,
     validate_growth,
     validate_rows,
 )
@@ -40,6 +39,7 @@ from ._core.training import (
     train_softmax_layer,
     unit_mean_weights,
 )
+from ._utils.docstrings import fill_doc
 
 _SEED_MAX = np.iinfo(np.int32).max
 
@@ -392,96 +392,82 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         return self.classes_[np.argmax(logits, axis=1)]
 
 
-_COMMON_PARAMS = """n_neurons : int, default={n_neurons}
-        Number of fly neurons (columns of the projection ``H``).
+# The entries DrosoNet and FlyNet share, written once; each class's docstring
+# names them in place and its signature gives the defaults (skdroso._utils.docstrings).
+_fly_doc = fill_doc.extend(
+    n_neurons="""\
+        n_neurons : int, default={default}
+            Number of fly neurons (columns of the projection ``H``).""",
+    sampling_ratio="""\
+        sampling_ratio : float, default={default}
+            Fraction of the pixels each neuron sums: every neuron connects to
+            exactly ``max(1, round(sampling_ratio * n_features))`` distinct pixels.""",
+    binarize_ratio="""\
+        binarize_ratio : float, default={default}
+            Fraction of the neurons set to 1 in each code (the highest
+            activations; ties go to the lower neuron index).""",
+    quantize="""\
+        quantize : bool, default={default}
+            Quantise the weights to int8 after training (symmetric, one float32
+            scale for the layer); predictions then use the quantised weights.""",
+    learning_rate="""\
+        learning_rate : float, default={default}
+            Step size of the Adam optimiser.""",
+    max_iter="""\
+        max_iter : int, default={default}
+            Number of training epochs.""",
+    batch_size="""\
+        batch_size : int or None, default={default}
+            Images per Adam step; ``None`` takes one full-batch step per epoch.""",
+    softmax_rows="""\
+        softmax_rows : int, default={default}
+            For full-batch steps: with at most this many training images the
+            gradient is exact; with more, its softmax part is estimated at each
+            step (its target part stays exact): every image's own-place term
+            from a sampled normaliser, the other places' terms from one block of
+            at most this many images, the blocks cycling so that each image is
+            used once per pass. A step costs about ``(softmax_rows + 256) *
+            n_places * n_neurons``, so training time grows linearly, not
+            quadratically, with the number of places (see the "Scaling" page).
+            Set it to at least the number of images for the exact, quadratic
+            gradient. Ignored when ``batch_size`` is set.""",
+    alpha="""\
+        alpha : float, default={default}
+            L2 penalty on the weights.""",
+    fly_attributes="""\
+        projection_seed_ : int
+            Seed from which the projection ``H`` is rebuilt (it is not stored).
 
-    sampling_ratio : float, default=0.1
-        Fraction of the pixels each neuron sums: every neuron connects to
-        exactly ``max(1, round(sampling_ratio * n_features))`` distinct pixels.
+        n_connections_ : int
+            Pixels summed by each neuron.
 
-    binarize_ratio : float, default=0.5
-        Fraction of the neurons set to 1 in each code (the highest
-        activations; ties go to the lower neuron index).
+        n_active_ : int
+            Ones in each code.
 
-    quantize : bool, default={quantize}
-        Quantise the weights to int8 after training (symmetric, one float32
-        scale for the layer); predictions then use the quantised weights.
+        weights_ : ndarray of shape (n_neurons, n_classes)
+            Weights of the softmax layer: int8 when ``quantize=True``, else float32.
 
-    learning_rate : float, default={learning_rate}
-        Step size of the Adam optimiser.
+        weight_scale_ : float32 ndarray of shape () or None
+            Scale of the int8 weights (``weights_ * weight_scale_`` are the float
+            weights); ``None`` without quantisation.
 
-    max_iter : int, default={max_iter}
-        Number of training epochs.
+        intercept_ : ndarray of shape (n_classes,)
+            Float32 bias of the softmax layer.
 
-    batch_size : int or None, default={batch_size}
-        Images per Adam step; ``None`` takes one full-batch step per epoch.
+        loss_ : float
+            Mean cross-entropy of the last training epoch (before quantisation,
+            without the L2 penalty), weighted by ``sample_weight`` normalised to
+            mean 1: the same for any positive scale of the weights. After
+            :meth:`partial_fit`, that of the new places' training.
 
-    softmax_rows : int, default=1024
-        For full-batch steps: with at most this many training images the
-        gradient is exact; with more, its softmax part is estimated at each
-        step (its target part stays exact): every image's own-place term
-        from a sampled normaliser, the other places' terms from one block of
-        at most this many images, the blocks cycling so that each image is
-        used once per pass. A step costs about ``(softmax_rows + 256) *
-        n_places * n_neurons``, so training time grows linearly, not
-        quadratically, with the number of places (see the "Scaling" page).
-        Set it to at least the number of images for the exact, quadratic
-        gradient. Ignored when ``batch_size`` is set.
-
-    alpha : float, default=0.0
-        L2 penalty on the weights.
-
-    {random_state}"""
-
-_ATTRIBUTES = """classes_ : ndarray of shape (n_classes,)
-        Place labels, sorted.
-
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
-
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
-
-    projection_seed_ : int
-        Seed from which the projection ``H`` is rebuilt (it is not stored).
-
-    n_connections_ : int
-        Pixels summed by each neuron.
-
-    n_active_ : int
-        Ones in each code.
-
-    weights_ : ndarray of shape (n_neurons, n_classes)
-        Weights of the softmax layer: int8 when ``quantize=True``, else float32.
-
-    weight_scale_ : float32 ndarray of shape () or None
-        Scale of the int8 weights (``weights_ * weight_scale_`` are the float
-        weights); ``None`` without quantisation.
-
-    intercept_ : ndarray of shape (n_classes,)
-        Float32 bias of the softmax layer.
-
-    loss_ : float
-        Mean cross-entropy of the last training epoch (before quantisation,
-        without the L2 penalty), weighted by ``sample_weight`` normalised to
-        mean 1: the same for any positive scale of the weights. After
-        :meth:`partial_fit`, that of the new places' training.
-
-    n_iter_ : int
-        Number of epochs run by the last :meth:`fit` or :meth:`partial_fit`."""
+        n_iter_ : int
+            Number of epochs run by the last :meth:`fit` or :meth:`partial_fit`.""",
+)
 
 
-def _class_doc(template, **defaults):
-    params = _COMMON_PARAMS
-    for name, value in defaults.items():
-        params = params.replace("{" + name + "}", value)
-    return template.replace("{params}", params).replace("{attributes}", _ATTRIBUTES)
-
-
-@fill_doc
+@_fly_doc
 class DrosoNetClassifier(_BaseFlyClassifier):
-    __doc__ = _class_doc(
-        """DrosoNet: fly encoding and an int8 softmax layer (Arcanjo et al., 2022).
+    """DrosoNet: fly encoding and an int8 softmax layer (Arcanjo et al., 2022).
 
     Each image row is projected by a sparse binary matrix (every neuron sums a
     fixed number of random pixels), the top half of the activations become a
@@ -490,11 +476,35 @@ class DrosoNetClassifier(_BaseFlyClassifier):
 
     Parameters
     ----------
-    {params}
+    {n_neurons}
+
+    {sampling_ratio}
+
+    {binarize_ratio}
+
+    {quantize}
+
+    {learning_rate}
+
+    {max_iter}
+
+    {batch_size}
+
+    {softmax_rows}
+
+    {alpha}
+
+    {random_state}
 
     Attributes
     ----------
-    {attributes}
+    {classes_}
+
+    {n_features_in_}
+
+    {feature_names_in_}
+
+    {fly_attributes}
 
     See Also
     --------
@@ -525,13 +535,7 @@ class DrosoNetClassifier(_BaseFlyClassifier):
     array([0, 1, 2, 3, 4])
     >>> clf.weights_.dtype, clf.weights_.shape
     (dtype('int8'), (192, 20))
-    """,
-        n_neurons="192",
-        quantize="True",
-        learning_rate="0.01",
-        max_iter="30",
-        batch_size="None",
-    )
+    """
 
     def __init__(
         self,
@@ -558,10 +562,9 @@ class DrosoNetClassifier(_BaseFlyClassifier):
         self.random_state = random_state
 
 
-@fill_doc
+@_fly_doc
 class FlyNetClassifier(_BaseFlyClassifier):
-    __doc__ = _class_doc(
-        """FlyNet baseline (Chancan et al., 2020): 64 fly neurons and a float layer.
+    """FlyNet baseline (Chancan et al., 2020): 64 fly neurons and a float layer.
 
     The same machinery as :class:`DrosoNetClassifier` with FlyNet's settings:
     64 neurons, 10% connections, 50% winner-take-all, and a float32 fully
@@ -570,11 +573,35 @@ class FlyNetClassifier(_BaseFlyClassifier):
 
     Parameters
     ----------
-    {params}
+    {n_neurons}
+
+    {sampling_ratio}
+
+    {binarize_ratio}
+
+    {quantize}
+
+    {learning_rate}
+
+    {max_iter}
+
+    {batch_size}
+
+    {softmax_rows}
+
+    {alpha}
+
+    {random_state}
 
     Attributes
     ----------
-    {attributes}
+    {classes_}
+
+    {n_features_in_}
+
+    {feature_names_in_}
+
+    {fly_attributes}
 
     See Also
     --------
@@ -595,13 +622,7 @@ class FlyNetClassifier(_BaseFlyClassifier):
     >>> clf = FlyNetClassifier(random_state=0).fit(X, np.arange(20))
     >>> clf.weights_.dtype, clf.weights_.shape
     (dtype('float32'), (64, 20))
-    """,
-        n_neurons="64",
-        quantize="False",
-        learning_rate="0.001",
-        max_iter="200",
-        batch_size="None",
-    )
+    """
 
     def __init__(
         self,

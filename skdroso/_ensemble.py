@@ -26,7 +26,6 @@ from ._base import (
     check_first_classes,
     check_place_targets,
     chunk_slices,
-    fill_doc,
     user_stacklevel,
     validate_growth,
     validate_rows,
@@ -37,6 +36,7 @@ from ._core.kernels import splitmix64
 from ._core.stack import FlyStack
 from ._core.vote import candidate_vote, candidate_weights, resolve_vote_range
 from ._progress import Progress
+from ._utils.docstrings import fill_doc
 
 _SEED_MAX = np.iinfo(np.int32).max
 _CHUNK_ROWS = 128
@@ -285,11 +285,9 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     classes_ : ndarray of shape (n_classes,)
         Place labels, sorted; adjacency in the vote is adjacency in this array.
 
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
+    {n_features_in_}
 
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
+    {feature_names_in_}
 
     seeds_ : list of int
         Seed of each member: member ``k`` depends only on ``random_state`` and

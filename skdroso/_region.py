@@ -21,11 +21,11 @@ from sklearn.utils._available_if import available_if
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import _num_features
 
-from ._base import fill_doc
 from ._classifier import _BaseFlyClassifier
 from ._core.encoding import fly_projection_indices
 from ._ensemble import VotingDrosoEnsemble, _seeded_member
 from ._core.stack import FlyStack
+from ._utils.docstrings import fill_doc
 
 
 def _grid_cells(n_rows, n_cols, height, width):
@@ -249,14 +249,11 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         The fitted members, each fitted on its region's pixels; member ``k``
         belongs to region ``k % n_regions``.
 
-    classes_ : ndarray of shape (n_classes,)
-        Place labels, sorted.
+    {classes_}
 
-    n_features_in_ : int
-        Number of pixels per image seen during fit.
+    {n_features_in_}
 
-    feature_names_in_ : ndarray of shape (`n_features_in_`,)
-        Names of features seen during fit, when ``X`` has string column names.
+    {feature_names_in_}
 
     image_shape_ : tuple of (int, int)
         The resolved ``(height, width)``.

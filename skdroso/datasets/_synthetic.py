@@ -9,7 +9,7 @@ import numpy as np
 from sklearn.utils import Bunch, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 
-from ..preprocessing._image import _read_image
+from .._utils.images import read_image
 
 _NEUTRAL = {
     "gain": 1.0,
@@ -37,11 +37,39 @@ CONDITION_PRESETS = {
 _N_LANES = 4
 
 
+def condition_presets():
+    """The named query conditions of :func:`make_traversals` and their settings.
+
+    ``make_traversals(conditions=name)`` applies the settings of ``name``;
+    a dict of settings of your own is accepted too (see
+    :func:`make_traversals` for what each setting does).
+
+    Returns
+    -------
+    presets : dict of str to dict
+        A new dict at each call: preset name -> ``{setting: value}``, every
+        setting given.
+
+    See Also
+    --------
+    make_traversals : The synthetic traversals these conditions change.
+
+    Examples
+    --------
+    >>> from skdroso.datasets import condition_presets
+    >>> sorted(condition_presets())
+    ['default', 'hard', 'mild', 'none']
+    >>> condition_presets()["hard"]["noise"]
+    0.15
+    """
+    return {name: dict(settings) for name, settings in CONDITION_PRESETS.items()}
+
+
 @lru_cache(maxsize=1)
 def _panorama():
     """``china.jpg`` and ``flower.jpg`` side by side, float32 RGB in [0, 1]."""
     folder = files("sklearn.datasets") / "images"
-    images = [_read_image(folder / name) for name in ("china.jpg", "flower.jpg")]
+    images = [read_image(folder / name) for name in ("china.jpg", "flower.jpg")]
     height = min(image.shape[0] for image in images)
     strip = np.hstack([image[:height] for image in images])
     panorama = cv2.cvtColor(strip, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
@@ -180,9 +208,9 @@ def make_traversals(
         places, the closer (and the more alike) neighbours are.
 
     conditions : {"none", "mild", "default", "hard"} or dict, default="default"
-        How the query differs from the reference: a preset, or a dict of the
-        keys below; keys left out of a dict mean no change. In the order they
-        are applied:
+        How the query differs from the reference: a preset (their settings:
+        :func:`condition_presets`), or a dict of the keys below; keys left out
+        of a dict mean no change. In the order they are applied:
 
         ========== ======================================== ===== ==== ======= ====
         key        meaning (neutral value)                  none  mild default hard
