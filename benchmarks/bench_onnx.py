@@ -73,7 +73,7 @@ def measure(name, model, frames, n_frames, sample):
         skdroso_ms=np.median(skdroso_ms), ort_ms=np.median(ort_ms),
         skdroso_batched=np.median(skdroso_b), ort_batched=np.median(ort_b),
         onnx_mb=len(onx.SerializeToString()) / 1e6,
-        model_mb=model_size(model) / 1e6,
+        model_mb=model_size(model)[0] / 1e6,
     )
     row["ratio"] = row["ort_ms"] / row["skdroso_ms"]
     print(f"  {name}: skdroso {row['skdroso_ms']:.3f} ms, onnxruntime {row['ort_ms']:.3f} ms",

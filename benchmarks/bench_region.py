@@ -158,7 +158,7 @@ def resources(args):
                   RegionDrosoEnsemble(random_state=repeat, n_jobs=2).fit(X, y)]
         for label, model in zip(labels, models):
             model.predict(queries[:1])  # builds the stacks
-            sizes[label].append(model_size(model) / 1e6)
+            sizes[label].append(model_size(model)[0] / 1e6)
         for i in range(args.frames):
             for label, model in zip(labels, models):
                 start = time.perf_counter()

@@ -6,7 +6,9 @@ numbers from one copy of the measuring code; :func:`markdown_table` formats
 the rows for both.
 """
 
+import io
 import os
+import pickle
 import tempfile
 import time
 
@@ -109,7 +111,7 @@ def fly_models(
 
 
 def model_size(model):
-    """Bytes of the model file of ``model``, as :func:`skdroso.io.save` writes it.
+    """Bytes of the model file of ``model``, and which format measured it.
 
     Parameters
     ----------
@@ -118,11 +120,22 @@ def model_size(model):
     Returns
     -------
     n_bytes : int
+        Size of the file :func:`skdroso.io.save` writes, or of
+        ``pickle.dumps(model)`` for a model that format does not store (a
+        scikit-learn estimator compared with the fly models).
+
+    file_format : {"skdroso.io", "pickle"}
+        Which of the two was measured.
     """
     with tempfile.TemporaryDirectory() as folder:
         path = os.path.join(folder, "model")
-        model_io.save(model, path)
-        return os.path.getsize(path)
+        try:
+            model_io.save(model, path)
+        except TypeError:  # a class the skdroso format does not store
+            buffer = io.BytesIO()
+            pickle.dump(model, buffer, protocol=pickle.HIGHEST_PROTOCOL)
+            return buffer.tell(), "pickle"
+        return os.path.getsize(path), "skdroso.io"
 
 
 def _timed(function, *args):
@@ -206,8 +219,8 @@ def evaluate_models(models, data, *, tolerance, recall="matches", fit=True, prog
         One per model: ``method``, ``pr_auc``, ``recall_at_1``,
         ``recall_at_5`` and ``recall_at_10`` (None where the model has no
         more places than K), ``recall_at_100_precision``, ``fit_s``,
-        ``ms_per_frame`` (one frame at a time, median) and ``size_bytes``
-        (see :func:`model_size`).
+        ``ms_per_frame`` (one frame at a time, median), ``size_bytes`` and
+        ``size_format`` (see :func:`model_size`).
 
     predictions : dict of str to tuple
         ``(y_pred, confidence)`` of the query traversal for each model, to
@@ -220,11 +233,13 @@ def evaluate_models(models, data, *, tolerance, recall="matches", fit=True, prog
             tolerance=tolerance, recall=recall, fit=fit, name=name, progress=progress,
         )
         predictions[name] = row.pop("y_pred"), row.pop("confidence")
+        size, size_format = model_size(model)
         rows.append({
             "method": name,
             **row,
             "ms_per_frame": ms_per_frame(model, data.X_query),
-            "size_bytes": model_size(model),
+            "size_bytes": size,
+            "size_format": size_format,
         })
     return rows, predictions
 
@@ -394,7 +409,7 @@ def resource_rows(
         One per model: ``method``, ``fit_s``, ``ms_per_frame`` (one frame at a
         time, median), ``ms_per_frame_batched`` (all rows in one call, divided
         by their number), ``fps`` (frames per second one at a time),
-        ``size_mb`` (MB of 10**6 bytes, see :func:`model_size`), and the paper's
+        ``size_mb`` (MB of 10**6 bytes), ``size_format``, and the paper's
         ``paper_ms``, ``paper_fps`` and ``paper_mb``.
 
     Examples
@@ -419,7 +434,7 @@ def resource_rows(
         fit_s = _fit(name, model, X, y, say)
         single = ms_per_frame(model, X_query, n_frames=50)
         _, batched = _timed(model.predict, X_query)
-        size = model_size(model)
+        size, size_format = model_size(model)
         rows.append({
             "method": name,
             "fit_s": fit_s,
@@ -427,6 +442,7 @@ def resource_rows(
             "ms_per_frame_batched": 1e3 * batched / n_places,
             "fps": 1e3 / single,
             "size_mb": size / 1e6,
+            "size_format": size_format,
             **PAPER_RESOURCES[name.split(" ")[0]],
         })
     return rows

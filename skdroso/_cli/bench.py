@@ -33,7 +33,7 @@ def run_bench(args):
         f"skdroso bench: {n_places} places x {n_pixels} pixels of random rows, bare "
         f"classifiers (no image preprocessing), {n_estimators} voting members. "
         "ms/frame: predict one row at a time, median of 50; batched: all rows in one "
-        "call, per row. size: skdroso.io file bytes / 10**6.\n"
+        "call, per row. size: bytes of the skdroso.io file / 10**6.\n"
         "paper: Arcanjo et al. (2022), table \"Inference times and memory usage "
         "comparison\" (Ryzen 7 4000 CPU, 1000 places, 64 members).\n"
         + (

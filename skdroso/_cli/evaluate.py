@@ -82,8 +82,8 @@ def _evaluate_and_report(args, models, data, *, fit, title, figure_path):
         f'the recall convention "{RECALL}" (VPR-Bench and the paper: recall = '
         "correct accepted / all correct matches).\n"
         "ms/frame: predict on one image at a time (preprocessing included), median "
-        "of 15 frames. size: bytes of the skdroso.io file of the fitted pipeline, "
-        "in kB (1000 bytes).\n"
+        "of 15 frames. size: bytes of the skdroso.io file of the fitted pipeline "
+        "(a pickle for a model that format does not store), in kB (1000 bytes).\n"
         + _sequence_note(args)
     )
     print(markdown_table(rows, EVALUATION_COLUMNS))
