@@ -33,7 +33,12 @@ from ._core.kernels import Projection
 from ._core.quantize import dequantize_int8, extend_int8, quantize_int8
 from ._core.softmax import softmax
 from ._core.stack import FlyStack
-from ._core.training import log_normaliser, train_softmax_layer, unit_mean_weights
+from ._core.training import (
+    log_normaliser,
+    match_logit_scale,
+    train_softmax_layer,
+    unit_mean_weights,
+)
 from ._utils.docstrings import fill_doc
 
 _SEED_MAX = np.iinfo(np.int32).max
@@ -132,7 +137,10 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         The cost is that of training the new columns, about ``n_samples *
         n_new_places * n_neurons`` per epoch, not a refit of the whole map.
         Rows of known places are not learned again: they are negatives that
-        teach the new columns not to fire on those places. With int8
+        teach the new columns not to fire on those places. The new columns'
+        logits are then mapped, by one positive factor and one shift, onto
+        the known columns' scale and level, so that the softmax and a vote
+        read their confidence as the known places'. With int8
         weights, the layer keeps its scale where the new weights fit it, else
         all weights move to the larger scale (see the "Growing a map" page of
         the user guide).
@@ -249,6 +257,12 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         )
         W, b, loss_curve = self._train_layer(codes, y_rows, n_new, row_weight, rng, fixed)
         self._check_training(W, b, loss_curve)
+        # one temperature and one zero across the map: trained in another
+        # problem than the known columns, the new ones came out at another
+        # logit scale and level (on Nordland, one step of 500 places: new
+        # intercepts 0.16 higher, own logits 5% larger), which the softmax and
+        # the vote read as confidence (see "Growing a map" in the user guide)
+        W, b = match_logit_scale(W, b, W_old, self.intercept_, self.n_active_)
         if self.weight_scale_ is None:
             weights, scale = np.concatenate([self.weights_, W], axis=1), None
         else:
