@@ -274,3 +274,19 @@ def test_routing_gives_groups_to_the_splitter_not_to_a_plain_model():
     for key in ("test_pr_auc", "test_r1"):
         np.testing.assert_allclose(routed[key], plain[key])
     assert 0 < plain["test_r1"][0] < 1  # a real score, not a trivial one
+
+
+def test_predict_with_confidence_needs_a_fitted_classifier():
+    from sklearn.exceptions import NotFittedError
+    from sklearn.linear_model import LinearRegression
+
+    X, y = stacked_traversals()
+    with pytest.raises(NotFittedError):
+        predict_with_confidence(LogisticRegression(), X)
+
+    class ScoresWithoutPlaces(LinearRegression):
+        decision_function = LinearRegression.predict
+
+    regressor = ScoresWithoutPlaces().fit(X, np.column_stack([y, y]))
+    with pytest.raises(TypeError, match="needs a fitted classifier"):
+        predict_with_confidence(regressor, X)

@@ -110,7 +110,8 @@ def predict_with_confidence(estimator, X, *, return_scores=False, **predict_para
     ------
     TypeError
         When the estimator has neither ``decision_function`` nor
-        ``predict_proba``: its predictions have no confidence.
+        ``predict_proba`` (its predictions have no confidence), or no
+        ``classes_`` naming their columns (it is not a classifier).
 
     See Also
     --------
@@ -131,7 +132,15 @@ def predict_with_confidence(estimator, X, *, return_scores=False, **predict_para
     array([[0.5, 0.5, 0. , 0. ]])
     """
     scores = _place_scores(estimator, X, **predict_params)
-    y_pred, confidence = _best_and_confidence(estimator.classes_, scores)
+    classes = getattr(estimator, "classes_", None)
+    if classes is None or len(classes) != scores.shape[1]:
+        raise TypeError(
+            f"{type(estimator).__name__} gives no place for each of its score columns"
+            " (classes_ missing or of another length): predict_with_confidence needs a"
+            " fitted classifier, whose classes_ name the columns of decision_function"
+            " or predict_proba."
+        )
+    y_pred, confidence = _best_and_confidence(classes, scores)
     if return_scores:
         return y_pred, confidence, scores
     return y_pred, confidence
