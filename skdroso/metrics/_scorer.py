@@ -120,13 +120,13 @@ def predict_with_confidence(estimator, X, *, return_scores=False, **predict_para
 
     Examples
     --------
-    >>> import numpy as np
+    A two-neighbour vote: each query's two nearest places share the score.
+
     >>> from sklearn.neighbors import KNeighborsClassifier
     >>> from skdroso.metrics import predict_with_confidence
-    >>> X, y = np.arange(4.0).reshape(-1, 1), np.arange(4)
-    >>> model = KNeighborsClassifier(n_neighbors=2).fit(X, y)
-    >>> y_pred, confidence = predict_with_confidence(model, [[0.2], [2.5]])
-    >>> y_pred, confidence
+    >>> route = [[0.0], [1.0], [2.0], [3.0]]  # one image (a number) per place
+    >>> model = KNeighborsClassifier(n_neighbors=2).fit(route, [0, 1, 2, 3])
+    >>> predict_with_confidence(model, [[0.2], [2.5]])
     (array([0, 2]), array([0.5, 0.5]))
     >>> predict_with_confidence(model, [[0.2]], return_scores=True)[2]
     array([[0.5, 0.5, 0. , 0. ]])
