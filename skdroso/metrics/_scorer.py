@@ -284,7 +284,12 @@ default="pr_auc"
         ``n_jobs > 1``. ``scorer(estimator, X, y, groups=g)`` passes ``g``
         to the estimator's prediction method (the sequences of a
         :class:`~skdroso.sequence.SequenceMatcher`); under metadata routing,
-        ``scorer.set_score_request(groups=...)`` has a search pass it.
+        ``scorer.set_score_request(groups=...)`` has a search pass it. Until
+        then the scorer does not request ``groups``, so that a search's
+        ``groups`` go to its splitter alone, as without routing, for every
+        model: a search reads the scorer's request once, before it fits or
+        scores any model, so the request cannot depend on the model being a
+        sequence model.
 
     Examples
     --------
