@@ -177,5 +177,7 @@ def test_new_spellings_do_not_warn(recwarn):
 
 def test_unknown_convention_is_refused_with_the_choices():
     display = SequentialPRDisplay(PRECISION, RECALL_VALUES, recall="all")
+    plt.close("all")
     with pytest.raises(ValueError, match='recall=.all. is not a recall convention.*"matches"'):
         display.plot()
+    assert plt.get_fignums() == []  # no figure left behind

@@ -124,7 +124,7 @@ class SequentialPRDisplay:
 
     Notes
     -----
-    Until 0.1 the values were passed as ``recall=`` and the convention as
+    Before 0.1 the values were passed as ``recall=`` and the convention as
     ``recall_convention=``; ``recall`` now names the convention, as in the
     metrics. ``SequentialPRDisplay(precision, values)`` is unchanged; an
     array passed as ``recall=`` is still taken as the values, with a
@@ -217,13 +217,13 @@ class SequentialPRDisplay:
             This object, with ``ax_``, ``figure_`` and ``line_`` set.
         """
         plt = _import_pyplot(f"{type(self).__name__}.plot")
-        if ax is None:
-            _, ax = plt.subplots()
-        if self.recall not in _RECALL_LABELS:
+        if self.recall not in _RECALL_LABELS:  # before a figure is made
             raise ValueError(
                 f"SequentialPRDisplay: recall={self.recall!r} is not a recall convention;"
                 ' pass "matches" or "queries".'
             )
+        if ax is None:
+            _, ax = plt.subplots()
         name = self.name if name is None else name
         details = []
         if self.pr_auc is not None:
