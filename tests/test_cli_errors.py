@@ -60,3 +60,25 @@ def test_a_bug_keeps_its_traceback(tmp_path, monkeypatch, capsys):
     with pytest.raises(ValueError, match="broadcast"):
         main(["demo", "--n-places", "10", "--out-dir", str(tmp_path), "-q"])
     assert "skdroso: error" not in capsys.readouterr().err
+
+
+def _blas_threads():
+    from threadpoolctl import threadpool_info
+
+    return [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+
+
+def test_commands_run_with_one_blas_thread_and_restore_it(tmp_path, monkeypatch):
+    before = _blas_threads()
+    if not before or max(before) == 1:
+        pytest.skip("BLAS runs one thread here already: nothing to limit")
+    seen = []
+
+    def record_and_stop(*args, **kwargs):
+        seen.append(_blas_threads())
+        raise CommandError("stopped by the test")
+
+    monkeypatch.setattr(evaluate_command, "make_traversals", record_and_stop)
+    assert main(["demo", "--n-places", "10", "--out-dir", str(tmp_path), "-q"]) == 2
+    assert seen and all(n == 1 for n in seen[0])
+    assert _blas_threads() == before

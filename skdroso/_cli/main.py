@@ -6,8 +6,7 @@ import os
 import sys
 import textwrap
 
-from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
-
+from .._core.blas import one_blas_thread
 from .._version import __version__
 from .bench import add_bench_parser
 from .common import CommandError
@@ -125,7 +124,8 @@ def main(argv=None):
     try:
         # The matrices here are small (192 neurons x places): on a busy 2-core
         # machine, BLAS threads made the demo 7x slower (72 s against 10 s).
-        with threadpool_limits(limits=1, user_api="blas"):
+        # The core's limit, so that the estimators' own limits nest in it.
+        with one_blas_thread():
             return args.func(args)
     except BrokenPipeError:
         # the reader (e.g. ``head``) stopped early: not an error of the input
