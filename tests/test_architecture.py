@@ -197,3 +197,21 @@ def test_the_checker_finds_each_kind_of_breach(tmp_path):
         "skdroso/_core/encoding.py:1: skdroso._base (core imports foundation)",
         "skdroso/metrics/_score.py:1: skdroso._classifier (beside imports estimators)",
     ]
+
+
+def test_every_package_exports_a_sorted_all():
+    """Each package's ``__init__`` re-exports its names in a sorted ``__all__``."""
+    for init in sorted(ROOT.rglob("__init__.py")):
+        tree = ast.parse(init.read_text())
+        exported = [
+            [element.value for element in node.value.elts]
+            for node in tree.body
+            if isinstance(node, ast.Assign)
+            and any(getattr(target, "id", None) == "__all__" for target in node.targets)
+        ]
+        where = init.relative_to(ROOT.parent)
+        if init.parent.name in ("_core", "_utils"):  # no re-exports: modules are used
+            assert not exported, where
+            continue
+        assert len(exported) == 1, f"{where} has no __all__"
+        assert exported[0] == sorted(exported[0]), f"{where}: __all__ is not sorted"

@@ -33,7 +33,7 @@ from .._version import __version__
 from ..preprocessing import ImagePreprocessor
 from ._convert import check_exportable, register
 
-__all__ = ["to_onnx", "DEFAULT_OPSET"]
+__all__ = ["DEFAULT_OPSET", "to_onnx"]
 
 #: ONNX opset of the exported graphs (onnxruntime 1.14 and later run it).
 DEFAULT_OPSET = 17
