@@ -6,10 +6,11 @@ numbers from one copy of the measuring code; :func:`markdown_table` formats
 the rows for both.
 """
 
+import io
 import os
+import pickle
 import tempfile
 import time
-import pickle
 import warnings
 
 import numpy as np
@@ -120,7 +121,7 @@ def fly_models(
 
 
 def model_size(model):
-    """Bytes of the model file of ``model``, as :func:`skdroso.io.save` writes it.
+    """Bytes of the model file of ``model``, and which format measured it.
 
     Parameters
     ----------
@@ -129,17 +130,22 @@ def model_size(model):
     Returns
     -------
     n_bytes : int
-        Size of the file :func:`skdroso.io.save` writes, or of the model's
-        pickle for a model that format does not store (the scikit-learn peers
-        of :func:`peer_models`).
+        Size of the file :func:`skdroso.io.save` writes, or of
+        ``pickle.dumps(model)`` for a model that format does not store (a
+        scikit-learn estimator compared with the fly models).
+
+    file_format : {"skdroso.io", "pickle"}
+        Which of the two was measured.
     """
     with tempfile.TemporaryDirectory() as folder:
         path = os.path.join(folder, "model")
         try:
             model_io.save(model, path)
         except TypeError:  # a class the skdroso format does not store
-            return len(pickle.dumps(model, protocol=pickle.HIGHEST_PROTOCOL))
-        return os.path.getsize(path)
+            buffer = io.BytesIO()
+            pickle.dump(model, buffer, protocol=pickle.HIGHEST_PROTOCOL)
+            return buffer.tell(), "pickle"
+        return os.path.getsize(path), "skdroso.io"
 
 
 class NearestReferenceClassifier(ClassifierMixin, BaseEstimator):
@@ -350,8 +356,8 @@ def evaluate_models(models, data, *, tolerance, recall="matches", fit=True, prog
         One per model: ``method``, ``pr_auc``, ``recall_at_1``,
         ``recall_at_5`` and ``recall_at_10`` (None where the model has no
         more places than K), ``recall_at_100_precision``, ``fit_s``,
-        ``ms_per_frame`` (one frame at a time, median) and ``size_bytes``
-        (see :func:`model_size`).
+        ``ms_per_frame`` (one frame at a time, median), ``size_bytes`` and
+        ``size_format`` (see :func:`model_size`).
 
     predictions : dict of str to tuple
         ``(y_pred, confidence)`` of the query traversal for each model, to
@@ -364,11 +370,13 @@ def evaluate_models(models, data, *, tolerance, recall="matches", fit=True, prog
             tolerance=tolerance, recall=recall, fit=fit, name=name, progress=progress,
         )
         predictions[name] = row.pop("y_pred"), row.pop("confidence")
+        size, size_format = model_size(model)
         rows.append({
             "method": name,
             **row,
             "ms_per_frame": ms_per_frame(model, data.X_query),
-            "size_bytes": model_size(model),
+            "size_bytes": size,
+            "size_format": size_format,
         })
     return rows, predictions
 
@@ -550,9 +558,9 @@ def resource_rows(
         time, median), ``ms_per_frame_batched`` (all rows in one call, divided
         by their number), ``fps`` (frames per second one at a time),
         ``fps_batched``, ``size_mb`` (MB of 10**6 bytes, see :func:`model_size`),
-        ``recall_at_1`` and ``pr_auc`` (matches, no tolerance) of the noisy
-        rows, and the paper's ``paper_ms``, ``paper_fps`` and ``paper_mb``
-        (None for the peers).
+        ``size_format``, ``recall_at_1`` and ``pr_auc`` (matches, no tolerance)
+        of the noisy rows, and the paper's ``paper_ms``, ``paper_fps`` and
+        ``paper_mb`` (None for the peers).
 
     Examples
     --------
@@ -589,7 +597,7 @@ def resource_rows(
             model.set_params(n_jobs=None)
         single = ms_per_frame(model, X_query, n_frames=50)
         _, batched = _timed(model.predict, X_query)
-        size = model_size(model)
+        size, size_format = model_size(model)
         figures = vpr_figures(model, X_query, y, tolerance=0, ks=())
         paper = PAPER_RESOURCES.get(name.split(" ")[0], {})
         rows.append({
@@ -600,6 +608,7 @@ def resource_rows(
             "fps": 1e3 / single,
             "fps_batched": n_places / batched,
             "size_mb": size / 1e6,
+            "size_format": size_format,
             "recall_at_1": figures["recall_at_1"],
             "pr_auc": figures["pr_auc"],
             **{key: paper.get(key) for key in ("paper_ms", "paper_fps", "paper_mb")},

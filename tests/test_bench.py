@@ -32,9 +32,10 @@ def test_model_size_of_a_peer_is_its_pickle():
     rng = np.random.default_rng(0)
     X, y = rng.random((20, 16)), np.arange(20)
     peer = NearestReferenceClassifier().fit(X, y)
-    assert model_size(peer) == len(pickle.dumps(peer, protocol=pickle.HIGHEST_PROTOCOL))
+    n_bytes = len(pickle.dumps(peer, protocol=pickle.HIGHEST_PROTOCOL))
+    assert model_size(peer) == (n_bytes, "pickle")
     fly = DrosoNetClassifier(n_neurons=8, max_iter=2).fit(X, y)
-    assert model_size(fly) > 8 * 20  # the skdroso.io file: its int8 weights at least
+    assert model_size(fly)[0] > 8 * 20  # the skdroso.io file: its int8 weights at least
 
 
 def test_bagging_peer_members_see_every_place():

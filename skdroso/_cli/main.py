@@ -6,7 +6,6 @@ import os
 import sys
 import textwrap
 
-
 from .._core.blas import one_blas_thread
 from .._version import __version__
 from .bench import add_bench_parser
@@ -125,6 +124,7 @@ def main(argv=None):
     try:
         # The matrices here are small (192 neurons x places): on a busy 2-core
         # machine, BLAS threads made the demo 7x slower (72 s against 10 s).
+        # The core's limit, so that the estimators' own limits nest in it.
         with one_blas_thread():
             return args.func(args)
     except BrokenPipeError:

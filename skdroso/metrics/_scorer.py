@@ -110,7 +110,8 @@ def predict_with_confidence(estimator, X, *, return_scores=False, **predict_para
     ------
     TypeError
         When the estimator has neither ``decision_function`` nor
-        ``predict_proba``: its predictions have no confidence.
+        ``predict_proba`` (its predictions have no confidence), or no
+        ``classes_`` naming their columns (it is not a classifier).
 
     See Also
     --------
@@ -119,19 +120,27 @@ def predict_with_confidence(estimator, X, *, return_scores=False, **predict_para
 
     Examples
     --------
-    >>> import numpy as np
+    A two-neighbour vote: each query's two nearest places share the score.
+
     >>> from sklearn.neighbors import KNeighborsClassifier
     >>> from skdroso.metrics import predict_with_confidence
-    >>> X, y = np.arange(4.0).reshape(-1, 1), np.arange(4)
-    >>> model = KNeighborsClassifier(n_neighbors=2).fit(X, y)
-    >>> y_pred, confidence = predict_with_confidence(model, [[0.2], [2.5]])
-    >>> y_pred, confidence
+    >>> route = [[0.0], [1.0], [2.0], [3.0]]  # one image (a number) per place
+    >>> model = KNeighborsClassifier(n_neighbors=2).fit(route, [0, 1, 2, 3])
+    >>> predict_with_confidence(model, [[0.2], [2.5]])
     (array([0, 2]), array([0.5, 0.5]))
     >>> predict_with_confidence(model, [[0.2]], return_scores=True)[2]
     array([[0.5, 0.5, 0. , 0. ]])
     """
     scores = _place_scores(estimator, X, **predict_params)
-    y_pred, confidence = _best_and_confidence(estimator.classes_, scores)
+    classes = getattr(estimator, "classes_", None)
+    if classes is None or len(classes) != scores.shape[1]:
+        raise TypeError(
+            f"{type(estimator).__name__} gives no place for each of its score columns"
+            " (classes_ missing or of another length): predict_with_confidence needs a"
+            " fitted classifier, whose classes_ name the columns of decision_function"
+            " or predict_proba."
+        )
+    y_pred, confidence = _best_and_confidence(classes, scores)
     if return_scores:
         return y_pred, confidence, scores
     return y_pred, confidence
@@ -275,7 +284,12 @@ default="pr_auc"
         ``n_jobs > 1``. ``scorer(estimator, X, y, groups=g)`` passes ``g``
         to the estimator's prediction method (the sequences of a
         :class:`~skdroso.sequence.SequenceMatcher`); under metadata routing,
-        ``scorer.set_score_request(groups=...)`` has a search pass it.
+        ``scorer.set_score_request(groups=...)`` has a search pass it. Until
+        then the scorer does not request ``groups``, so that a search's
+        ``groups`` go to its splitter alone, as without routing, for every
+        model: a search reads the scorer's request once, before it fits or
+        scores any model, so the request cannot depend on the model being a
+        sequence model.
 
     Examples
     --------
