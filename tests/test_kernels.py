@@ -12,11 +12,13 @@ from skdroso._core import kernels
 from skdroso._core.encoding import fly_projection_indices, n_connections, project
 from skdroso._core.kernels import (
     _MEMBER_BLOCK,
+    Int8Layers,
     Projection,
     available,
-    code_sums,
     floyd_indices,
     range_vote,
+    softmax_vote,
+    splitmix64,
 )
 from skdroso._core.stack import FlyStack
 
@@ -95,7 +97,7 @@ def test_compiled_stack_matches_reference_bit_for_bit(
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_samples", [1, 8, 9, 37])
+@pytest.mark.parametrize("n_samples", [1, 8, 9, 37, 64, 65, 130])  # blocks of 64 samples
 def test_lane_projection_is_the_sparse_product(n_samples):
     rng = np.random.default_rng(n_samples)
     parts = fly_projection_indices(257, 21, 0.1, [3, 4, 5])
@@ -127,35 +129,85 @@ def test_lane_projection_rejects_overflow_like_the_reference():
         project(X, numpy_reference(Projection, list(parts), 50))
 
 
+def _unit_layers(weights):
+    # logits with scale 1 and bias 0: the integer sums themselves
+    n_members, _, n_classes = weights.shape
+    return Int8Layers(weights, np.ones(n_members), np.zeros((n_members, n_classes)))
+
+
 @needs_kernels
 @pytest.mark.parametrize("n_active", [1, 258, 259, 600])
-def test_code_sums_exact_in_int16_and_int32(n_active):
+def test_int8_layers_exact_in_int16_and_int32(n_active):
     # above 258 ones, int16 could overflow: the kernel switches to int32
     rng = np.random.default_rng(n_active)
     n_neurons = 600
     weights = np.full((2, n_neurons, 3), 127, dtype=np.int8)
     weights[1] = -127
-    codes = np.zeros((40, 2, n_neurons), dtype=bool)  # batches too: FlyStack uses BLAS there
+    codes = np.zeros((40, 2, n_neurons), dtype=bool)  # batches too: the reference uses BLAS there
     for s in range(40):
         for m in range(2):
             codes[s, m, rng.choice(n_neurons, n_active, replace=False)] = True
-    sums = code_sums(weights, codes, n_active)
+    layers = _unit_layers(weights)
+    assert layers.compiled
+    sums = layers(codes)
+    reference = numpy_reference(_unit_layers, weights)
     for rows in (slice(0, 3), slice(None)):  # the reference's gathers, then BLAS
-        np.testing.assert_array_equal(
-            numpy_reference(code_sums, weights, codes[rows], n_active), sums[:, rows]
-        )
+        np.testing.assert_array_equal(reference(codes[rows]), sums[:, rows])
     expected = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
     np.testing.assert_array_equal(sums, expected.astype(np.float32))
     assert sums[0, 0, 0] == 127 * n_active
 
 
 @needs_kernels
-def test_code_sums_rejects_mismatched_input():
-    weights = np.zeros((2, 5, 3), dtype=np.int8)
-    with pytest.raises(ValueError, match="int8 weights and boolean codes"):
-        code_sums(weights.astype(np.int16), np.zeros((1, 2, 5), bool), 2)
-    with pytest.raises(ValueError, match="int8 weights and boolean codes"):
-        code_sums(weights, np.zeros((1, 3, 5), bool), 2)
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    # members, neurons, classes (blocks of 256, 128, 64 and ragged ends), samples
+    shape=st.tuples(st.integers(1, 4), st.integers(1, 50), st.integers(1, 700),
+                    st.integers(0, 6)),
+    density=st.floats(0.0, 1.0),
+)
+def test_int8_layers_match_plain_loops(seed, shape, density):
+    # the slow reference: the formula, one sample, member and class at a time,
+    # with codes of any number of ones (the numpy path's per-member gathers)
+    n_members, n_neurons, n_classes, n_samples = shape
+    rng = np.random.default_rng(seed)
+    weights = rng.integers(-127, 128, (n_members, n_neurons, n_classes), dtype=np.int8)
+    codes = rng.random((n_samples, n_members, n_neurons)) < density
+    scale = rng.uniform(1e-4, 1, n_members).astype(np.float32)
+    bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
+    fast = Int8Layers(weights, scale, bias)(codes)
+    assert fast.shape == (n_members, n_samples, n_classes) and fast.dtype == np.float32
+    expected = np.empty_like(fast)
+    for m in range(n_members):
+        for s in range(n_samples):
+            rows = np.flatnonzero(codes[s, m])
+            for k in range(n_classes):
+                total = np.float32(sum(int(weights[m, j, k]) for j in rows))
+                expected[m, s, k] = np.float32(total * scale[m]) + bias[m, k]
+    np.testing.assert_array_equal(fast, expected)
+    reference = numpy_reference(Int8Layers, weights, scale, bias)
+    np.testing.assert_array_equal(reference(codes), expected)
+
+
+@needs_kernels
+def test_int8_layers_pad_rows_to_the_kernel_alignment():
+    weights = np.arange(2 * 3 * 70, dtype=np.int64).reshape(2, 3, 70).astype(np.int8)
+    layers = _unit_layers(weights)
+    np.testing.assert_array_equal(layers.weights, weights)
+    assert layers.weights.base.shape == (2, 3, 128) and not layers.weights.base[..., 70:].any()
+    assert layers.nbytes == 2 * 3 * 128 + 2 * 4 + 2 * 70 * 4
+    assert numpy_reference(_unit_layers, weights).weights.base is None
+
+
+def test_int8_layers_reject_mismatched_input():
+    with pytest.raises(ValueError, match="needs int8 weights"):
+        _unit_layers(np.zeros((2, 5, 3), dtype=np.int16))
+    layers = _unit_layers(np.zeros((2, 5, 3), dtype=np.int8))
+    with pytest.raises(ValueError, match=r"boolean codes of shape \(n_samples, 2, 5\)"):
+        layers(np.zeros((1, 3, 5), bool))
+    with pytest.raises(ValueError, match="boolean codes"):
+        layers(np.zeros((1, 2, 5), np.uint8))
 
 
 @needs_kernels
@@ -168,10 +220,22 @@ def test_raw_kernels_check_buffer_lengths():
     with pytest.raises(ValueError, match="X has 80 bytes, expected 120"):
         _ckernels.project_one(X, 3, 10, lanes, 3, 1, F)
     with pytest.raises(ValueError, match="F has"):
-        _ckernels.project_many(X.T.copy(), 2, 10, lanes, 3, 1, np.zeros(3, np.float32))
+        _ckernels.project_many(np.zeros((10, 64), np.float32), 2, 10, lanes, 3, 1,
+                               np.zeros(3, np.float32))
+    one, zero = np.ones(1, np.float32), np.zeros(3, np.float32)
     with pytest.raises(ValueError, match="codes has"):
-        _ckernels.code_sums(np.zeros(6, np.int8), 1, 2, 3, np.zeros(3, np.uint8), 1, 1,
-                            np.zeros(3, np.float32))
+        _ckernels.logits(np.zeros(128, np.int8), 1, 2, 3, 64, np.zeros(3, np.uint8), 1, one,
+                         zero, zero)
+    with pytest.raises(ValueError, match="stride a multiple of 64"):
+        _ckernels.logits(np.zeros(6, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1, one,
+                         zero, zero)
+    mix = kernels._SPLITMIX64_C.copy()
+    with pytest.raises(ValueError, match="splitmix64 has 40 bytes, expected 48"):
+        _ckernels.floyd_indices(mix[:5], np.zeros(1, np.uint64), 1, 2, 4, 2,
+                                np.zeros(4, np.int32))
+    mix[4] = 64
+    with pytest.raises(ValueError, match="shifts must be below 64"):
+        _ckernels.floyd_indices(mix, np.zeros(1, np.uint64), 1, 2, 4, 2, np.zeros(4, np.int32))
     with pytest.raises(TypeError):
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
     with pytest.raises(ValueError, match="scores has"):
@@ -231,6 +295,54 @@ def test_compiled_vote_blocks_members_like_the_reference():
 
 
 @needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 3000), seed=st.integers(0, 2**32 - 1), scale=st.integers(-20, 20))
+def test_compiled_pairwise_sum_is_numpys(n, seed, scale):
+    # the fused vote's row sums must be numpy's to the bit: its pairwise order
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(seed)
+    rows = (rng.standard_normal((3, n)) * 2.0**scale).astype(np.float32)
+    for row, total in zip(rows, rows.sum(axis=1, keepdims=True)[:, 0]):
+        assert np.float32(_ckernels.pairwise_sum(row, n)) == total
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 20), st.integers(1, 4), st.integers(1, 300)),
+    r=st.integers(0, 310),
+    ties=st.booleans(),
+)
+def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
+    rng = np.random.default_rng(seed)
+    if ties:
+        # equal logits: equal maxima, and the first opens the window on both paths
+        logits = rng.integers(-2, 3, shape).astype(np.float32)
+    else:
+        logits = (rng.standard_normal(shape) * 10.0 ** rng.integers(-2, 3)).astype(np.float32)
+    scores = logits.copy()
+    f = softmax_vote(scores, r)
+    expected_scores = logits.copy()
+    expected = numpy_reference(softmax_vote, expected_scores, r)
+    assert f.dtype == np.float32
+    np.testing.assert_array_equal(f, expected)
+    np.testing.assert_array_equal(scores, expected_scores)  # the softmax, in place
+
+
+@needs_kernels
+def test_compiled_softmax_vote_needs_writable_scores():
+    from skdroso._core import _ckernels
+
+    scores = np.zeros(6, np.float32)
+    with pytest.raises(TypeError):
+        _ckernels.normalise_vote(scores.tobytes(), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
+    with pytest.raises(ValueError, match="A has 24 bytes, expected 28"):
+        _ckernels.shift_rows(scores, 1, 7)
+
+
+@needs_kernels
 def test_compiled_floyd_rejects_impossible_sizes():
     with pytest.raises(ValueError, match="need 1 <= c <= n_features"):
         floyd_indices(np.zeros(1, np.uint64), 3, 10, 11)
@@ -266,6 +378,31 @@ def test_splitmix64_constants_are_the_compiled_ones():
     np.testing.assert_array_equal(
         floyd_indices(seeds, 3, 5000, 40), numpy_reference(floyd_indices, seeds, 3, 5000, 40)
     )
+
+
+def test_splitmix64_constants_are_the_published_ones():
+    # Vigna's splitmix64.c: its first outputs from the state 0 (golden increments)
+    golden = np.uint64(kernels.SPLITMIX64_GOLDEN)
+    with np.errstate(over="ignore"):
+        states = np.arange(1, 4, dtype=np.uint64) * golden
+    assert [hex(int(v)) for v in splitmix64(states)] == [
+        "0xe220a8397b1dcdaf", "0x6e789e6aa1b965f4", "0x6c45d188009454f",
+    ]
+
+
+@needs_kernels
+def test_compiled_floyd_uses_the_constants_it_is_given():
+    # the C kernel holds no constant of its own: other constants, other pixels
+    from skdroso._core import _ckernels
+
+    seeds = np.arange(3, dtype=np.uint64)
+    out = np.empty((3, 4, 5), np.int32)
+    mix = kernels._SPLITMIX64_C.copy()
+    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
+    np.testing.assert_array_equal(out, numpy_reference(floyd_indices, seeds, 4, 50, 5))
+    mix[1] += np.uint64(2)
+    _ckernels.floyd_indices(mix, seeds, 3, 4, 50, 5, out)
+    assert not np.array_equal(out, numpy_reference(floyd_indices, seeds, 4, 50, 5))
 
 
 @needs_kernels

@@ -3,15 +3,18 @@
 This module is the only place that chooses between the two implementations
 of a loop; its callers (the encoding, the stacked inference, the vote) never
 ask which one runs. It is a leaf: it imports nothing from skdroso but the
-optional C extension ``skdroso._core._ckernels``.
+optional C extension ``skdroso._core._ckernels`` and the row softmax of
+:mod:`skdroso._core.softmax` (numpy only), the reference of :func:`softmax_vote`.
 
 ==================  ===========================  ===============================
 operation           numpy reference              compiled (``_ckernels``)
 ==================  ===========================  ===============================
 :func:`floyd_indices`  ``_floyd_indices_numpy``  ``floyd_indices``
 :class:`Projection`    scipy CSR product         ``project_one``/``project_many``
-:func:`code_sums`      gathers or BLAS           ``code_sums``, then BLAS
+:class:`Int8Layers`    gathers or BLAS, scaled   ``logits``
 :func:`range_vote`     ``_range_vote_numpy``     ``range_vote``
+:func:`softmax_vote`   softmax, then range_vote  ``shift_rows``, ``np.exp``,
+                                                 ``normalise_vote``
 ==================  ===========================  ===============================
 
 The extension is optional. Where it did not build (no compiler at install
@@ -21,8 +24,12 @@ close values:
 - a neuron's activation is the float32 sum of its pixels in the order of its
   indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
   exactly 1 performs the same additions);
-- logits are sums of int8 weights, exact in any order;
+- logits are sums of int8 weights, exact in any order, then one float32
+  multiplication and one addition, each rounded (the extension is compiled
+  with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
+- the fused softmax and vote subtracts the same maxima, runs numpy's own
+  ``exp``, and sums each row in numpy's pairwise order before dividing;
 - the pixels are drawn with the same integer arithmetic.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs,
@@ -39,6 +46,8 @@ from contextlib import contextmanager
 import numpy as np
 import scipy.sparse as sp
 
+from .softmax import softmax
+
 try:
     from . import _ckernels
 except ImportError:  # installed without a C compiler: numpy and scipy do the work
@@ -46,6 +55,8 @@ except ImportError:  # installed without a C compiler: numpy and scipy do the wo
 
 #: Neurons summed side by side by the frame-by-frame projection kernel.
 LANES = 8 if _ckernels is None else _ckernels.LANES
+#: Bytes to which :class:`Int8Layers` pads each row of classes for the kernel.
+ROW_ALIGN = 64 if _ckernels is None else _ckernels.ROW_ALIGN
 
 _UINT16_PIXELS = np.iinfo(np.uint16).max + 1
 
@@ -53,12 +64,11 @@ _UINT16_PIXELS = np.iinfo(np.uint16).max + 1
 # vectorised over rows (measured for 64 x 192 neurons: 0.93 against 1.6 ms per
 # row at 4 rows, equal at 8, 0.83 against 0.45 at 16).
 _ONE_MAX_ROWS = 8
-# Integer logits: below _KERNEL_ROWS images the compiled row sums are fastest
-# (0.36 ms per image for 64 members of 1000 places, whatever the number of
-# images); from there on one BLAS product per member is (0.35 ms per image at
-# 32 images, 0.24 at 128). Without the kernels, numpy's gathered row sums beat
-# BLAS up to _GATHER_MAX_ROWS images.
-_KERNEL_ROWS = 32
+# Integer logits: the compiled kernel is the fastest at every batch size (a
+# block of classes in registers; 64 members of 1000 places: 0.37-0.40 ms per
+# image alone, 0.21 in chunks of 128 against 0.27 for one BLAS product per
+# member). Without the kernels, numpy's gathered row sums beat BLAS up to
+# _GATHER_MAX_ROWS images.
 _GATHER_MAX_ROWS = 4
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
@@ -72,6 +82,13 @@ _FLOYD_BLOCK_ROWS = 1024
 SPLITMIX64_GOLDEN = 0x9E3779B97F4A7C15
 SPLITMIX64_STEPS = ((30, 0xBF58476D1CE4E5B9), (27, 0x94D049BB133111EB))
 SPLITMIX64_LAST_SHIFT = 31
+# the same constants as the C kernel takes them (it holds none of its own):
+# increment, the two multipliers, the three shifts
+_SPLITMIX64_C = np.array(
+    [SPLITMIX64_GOLDEN, *(m for _, m in SPLITMIX64_STEPS), *(s for s, _ in SPLITMIX64_STEPS),
+     SPLITMIX64_LAST_SHIFT],
+    dtype=np.uint64,
+)
 
 _backend = "auto"
 
@@ -136,8 +153,9 @@ def splitmix64(z):
     """SplitMix64 finaliser, applied elementwise to a uint64 array.
 
     A bijection of 64-bit integers computed with wrapping unsigned arithmetic,
-    so its output is the same on every machine (the C kernel uses the same
-    constants, see ``tests/test_kernels.py``).
+    so its output is the same on every machine. The constants above are the
+    only copy: :func:`floyd_indices` passes them to the C kernel, which holds
+    none.
 
     Parameters
     ----------
@@ -183,7 +201,7 @@ def floyd_indices(seeds, n_neurons, n_features, c):
     if not compiled():
         return _floyd_indices_numpy(seeds, n_neurons, n_features, c)
     out = np.empty((len(seeds), n_neurons, c), dtype=np.int32)
-    _ckernels.floyd_indices(seeds, len(seeds), n_neurons, n_features, c, out)
+    _ckernels.floyd_indices(_SPLITMIX64_C, seeds, len(seeds), n_neurons, n_features, c, out)
     return out
 
 
@@ -271,7 +289,11 @@ class Projection:
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
         else:
-            _ckernels.project_many(np.ascontiguousarray(X.T), *shape)
+            # the kernel's blocks of samples: rows of XT padded with zeros
+            stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
+            XT = np.zeros((self.n_features, stride), dtype=np.float32)
+            XT[:, :n_samples] = X.T
+            _ckernels.project_many(XT, *shape)
         return F[:, : self.n_neurons]
 
     @property
@@ -292,61 +314,106 @@ def _csr_projection(indices_list, n_features):
     return sp.csr_matrix((data, col, indptr), shape=(len(lengths), n_features), dtype=np.float32)
 
 
-def code_sums(weights, codes, n_active):
-    """Integer logits ``codes @ weights`` of every member, as float32.
+class Int8Layers:
+    """Stacked int8 output layers ``logits = (O @ Wq) * scale + b``, in the layout of their path.
 
-    Exact integer sums (the rows of int8 weights a binary code selects), so
-    the path taken (compiled row sums, numpy gathers, or one BLAS product per
-    member on integer-valued float32 weights) never changes a bit.
+    Compiled: each row of classes padded with zeros to a multiple of
+    ``ROW_ALIGN`` (64) bytes, so that the kernel's blocks of classes are
+    whole vectors; one pass adds the int8 rows a code selects (a block of
+    classes at a time, in registers), then scales and shifts the sums.
+    Reference: numpy gathers of the selected rows for a few codes, one BLAS
+    product per member on the integer-valued float32 weights for more, then
+    ``acc *= scale; acc += bias``. The sums are exact integers on both paths
+    and the scaling rounds twice on both (the extension is compiled with
+    ``-ffp-contract=off``, so no FMA fuses it): the same bits.
 
     Parameters
     ----------
     weights : ndarray of shape (n_members, n_neurons, n_classes), int8
-    codes : ndarray of shape (n_samples, n_members, n_neurons), bool
-        Binary codes with exactly ``n_active`` ones each.
-    n_active : int
-        Ones per code; up to 258 (``258 * 127 < 2**15``) the row sums run in
-        int16, above in int32.
+    scale : ndarray of shape (n_members,), float32
+    bias : ndarray of shape (n_members, n_classes), float32
 
-    Returns
-    -------
-    sums : ndarray of shape (n_members, n_samples, n_classes), float32
+    Attributes
+    ----------
+    compiled : bool
+        Whether the compiled kernel computes these logits.
+    weights : ndarray of shape (n_members, n_neurons, n_classes), int8
+        The weights (a view of the padded layout when compiled).
     """
-    n_members, n_neurons, n_classes = weights.shape
-    n_samples = codes.shape[0]
-    if weights.dtype != np.int8 or codes.dtype != bool or codes.shape[1:] != (
-        n_members,
-        n_neurons,
-    ):
-        raise ValueError("code_sums needs int8 weights and boolean codes of matching shapes.")
-    if compiled() and n_samples < _KERNEL_ROWS:
+
+    def __init__(self, weights, scale, bias):
+        if weights.dtype != np.int8 or weights.ndim != 3:
+            raise ValueError("Int8Layers needs int8 weights of shape (members, neurons, classes).")
+        n_members, n_neurons, n_classes = weights.shape
+        self.compiled = compiled()
+        if self.compiled:
+            stride = -(-n_classes // ROW_ALIGN) * ROW_ALIGN
+            self._padded = np.zeros((n_members, n_neurons, stride), dtype=np.int8)
+            self._padded[..., :n_classes] = weights
+            weights = self._padded[..., :n_classes]
+        self.weights = weights
+        self.scale = np.ascontiguousarray(scale, dtype=np.float32).reshape(n_members)
+        self.bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(n_members, n_classes)
+
+    def __call__(self, codes):
+        """Logits of binary codes, shape (n_members, n_samples, n_classes), float32.
+
+        Parameters
+        ----------
+        codes : ndarray of shape (n_samples, n_members, n_neurons), bool
+            Any number of ones per code (up to 258 the sums run in int16,
+            ``258 * 127 < 2**15``, above in int32).
+        """
+        n_members, n_neurons, n_classes = self.weights.shape
+        if codes.dtype != bool or codes.ndim != 3 or codes.shape[1:] != (n_members, n_neurons):
+            raise ValueError(
+                f"Int8Layers needs boolean codes of shape (n_samples, {n_members}, {n_neurons}),"
+                f" got {codes.dtype} {codes.shape}."
+            )
+        n_samples = codes.shape[0]
+        if not self.compiled:
+            acc = _code_sums_numpy(self.weights, codes)
+            acc *= self.scale[:, None, None]
+            acc += self.bias[:, None, :]
+            return acc
         out = np.empty((n_members, n_samples, n_classes), dtype=np.float32)
-        _ckernels.code_sums(
-            np.ascontiguousarray(weights), n_members, n_neurons, n_classes,
-            np.ascontiguousarray(codes).view(np.uint8), n_samples, n_active, out,
+        _ckernels.logits(
+            self._padded, n_members, n_neurons, n_classes, self._padded.shape[2],
+            np.ascontiguousarray(codes).view(np.uint8), n_samples, self.scale, self.bias, out,
         )
         return out
+
+    @property
+    def nbytes(self):
+        """Bytes of the layout (weights, scale and bias)."""
+        weights = self._padded if self.compiled else self.weights
+        return weights.nbytes + self.scale.nbytes + self.bias.nbytes
+
+
+def _code_sums_numpy(weights, codes):
+    # the reference of the compiled row sums: exact integer sums as float32,
+    # numpy gathers of each code's rows for a few codes, BLAS for more
     O = codes.transpose(1, 0, 2)
-    if not compiled() and n_samples <= _GATHER_MAX_ROWS:
-        return _gathered_sums(weights, O, n_active)
-    acc = np.empty((n_members, n_samples, n_classes), np.float32)
-    for m in range(n_members):
-        # integer-valued float32 weights: BLAS sums them exactly
-        np.matmul(O[m].astype(np.float32), weights[m].astype(np.float32), out=acc[m])
-    return acc
-
-
-def _gathered_sums(weights, O, n_active):
-    # the reference of the compiled row sums: gather each code's active rows
     n_members, n_samples = O.shape[:2]
     acc = np.empty((n_members, n_samples, weights.shape[2]), np.float32)
-    member = np.arange(n_members)[:, None]
+    if n_samples > _GATHER_MAX_ROWS:
+        for m in range(n_members):
+            # integer-valued float32 weights: BLAS sums them exactly
+            np.matmul(O[m].astype(np.float32), weights[m].astype(np.float32), out=acc[m])
+        return acc
+    counts = O.sum(axis=2)
     # int16 sums are twice as fast as int32 and exact while they cannot overflow
-    exact16 = n_active * np.iinfo(np.int8).max <= np.iinfo(np.int16).max
+    exact16 = counts.max(initial=0) * np.iinfo(np.int8).max <= np.iinfo(np.int16).max
     sum_dtype = np.int16 if exact16 else np.int32
+    member = np.arange(n_members)[:, None]
     for i in range(n_samples):
-        active = np.nonzero(O[:, i])[1].reshape(n_members, n_active)
-        acc[:, i] = weights[member, active].sum(axis=1, dtype=sum_dtype)
+        if (counts[:, i] == counts[0, i]).all():
+            # the same number of ones in every member's code (a FlyStack's): one gather
+            active = np.nonzero(O[:, i])[1].reshape(n_members, counts[0, i])
+            acc[:, i] = weights[member, active].sum(axis=1, dtype=sum_dtype)
+        else:
+            for m in range(n_members):
+                acc[m, i] = weights[m][O[m, i]].sum(axis=0, dtype=sum_dtype)
     return acc
 
 
@@ -391,6 +458,49 @@ def range_vote(scores, r):
     block = max(1, n_members) if unbounded else _MEMBER_BLOCK
     f = np.empty((n_queries, n_places), dtype=np.float32)
     _ckernels.range_vote(scores, n_members, n_queries, n_places, r, block, f)
+    return f
+
+
+def softmax_vote(logits, r):
+    """Every member's softmax scores, in place, and their range vote.
+
+    The same numbers as ``softmax`` of every row, then :func:`range_vote`,
+    bit for bit; compiled, the normalisation of each row and its vote run
+    while the row is in cache (one pass over the scores instead of four).
+
+    Parameters
+    ----------
+    logits : ndarray of shape (n_members, n_queries, n_places)
+        Overwritten with the softmax scores where C-contiguous (the compiled
+        path needs float32 C-contiguous logits; others take the reference).
+    r : int
+        Window half-width in places, at least 0.
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places)
+        The vote score of each query, in the dtype of ``logits``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import softmax_vote
+    >>> logits = np.log(np.array([[[1, 6, 2, 1]], [[1, 1, 1, 7]]], dtype=np.float32))
+    >>> softmax_vote(logits, r=1).round(2)
+    array([[0.1, 0.6, 0.3, 0.7]], dtype=float32)
+    """
+    n_members, n_queries, n_places = logits.shape
+    if not (
+        compiled() and logits.dtype == np.float32 and logits.flags.c_contiguous and n_places > 0
+    ):
+        scores = softmax(logits.reshape(-1, n_places), copy=False)
+        return range_vote(scores.reshape(logits.shape), r)
+    r = min(r, n_places)
+    block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
+    _ckernels.shift_rows(logits, n_members * n_queries, n_places)
+    np.exp(logits, out=logits)
+    f = np.empty((n_queries, n_places), dtype=np.float32)
+    _ckernels.normalise_vote(logits, n_members, n_queries, n_places, r, block, f)
     return f
 
 

@@ -8,11 +8,13 @@ single call encodes every member and computes every member's logits:
   the compiled kernel's lane layout (:mod:`skdroso._core.kernels`, 2 bytes per
   connection) or, where the kernels did not build, one scipy sparse matrix;
 - the int8 weights are stacked into one ``(n_members, n_neurons, n_classes)``
-  array. The logits are integer sums of the rows selected by the codes: for a
-  few images the compiled kernel (or, without it, numpy gathers), for a batch
-  one BLAS product per member on the integer-valued float32 weights. All give exactly the same integers (see
-  :mod:`skdroso._core.quantize`), so a frame gets the same scores alone or in a
-  batch, with or without the compiled kernels.
+  array (:class:`~skdroso._core.kernels.Int8Layers`). The logits are integer
+  sums of the rows selected by the codes, scaled and shifted: the compiled
+  kernel at any batch size or, without it, numpy gathers for a few images
+  and one BLAS product per member for a batch. All give exactly the same
+  integers (see :mod:`skdroso._core.quantize`) and the same scaled floats,
+  so a frame gets the same scores alone or in a batch, with or without the
+  compiled kernels.
 
 A single DrosoNet is a stack of one member: there is one inference path.
 """
@@ -20,7 +22,7 @@ A single DrosoNet is a stack of one member: there is one inference path.
 import numpy as np
 
 from .encoding import binarize_top, fly_projection_indices, project
-from .kernels import Projection, code_sums
+from .kernels import Int8Layers, Projection, softmax_vote
 from .softmax import softmax
 
 
@@ -53,7 +55,8 @@ class FlyStack:
         self.compiled = self._projection.compiled
         self.n_members, self.n_neurons, self.n_classes = weights.shape
         self.n_active = n_active
-        self.weights = weights
+        self._layers = None if scale is None else Int8Layers(weights, scale, bias)
+        self.weights = weights if scale is None else self._layers.weights
         self.scale = scale
         self.bias = bias
 
@@ -145,15 +148,24 @@ class FlyStack:
 
     def logits(self, X):
         """Logits of every member, shape (n_members, n_samples, n_classes), float32."""
-        codes = self._sample_codes(X)
-        if self.scale is None:
-            O = codes.transpose(1, 0, 2)
-            acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
-            return acc + self.bias[:, None, :]
-        acc = code_sums(self.weights, codes, self.n_active)
-        acc *= self.scale[:, None, None]
-        acc += self.bias[:, None, :]
-        return acc
+        return self.logits_of_codes(self._sample_codes(X))
+
+    def logits_of_codes(self, codes):
+        """Logits of codes ``(n_samples, n_members, n_neurons)``, as :meth:`logits`."""
+        if self._layers is not None:
+            return self._layers(codes)
+        O = codes.transpose(1, 0, 2)
+        acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
+        return acc + self.bias[:, None, :]
+
+    def vote(self, X, r):
+        """The members' range vote of every row, shape (n_samples, n_classes).
+
+        :func:`~skdroso._core.kernels.range_vote` of :meth:`proba`, the same
+        bits, with the softmax and the vote fused
+        (:func:`~skdroso._core.kernels.softmax_vote`).
+        """
+        return softmax_vote(self.logits(X), r)
 
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
