@@ -52,7 +52,7 @@ import numpy as np
 from sklearn.pipeline import make_pipeline
 
 from _common import header, markdown_table
-from skdroso import DrosoNetClassifier, VotingDrosoEnsemble, io
+from skdroso import VotingDrosoEnsemble, io
 from skdroso.exceptions import ModelFileError
 from skdroso.preprocessing import ImagePreprocessor
 
