@@ -121,7 +121,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         self.loss_ = loss_curve[-1]
         self.n_iter_ = len(loss_curve)
         # the projection's indices are at hand: the stack need not draw them again
-        self._reset_derived_state(stack=FlyStack.from_classifiers([self], [indices]))
+        self._reset_derived_state(indices=indices)
         return self
 
     @_fit_context(prefer_skip_nested_validation=True)
@@ -308,7 +308,13 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
             )
 
     def _stack(self):
-        return self._derived_value("stack", lambda: FlyStack.from_classifiers([self]))
+        return self._derived_value("stack", self._build_stack)
+
+    def _build_stack(self):
+        # the projection fit drew, while at hand (an ensemble drops it unused:
+        # it stacks its members itself); drawn again from the seed otherwise
+        indices = self._derived.pop("indices", None)
+        return FlyStack.from_classifiers([self], None if indices is None else [indices])
 
     def _validated(self, X):
         check_is_fitted(self)

@@ -6,16 +6,14 @@ ask which one runs. It is a leaf: it imports nothing from skdroso but the
 optional C extension ``skdroso._core._ckernels`` and the row softmax of
 :mod:`skdroso._core.softmax` (numpy only), the reference of :func:`softmax_vote`.
 
-==================  ===========================  ===============================
-operation           numpy reference              compiled (``_ckernels``)
-==================  ===========================  ===============================
-:func:`floyd_indices`  ``_floyd_indices_numpy``  ``floyd_indices``
-:class:`Projection`    scipy CSR product         ``project_one``/``project_many``
-:class:`Int8Layers`    gathers or BLAS, scaled   ``logits``
-:func:`range_vote`     ``_range_vote_numpy``     ``range_vote``
-:func:`softmax_vote`   softmax, then range_vote  ``shift_rows``, ``np.exp``,
-                                                 ``normalise_vote``
-==================  ===========================  ===============================
+Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
+
+- :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
+- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
+- :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``;
+- :func:`range_vote`: ``_range_vote_numpy``; ``range_vote``;
+- :func:`softmax_vote`: the softmax, then :func:`range_vote`; ``shift_rows``,
+  numpy's ``exp``, ``normalise_vote``.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
