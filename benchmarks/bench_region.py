@@ -24,6 +24,14 @@ traversal with ``lateral`` 0, 4 and 8, ``VotingDrosoEnsemble`` against the
 default regions with as many members (``--per-region`` first value per
 region), both ``region_norm`` values; seeds ``--seeds``.
 
+``--views``: shifted views of the images, with the default members
+otherwise: ``train_shifts`` (every member also trained on its region of
+the references moved sideways, uniformly or with a ground plane's parallax,
+``shift_horizon=1/3``) and ``query_shifts`` (every member also reads the
+query moved), on the seeds ``--seeds``; Nordland as in ``--sweep`` (the
+first ``--nordland-places``). The query rows reuse the unshifted members
+(cache); each ``train_shifts`` row trains its own.
+
 ``--final``: the library defaults ``RegionDrosoEnsemble()`` against
 ``VotingDrosoEnsemble()`` (64 members; ``--no-baseline`` leaves it out) on
 the seeds ``--seeds``, and the default members with ``region_norm=None``,
@@ -38,6 +46,7 @@ models in turn on each frame (both see the same load of a shared machine),
 
     python benchmarks/bench_region.py --sweep --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --lateral --seeds 0 1 2 3 4
+    python benchmarks/bench_region.py --views --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --resources --repeats 2
 """
@@ -77,6 +86,20 @@ NORMS = {"zscore": "zscore", "none": None}
 KEYS = ("recall_at_1", "pr_auc_matches", "pr_auc_queries")
 LATERAL = 4
 SHIFTS = (-4, 0, 4)
+GROUND = 1 / 3  # the horizon of make_traversals' lateral condition
+#: label -> parameters of the shifted views (the default members otherwise)
+VIEWS = {
+    "none (the defaults)": {},
+    "train_shifts=(-1, 0, 1)": {"train_shifts": (-1, 0, 1)},
+    "train_shifts=(-4, 0, 4)": {"train_shifts": (-4, 0, 4)},
+    "train_shifts=(-4, 0, 4), ground": {"train_shifts": (-4, 0, 4), "shift_horizon": GROUND},
+    "query_shifts=(-1, 0, 1)": {"query_shifts": (-1, 0, 1)},
+    "query_shifts=(-4, 0, 4)": {"query_shifts": (-4, 0, 4)},
+    "query_shifts=(-4, 0, 4), ground": {"query_shifts": (-4, 0, 4), "shift_horizon": GROUND},
+    "query_shifts=(-8, 0, 8), ground": {"query_shifts": (-8, 0, 8), "shift_horizon": GROUND},
+    "query_shifts=(0, 4)": {"query_shifts": (0, 4)},
+    "query_shifts=(-4, 0)": {"query_shifts": (-4, 0)},
+}
 
 
 def synthetic(lateral=LATERAL):
@@ -194,6 +217,25 @@ def lateral(args):
     ]))
 
 
+def views(args, memory):
+    for name, data in datasets(args.data, args.nordland_places):
+        places = len(np.unique(data[1]))
+        print(f"\n### {name} ({places} places): shifted views, seeds {args.seeds}\n", flush=True)
+        rows = []
+        for label, params in VIEWS.items():
+            runs = runs_of(lambda seed: RegionDrosoEnsemble(
+                random_state=seed, n_jobs=2, memory=memory, **params), data, args.seeds)
+            row = median_rows(runs, KEYS)
+            row.update(views=label, fit_s=float(np.median([run["fit_s"] for run in runs])))
+            rows.append(row)
+            print(f"  {label}: {row['recall_at_1_text']}, {row['pr_auc_matches_text']}"
+                  f" (fit {row['fit_s']:.1f} s)", flush=True)
+        print()
+        print(markdown_table(rows, [
+            ("views", "views", ""), *MEDIAN_COLUMNS, ("fit_s", "fit (s)", ".1f"),
+        ]))
+
+
 def final(args, memory):
     models = {
         "VotingDrosoEnsemble() (64 members)": lambda seed: VotingDrosoEnsemble(
@@ -275,12 +317,13 @@ def main():
     mode.add_argument("--final", action="store_true")
     mode.add_argument("--resources", action="store_true")
     mode.add_argument("--lateral", action="store_true")
+    mode.add_argument("--views", action="store_true")
     parser.add_argument("--data", nargs="+", default=["nordland", "corridor", "synthetic"],
                         choices=["nordland", "corridor", "synthetic"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--per-region", nargs="+", type=int, default=[16, 8])
     parser.add_argument("--nordland-places", type=int, default=300,
-                        help="--sweep: the first places of Nordland 1000-1999 used")
+                        help="--sweep, --views: the first places of Nordland 1000-1999 used")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--frames", type=int, default=300,
                         help="--resources: frames timed per model and repeat")
@@ -292,10 +335,12 @@ def main():
     print(header())
     if args.sweep:
         sweep(args)
-    elif args.final or args.lateral:
+    elif args.final or args.lateral or args.views:
         with tempfile.TemporaryDirectory(prefix="skdroso-region-") as tmp:
             if args.final:
                 final(args, Memory(tmp, verbose=0))
+            elif args.views:
+                views(args, Memory(tmp, verbose=0))
             else:
                 args.memory = Memory(tmp, verbose=0)
                 lateral(args)

@@ -141,11 +141,66 @@ def region_pixels(box, image_shape):
     return (rows + np.arange(left, right)).ravel()
 
 
-class _RegionMember(BaseEstimator):
-    """A member during fit: ``estimator`` fitted on the columns ``columns`` of X.
+def _horizon_share(height, horizon):
+    """Share of a shift each image row takes: 1 everywhere, or 0 down to ``horizon``.
 
-    Only the ensemble's fit sees it (its parameters key the member cache); the
-    fitted ensemble keeps the inner classifiers.
+    ``horizon`` None: every row moves by the whole shift. Otherwise rows at
+    or above ``horizon * (height - 1)`` stay and the share grows linearly
+    to 1 at the bottom row (the ground of a camera moved to the side).
+    """
+    if horizon is None:
+        return np.ones(height)
+    top = horizon * (height - 1)
+    rows = np.arange(height, dtype=np.float64)
+    return np.clip((rows - top) / max(height - 1 - top, 1e-9), 0, 1)
+
+
+def shifted_view_columns(image_shape, shift, horizon=None):
+    """Columns of ``X`` that make each row-major image moved ``shift`` pixels left.
+
+    ``X[:, shifted_view_columns(shape, d)]`` is every image of ``X`` moved
+    ``d`` pixels to the left (right for ``d < 0``), its edge columns
+    repeated. With ``horizon`` (a fraction of the height from the top),
+    each row moves by its share of ``d`` (rounded to a pixel): nothing at
+    and above the horizon, ``d`` at the bottom row, as the near ground
+    moves when the camera is moved sideways and the far scene does not.
+
+    Examples
+    --------
+    >>> from skdroso._region import shifted_view_columns
+    >>> shifted_view_columns((2, 4), 1).reshape(2, 4).tolist()
+    [[1, 2, 3, 3], [5, 6, 7, 7]]
+    >>> shifted_view_columns((3, 4), -2, horizon=0.0).reshape(3, 4).tolist()
+    [[0, 1, 2, 3], [4, 4, 5, 6], [8, 8, 8, 9]]
+    """
+    height, width = image_shape
+    offsets = np.rint(shift * _horizon_share(height, horizon)).astype(np.int64)
+    cols = np.clip(np.arange(width) + offsets[:, None], 0, width - 1)
+    return (np.arange(height)[:, None] * width + cols).ravel()
+
+
+def _check_shifts(name, shifts, width):
+    """Refuse ``shifts`` unless they are distinct int offsets inside the image width."""
+    if not (
+        len(shifts) > 0
+        and all(isinstance(d, Integral) and not isinstance(d, bool) for d in shifts)
+        and len(set(shifts)) == len(shifts)
+        and all(abs(d) < max(width, 1) for d in shifts)  # width 0: empty X, refused later
+    ):
+        raise ValueError(
+            f"{name} must be distinct ints, horizontal offsets in pixels smaller"
+            f" than the image width {width} (e.g. (0,) or (-4, 0, 4)); got"
+            f" {shifts!r}."
+        )
+
+
+class _RegionMember(BaseEstimator):
+    """A member during fit: ``estimator`` fitted on views ``columns`` of X.
+
+    ``columns`` is ``(n_views, n_region_pixels)``: every view (the region,
+    and the region of shifted copies of the image) is one more sample of
+    each row's place. Only the ensemble's fit sees it (its parameters key
+    the member cache); the fitted ensemble keeps the inner classifiers.
     """
 
     def __init__(self, estimator=None, columns=None):
@@ -154,11 +209,13 @@ class _RegionMember(BaseEstimator):
 
     def fit(self, X, y, sample_weight=None):
         member = clone(self.estimator)
-        X = X[:, self.columns]
+        views = np.atleast_2d(self.columns)
+        X = np.concatenate([X[:, view] for view in views])
+        y = np.tile(y, len(views))
         if sample_weight is None:
             member.fit(X, y)
         else:
-            member.fit(X, y, sample_weight=sample_weight)
+            member.fit(X, y, sample_weight=np.tile(sample_weight, len(views)))
         self.estimator_ = member
         self.classes_ = member.classes_
         return self
@@ -241,10 +298,33 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
     query_shifts : tuple of int, default=(0,)
         Horizontal offsets, in pixels, at which every member also reads its
         region of the query (the image moved left by the offset, its edge
-        columns repeated); each view votes as one more member. ``(-4, 0,
-        4)`` helps where the query is seen from a little to the side (the
-        Corridor data) and costs where it is not (Nordland), at three times
-        the time per frame; see :doc:`/user_guide/regions`.
+        columns repeated; see ``shift_horizon``); each view votes as one more
+        member. ``(-4, 0, 4)`` helps where the query is seen from a little
+        to the side (the Corridor data) and costs where it is not
+        (Nordland), at three times the time per frame; see
+        :doc:`/user_guide/regions`.
+
+    train_shifts : tuple of int, default=(0,)
+        Horizontal offsets, in pixels, at which every member also trains on
+        its region of the reference images (moved as for ``query_shifts``):
+        each view is one more sample of its image's place, with its
+        ``sample_weight``. ``(0,)`` trains on the images as they are; ``(-2,
+        0, 2)`` trains every member on three views of each place, at about
+        three times the fit time (the trainer's cost grows with samples x
+        places) and no cost per frame or in file size. Measured, it made
+        each member a little more tolerant of a sideways shift but the
+        members' errors more alike, and the ensemble worse on every data set
+        of the results page; see :doc:`/user_guide/regions`.
+
+    shift_horizon : float in [0, 1] or None, default=None
+        How the views of ``query_shifts`` and ``train_shifts`` move. ``None``:
+        every row by the whole offset. A float: the parallax of a camera
+        moved sideways over flat ground, the horizon at that fraction of the
+        height from the top: rows at and above it stay (far away), the
+        offset grows linearly to its whole value at the bottom row (the
+        ground beside the camera), each row's offset rounded to a pixel.
+        ``1/3`` is the ``lateral`` condition of
+        :func:`~skdroso.datasets.make_traversals`.
 
     vote_range : int, float or None, default=0.5
         Half-width ``r`` of each candidate's window, as in
@@ -252,9 +332,11 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
     memory : str, joblib.Memory or None, default=None
         Cache of member fits, keyed by the member's parameters (its seed and
-        its region's pixels included) and the data: refitting with other
-        ``vote_range``, ``n_candidates``, ``region_norm``, ``query_shifts`` or
-        fewer ``n_estimators_per_region`` reuses the members already trained.
+        the pixels of its training views included) and the data: refitting
+        with other ``vote_range``, ``n_candidates``, ``region_norm``,
+        ``query_shifts`` (and ``shift_horizon`` where ``train_shifts`` is
+        ``(0,)``) or fewer ``n_estimators_per_region`` reuses the members
+        already trained.
 
     {n_jobs}
 
@@ -350,6 +432,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         "n_estimators_per_region": [Interval(Integral, 1, None, closed="left")],
         "region_norm": [StrOptions({"zscore"}), None],
         "query_shifts": [tuple, list],
+        "train_shifts": [tuple, list],
+        "shift_horizon": [Interval(Real, 0, 1, closed="both"), None],
     }
 
     def __init__(
@@ -362,6 +446,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         n_candidates=3,
         region_norm="zscore",
         query_shifts=(0,),
+        train_shifts=(0,),
+        shift_horizon=None,
         vote_range=0.5,
         memory=None,
         n_jobs=None,
@@ -376,6 +462,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         self.n_candidates = n_candidates
         self.region_norm = region_norm
         self.query_shifts = query_shifts
+        self.train_shifts = train_shifts
+        self.shift_horizon = shift_horizon
         self.vote_range = vote_range
         self.memory = memory
         self.n_jobs = n_jobs
@@ -406,18 +494,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
     def _layout(self, n_features):
         shape = self._resolve_shape(n_features)
         boxes = region_boxes(self.regions, shape, self.overlap)
-        shifts = self.query_shifts
-        if not (
-            len(shifts) > 0
-            and all(isinstance(d, Integral) and not isinstance(d, bool) for d in shifts)
-            and len(set(shifts)) == len(shifts)
-            and all(abs(d) < max(shape[1], 1) for d in shifts)
-        ):
-            raise ValueError(
-                "query_shifts must be distinct ints, horizontal offsets in pixels smaller"
-                f" than the image width {shape[1]} (e.g. (0,) or (-4, 0, 4)); got"
-                f" {shifts!r}."
-            )
+        for name in ("query_shifts", "train_shifts"):
+            _check_shifts(name, getattr(self, name), shape[1])
         return shape, boxes
 
     @_fit_context(prefer_skip_nested_validation=False)
@@ -471,7 +549,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
     def _member_jobs(self, base, seeds, layout=None):
         shape, boxes = layout or self._layout(self.n_features_in_)
-        columns = [region_pixels(box, shape) for box in boxes]
+        views = [shifted_view_columns(shape, d, self.shift_horizon) for d in self.train_shifts]
+        columns = [np.stack([view[region_pixels(box, shape)] for view in views]) for box in boxes]
         return [
             _seeded_member(_RegionMember(base, columns[k % len(boxes)]), seed)
             for k, seed in enumerate(seeds)
@@ -531,12 +610,6 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
             ]
         ).astype(np.float32, copy=False)
 
-    def _shifted_columns(self, shift):
-        """Columns of ``X`` that make the image moved ``shift`` pixels left, edges repeated."""
-        height, width = self.image_shape_
-        cols = np.clip(np.arange(width) + shift, 0, width - 1)
-        return (np.arange(height)[:, None] * width + cols).ravel()
-
     def _member_scores(self, X):
         """Scores of every member at every query shift, shift by shift.
 
@@ -545,7 +618,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         moved by ``query_shifts[t]`` pixels.
         """
         parts = [
-            self._region_scores(X if shift == 0 else X[:, self._shifted_columns(shift)])
+            self._region_scores(X if shift == 0 else X[:, shifted_view_columns(self.image_shape_, shift, self.shift_horizon)])
             for shift in self.query_shifts
         ]
         return parts[0] if len(parts) == 1 else np.concatenate(parts)

@@ -12,7 +12,7 @@ from test_ensemble import CountingDrosoNet, n_fits
 from test_vote import reference_candidate_vote
 
 from skdroso import DrosoNetClassifier, RegionDrosoEnsemble, VotingDrosoEnsemble, io
-from skdroso._region import region_boxes, region_pixels
+from skdroso._region import region_boxes, region_pixels, shifted_view_columns
 from skdroso.preprocessing import ImagePreprocessor
 
 SHAPE = (8, 16)  # the 128 pixels of the shared ``route`` fixture as an image
@@ -134,20 +134,85 @@ def test_region_normalised_vote_equals_the_reference(ensemble, route, shifts):
     assert np.all(proba >= 0)
 
 
-def test_query_shifts_read_the_region_moved_sideways(ensemble, route):
-    # member k at shift t sees its region of the query moved t pixels, edges repeated
+def reference_moved(rows, shape, shift, horizon=None):
+    """Each row-major image of ``rows`` moved ``shift`` pixels left, row by row (plain loops).
+
+    Row ``r`` moves by ``round(shift * share_r)``, its edge pixels repeated:
+    ``share_r = 1`` without a horizon, else 0 down to the horizon row
+    ``horizon * (height - 1)`` and rising linearly to 1 at the bottom row.
+    """
+    height, width = shape
+    images = rows.reshape(len(rows), height, width)
+    moved = np.empty_like(images)
+    for r in range(height):
+        if horizon is None:
+            share = 1.0
+        else:
+            top = horizon * (height - 1)
+            share = min(1.0, max(0.0, (r - top) / max(height - 1 - top, 1e-9)))
+        offset = round(shift * share)
+        for c in range(width):
+            moved[:, r, c] = images[:, r, min(max(c + offset, 0), width - 1)]
+    return moved.reshape(len(rows), -1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 9), st.integers(1, 9), st.integers(-8, 8),
+    st.one_of(st.none(), st.floats(0, 1)),
+)
+def test_shifted_view_columns_move_each_row_by_its_share(height, width, shift, horizon):
+    rows = np.arange(3 * height * width, dtype=np.float64).reshape(3, -1)
+    columns = shifted_view_columns((height, width), shift, horizon)
+    np.testing.assert_array_equal(
+        rows[:, columns], reference_moved(rows, (height, width), shift, horizon)
+    )
+
+
+@pytest.mark.parametrize("horizon", [None, 0.5])
+def test_query_shifts_read_the_region_moved_sideways(ensemble, route, horizon):
+    # member k at shift t sees its region of the query moved t pixels, edges
+    # repeated (with a horizon: the rows below it, by their share)
     X, y, query = route
-    model = clone(ensemble).set_params(query_shifts=(0, 2, -1)).fit(X, y)
+    model = clone(ensemble).set_params(query_shifts=(0, 2, -3), shift_horizon=horizon).fit(X, y)
     scores = model._member_scores(query[:4])
-    images = query[:4].reshape(4, *SHAPE)
     n = len(model.estimators_)
-    for t, shift in enumerate((0, 2, -1)):
-        moved = images[:, :, np.clip(np.arange(SHAPE[1]) + shift, 0, SHAPE[1] - 1)]
-        np.testing.assert_array_equal(
-            scores[t * n : (t + 1) * n], own_scores(model, moved.reshape(4, -1))
-        )
+    for t, shift in enumerate((0, 2, -3)):
+        moved = reference_moved(query[:4], SHAPE, shift, horizon)
+        np.testing.assert_array_equal(scores[t * n : (t + 1) * n], own_scores(model, moved))
     # a shifted view is not the unshifted one (the test would pass without shifts otherwise)
     assert not np.array_equal(scores[:n], scores[n : 2 * n])
+    if horizon is not None:  # the rows above the horizon do not move: the top band reads them
+        top = [k for k, r in enumerate(model.member_regions_)
+               if model.regions_[r][1] <= horizon * (SHAPE[0] - 1)]
+        assert top
+        np.testing.assert_array_equal(scores[top], scores[[n + k for k in top]])
+
+
+@pytest.mark.parametrize("horizon", [None, 0.25])
+def test_train_shifts_train_every_member_on_the_shifted_references(route, horizon):
+    # each member's training set is its region of every reference at every
+    # train shift, each view one more sample of the row's place (weights too)
+    X, y, query = route
+    weights = np.linspace(0.5, 2, len(y))
+    shifts = (0, 3, -2)
+    model = make(regions=(2, 1), train_shifts=shifts, shift_horizon=horizon).fit(
+        X, y, sample_weight=weights
+    )
+    views = np.concatenate([reference_moved(X, SHAPE, d, horizon) for d in shifts])
+    for member, region in zip(model.estimators_, model.member_regions_):
+        columns = region_pixels(model.regions_[region], SHAPE)
+        expected = clone(member).fit(
+            views[:, columns], np.tile(y, len(shifts)), sample_weight=np.tile(weights, 3)
+        )
+        np.testing.assert_array_equal(member.weights_, expected.weights_)
+        np.testing.assert_array_equal(member.intercept_, expected.intercept_)
+    # the views changed what the members learned, and prediction reads the query as is
+    plain = make(regions=(2, 1)).fit(X, y, sample_weight=weights)
+    assert not np.array_equal(plain.estimators_[0].weights_, model.estimators_[0].weights_)
+    np.testing.assert_array_equal(model._member_scores(query), own_scores(model, query))
+    one = np.concatenate([model.predict_proba(query[i : i + 1]) for i in range(5)])
+    np.testing.assert_array_equal(one, model.predict_proba(query[:5]))
 
 
 def test_single_frames_equal_the_batch_exactly(ensemble, route):
@@ -213,6 +278,11 @@ def test_memory_reuses_members_across_candidates_and_members_per_region(tmp_path
     make(n_estimators_per_region=3, regions=(1, 2), memory=memory,
          estimator=params["estimator"]).fit(X, y)
     assert n_fits(log) == 6 + 4 + 6  # the uncached fit, then other regions: other members
+    # a horizon without train shifts trains the same members; train shifts other ones
+    make(n_estimators_per_region=3, shift_horizon=0.5, **params).fit(X, y)
+    assert n_fits(log) == 16
+    make(n_estimators_per_region=3, train_shifts=(0, 1), **params).fit(X, y)
+    assert n_fits(log) == 22
     assert first.seeds_[:4] == fewer.seeds_
 
 
@@ -247,11 +317,12 @@ def test_bad_regions_are_clear_errors(regions, message, route):
         make(regions=regions).fit(X, y)
 
 
+@pytest.mark.parametrize("name", ["query_shifts", "train_shifts"])
 @pytest.mark.parametrize("shifts", [(), (0, 0), (0.5,), (16,), (True,)])
-def test_bad_query_shifts_are_clear_errors(shifts, route):
+def test_bad_shifts_are_clear_errors(name, shifts, route):
     X, y, _ = route
-    ens = make(query_shifts=shifts)
-    with pytest.raises(ValueError, match="query_shifts must be distinct ints"):
+    ens = make(**{name: shifts})
+    with pytest.raises(ValueError, match=f"{name} must be distinct ints"):
         ens.fit(X, y)
     assert not [key for key in vars(ens) if key.endswith("_")]  # nothing half-fitted
 
@@ -264,6 +335,10 @@ def test_bad_parameter_types_are_parameter_errors(route):
         make(regions="bands").fit(X, y)
     with pytest.raises(InvalidParameterError, match="'region_norm' parameter"):
         make(region_norm="max").fit(X, y)
+    with pytest.raises(InvalidParameterError, match="'shift_horizon' parameter"):
+        make(shift_horizon=1.5).fit(X, y)
+    with pytest.raises(InvalidParameterError, match="'train_shifts' parameter"):
+        make(train_shifts=2).fit(X, y)
 
 
 @pytest.mark.parametrize(
