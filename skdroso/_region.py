@@ -27,6 +27,7 @@ from ._ensemble import VotingDrosoEnsemble, _seeded_member
 from ._core.stack import FlyStack
 from ._core.vote import candidate_vote, candidate_vote_bytes, standardised_sum
 from ._utils.docstrings import fill_doc
+from ._utils.images import parallax_share
 
 
 def _grid_cells(n_rows, n_cols, height, width):
@@ -141,20 +142,6 @@ def region_pixels(box, image_shape):
     return (rows + np.arange(left, right)).ravel()
 
 
-def _horizon_share(height, horizon):
-    """Share of a shift each image row takes: 1 everywhere, or 0 down to ``horizon``.
-
-    ``horizon`` None: every row moves by the whole shift. Otherwise rows at
-    or above ``horizon * (height - 1)`` stay and the share grows linearly
-    to 1 at the bottom row (the ground of a camera moved to the side).
-    """
-    if horizon is None:
-        return np.ones(height)
-    top = horizon * (height - 1)
-    rows = np.arange(height, dtype=np.float64)
-    return np.clip((rows - top) / max(height - 1 - top, 1e-9), 0, 1)
-
-
 def shifted_view_columns(image_shape, shift, horizon=None):
     """Columns of ``X`` that make each row-major image moved ``shift`` pixels left.
 
@@ -174,7 +161,7 @@ def shifted_view_columns(image_shape, shift, horizon=None):
     [[0, 1, 2, 3], [4, 4, 5, 6], [8, 8, 8, 9]]
     """
     height, width = image_shape
-    offsets = np.rint(shift * _horizon_share(height, horizon)).astype(np.int64)
+    offsets = np.rint(shift * parallax_share(height, horizon)).astype(np.int64)
     cols = np.clip(np.arange(width) + offsets[:, None], 0, width - 1)
     return (np.arange(height)[:, None] * width + cols).ravel()
 
@@ -272,10 +259,10 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         ``ImagePreprocessor()`` (``size=(64, 32)``, width first). ``None``
         takes every row as a one-pixel-high image ``(1, n_features)``.
 
-    overlap : float, default=0.5
+    overlap : float, default=0.7
         Each grid cell grows by this fraction of its height and width on each
         side (clipped to the image): the default bands of 32-pixel-high
-        images are rows 0-14, 5-25 and 16-31.
+        images are rows 0-16, 3-27 and 14-31.
 
     n_estimators_per_region : int, default=32
         Members trained on each region (the defaults: 96 members in all).
@@ -441,7 +428,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         estimator=None,
         regions=(3, 1),
         image_shape=(32, 64),
-        overlap=0.5,
+        overlap=0.7,
         n_estimators_per_region=32,
         n_candidates=3,
         region_norm="zscore",

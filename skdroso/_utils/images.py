@@ -74,3 +74,25 @@ def bgr_to_rgb(image):
     if image.ndim == 3 and image.shape[2] == 4:
         return cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
     return image
+
+
+def parallax_share(height, horizon):
+    """Share of a sideways camera shift each image row sees: 0 to 1, shape (height,).
+
+    The parallax of a ground plane: rows at and above the horizon (row
+    ``horizon * (height - 1)``, ``horizon`` a fraction of the height from the
+    top) are far away and do not move; below it the share grows linearly to
+    1 at the bottom row, the ground beside the camera. ``horizon=None`` is a
+    uniform shift: 1 for every row.
+
+    Examples
+    --------
+    >>> from skdroso._utils.images import parallax_share
+    >>> parallax_share(4, 1 / 3).round(2).tolist()
+    [0.0, 0.0, 0.5, 1.0]
+    """
+    if horizon is None:
+        return np.ones(height)
+    top = horizon * (height - 1)
+    rows = np.arange(height, dtype=np.float64)
+    return np.clip((rows - top) / max(height - 1 - top, 1e-9), 0, 1)

@@ -9,7 +9,7 @@ import numpy as np
 from sklearn.utils import Bunch, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 
-from .._utils.images import read_image
+from .._utils.images import parallax_share, read_image
 
 _NEUTRAL = {
     "gain": 1.0,
@@ -129,18 +129,11 @@ def _crops(panorama, corners, crop_shape, image_size):
 _HORIZON = 1 / 3
 
 
-def _parallax(height):
-    """Share of the lateral shift each image row sees, shape (height,): 0 to 1."""
-    horizon = _HORIZON * (height - 1)
-    rows = np.arange(height, dtype=np.float64)
-    return np.clip((rows - horizon) / max(height - 1 - horizon, 1e-9), 0, 1)
-
-
 def _lateral_crops(panorama, corners, crop_shape, image_size, shifts):
     """The crops of :func:`_crops`, each seen from ``shifts`` output pixels to the side.
 
     ``shifts`` is ``(n, 2)``, ``(x, y)`` in output pixels. Every row of a crop
-    moves by ``_parallax(row)`` times its shift: the top of the view (far
+    moves by ``parallax_share(crop_h, _HORIZON)[row]`` times its shift: the top of the view (far
     away) stays, the bottom (near) moves by the whole shift, as the ground
     does when a camera is driven to the side. The rows are moved in the
     panorama's pixels (linear interpolation, the panorama mirrored at its
@@ -154,7 +147,7 @@ def _lateral_crops(panorama, corners, crop_shape, image_size, shifts):
     padded = cv2.copyMakeBorder(
         np.ascontiguousarray(panorama), pad, pad, pad, pad, cv2.BORDER_REFLECT
     )
-    share = _parallax(crop_h)[:, None]
+    share = parallax_share(crop_h, _HORIZON)[:, None]
     cols, rows = np.meshgrid(np.arange(crop_w) + pad, np.arange(crop_h) + pad)
     crops = []
     for (x, y), (dx, dy) in zip(_top_left(corners, panorama.shape, crop_shape), shifts):
