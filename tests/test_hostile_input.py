@@ -387,7 +387,10 @@ def test_fuzz_load_of_random_bytes(tmp_path_factory, content):
 @given(data=st.data())
 def test_fuzz_load_of_damaged_files(model_file, tmp_path_factory, data):
     content = bytearray(model_file)
-    positions = data.draw(st.lists(st.integers(0, len(content) - 1), min_size=1, max_size=4))
+    # distinct positions: two flips of one byte by the same value would undo each other
+    positions = data.draw(
+        st.lists(st.integers(0, len(content) - 1), min_size=1, max_size=4, unique=True)
+    )
     for position in positions:
         content[position] ^= data.draw(st.integers(1, 255))
     cut = data.draw(st.integers(1, len(content)))
