@@ -32,10 +32,16 @@ query moved), on the seeds ``--seeds``; Nordland as in ``--sweep`` (the
 first ``--nordland-places``). The query rows reuse the unshifted members
 (cache); each ``train_shifts`` row trains its own.
 
+``--overlaps``: the default members (3 bands, 32 each) with other
+``overlap`` values, and two bands with as many members (``--rows`` picks
+rows by label), on the seeds ``--seeds`` and the whole Nordland range: how
+the bands' overlap trades Nordland for Corridor.
+
 ``--final``: the library defaults ``RegionDrosoEnsemble()`` against
 ``VotingDrosoEnsemble()`` (64 members; ``--no-baseline`` leaves it out) on
 the seeds ``--seeds``, and the default members with ``region_norm=None``,
-with ``query_shifts=(-4, 0, 4)`` and (``--candidates``) every
+with ``query_shifts=(-4, 0, 4)``, with ``query_shifts=(-8, 0, 8)`` moved
+with the ground's parallax (``shift_horizon=1/3``) and (``--candidates``) every
 ``n_candidates`` of ``CANDIDATES`` (votes over the cached member fits).
 
 ``--resources``: time per frame and file size of ``RegionDrosoEnsemble()``
@@ -47,6 +53,7 @@ models in turn on each frame (both see the same load of a shared machine),
     python benchmarks/bench_region.py --sweep --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --lateral --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --views --seeds 0 1 2 3 4
+    python benchmarks/bench_region.py --overlaps --data corridor --seeds 0 1 2 3 4 5 6 7 8 9
     python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --resources --repeats 2
 """
@@ -235,6 +242,32 @@ def views(args, memory):
             ("views", "views", ""), *MEDIAN_COLUMNS, ("fit_s", "fit (s)", ".1f"),
         ]))
 
+#: label -> parameters of the --overlaps rows (the defaults otherwise)
+OVERLAPS = {
+    **{f"3 bands, overlap {v}": {"overlap": v} for v in (0.5, 0.6, 0.7, 0.75)},
+    "2 bands, overlap 0.5, 48 per region": {
+        "regions": (2, 1), "overlap": 0.5, "n_estimators_per_region": 48},
+}
+
+
+def overlaps(args):
+    rows = [label for label in OVERLAPS if not args.rows or label in args.rows]
+    for name, data in datasets(args.data):
+        print(f"\n### {name}: overlap of the bands, seeds {args.seeds}\n", flush=True)
+        table = []
+        for label in rows:
+            runs = runs_of(lambda seed: RegionDrosoEnsemble(
+                random_state=seed, n_jobs=2, **OVERLAPS[label]), data, args.seeds)
+            row = {"layout": label, **median_rows(runs, KEYS),
+                   **{f"mean_{k}": v for k, v in mean_std_rows(runs, KEYS).items()}}
+            table.append(row)
+            print(f"  {label}: {row['recall_at_1_text']}, {row['pr_auc_matches_text']}", flush=True)
+        print()
+        print(markdown_table(table, [
+            ("layout", "regions", ""), *MEDIAN_COLUMNS[:2],
+            ("mean_recall_at_1_text", "recall@1 mean ± std", ""), ("n_runs", "runs", "d"),
+        ]))
+
 
 def final(args, memory):
     models = {
@@ -245,7 +278,9 @@ def final(args, memory):
         del models["VotingDrosoEnsemble() (64 members)"]
     # the defaults, then the default members voting otherwise (from the cache)
     variants = {"RegionDrosoEnsemble()": {}, "region_norm=None": {"region_norm": None},
-                f"query_shifts={SHIFTS}": {"query_shifts": SHIFTS}}
+                f"query_shifts={SHIFTS}": {"query_shifts": SHIFTS},
+                "query_shifts=(-8, 0, 8), ground": {"query_shifts": (-8, 0, 8),
+                                                    "shift_horizon": GROUND}}
     default = RegionDrosoEnsemble().n_candidates
     for n in CANDIDATES if args.candidates else ():
         if n != default:
@@ -318,12 +353,15 @@ def main():
     mode.add_argument("--resources", action="store_true")
     mode.add_argument("--lateral", action="store_true")
     mode.add_argument("--views", action="store_true")
+    mode.add_argument("--overlaps", action="store_true")
     parser.add_argument("--data", nargs="+", default=["nordland", "corridor", "synthetic"],
                         choices=["nordland", "corridor", "synthetic"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--per-region", nargs="+", type=int, default=[16, 8])
     parser.add_argument("--nordland-places", type=int, default=300,
                         help="--sweep, --views: the first places of Nordland 1000-1999 used")
+    parser.add_argument("--rows", nargs="+", default=None,
+                        help="--overlaps: the labels of the rows to run (all by default)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--frames", type=int, default=300,
                         help="--resources: frames timed per model and repeat")
@@ -335,6 +373,8 @@ def main():
     print(header())
     if args.sweep:
         sweep(args)
+    elif args.overlaps:
+        overlaps(args)
     elif args.final or args.lateral or args.views:
         with tempfile.TemporaryDirectory(prefix="skdroso-region-") as tmp:
             if args.final:

@@ -298,10 +298,11 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         ``sample_weight``. ``(0,)`` trains on the images as they are; ``(-2,
         0, 2)`` trains every member on three views of each place, at about
         three times the fit time (the trainer's cost grows with samples x
-        places) and no cost per frame or in file size. Measured, it made
+        places) and no cost per frame or in file size. Measured, it makes
         each member a little more tolerant of a sideways shift but the
-        members' errors more alike, and the ensemble worse on every data set
-        of the results page; see :doc:`/user_guide/regions`.
+        members' errors more alike: the ensemble's recall@1 fell on
+        Corridor and was level at best elsewhere; see
+        :doc:`/user_guide/regions`.
 
     shift_horizon : float in [0, 1] or None, default=None
         How the views of ``query_shifts`` and ``train_shifts`` move. ``None``:
@@ -311,7 +312,9 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         offset grows linearly to its whole value at the bottom row (the
         ground beside the camera), each row's offset rounded to a pixel.
         ``1/3`` is the ``lateral`` condition of
-        :func:`~skdroso.datasets.make_traversals`.
+        :func:`~skdroso.datasets.make_traversals`. ``query_shifts=(-8, 0, 8)`` with
+        ``shift_horizon=1/3`` raised recall@1 on Nordland and Corridor alike
+        (at three times the time per frame).
 
     vote_range : int, float or None, default=0.5
         Half-width ``r`` of each candidate's window, as in
