@@ -82,3 +82,37 @@ def test_commands_run_with_one_blas_thread_and_restore_it(tmp_path, monkeypatch)
     assert main(["demo", "--n-places", "10", "--out-dir", str(tmp_path), "-q"]) == 2
     assert seen and all(n == 1 for n in seen[0])
     assert _blas_threads() == before
+
+
+def _fit_in_worker_processes(estimator, X, y):
+    from joblib import Parallel, delayed
+
+    Parallel(n_jobs=2, backend="loky")(delayed(estimator.fit)(X, y) for _ in range(2))
+
+
+def _numpy_bug_in_worker_processes():
+    from joblib import Parallel, delayed
+
+    Parallel(n_jobs=2, backend="loky")(delayed(_numpy_bug)() for _ in range(2))
+
+
+def test_errors_raised_in_worker_processes_are_judged_by_the_workers_frame():
+    # joblib raises a worker's exception again in the parent, from its own
+    # frame; the worker's traceback is text in __cause__, and its innermost
+    # frame decides, as it does for an exception raised here
+    X = np.random.RandomState(0).rand(4, 16)
+    assert is_user_error(
+        _caught(_fit_in_worker_processes, DrosoNetClassifier(n_neurons=0), X, np.arange(4))
+    )
+    assert is_user_error(_caught(_fit_in_worker_processes, DrosoNetClassifier(), X, np.zeros(4)))
+    assert not is_user_error(_caught(_numpy_bug_in_worker_processes))
+
+
+def test_module_of_a_path_takes_the_last_package_folder():
+    from skdroso._cli.main import _module_of
+
+    venv = "/home/me/skdroso/.venv/lib/python3.11/site-packages"
+    assert _module_of(f"{venv}/sklearn/utils/validation.py") == "sklearn.utils.validation"
+    assert _module_of("/home/me/skdroso/skdroso/_cli/main.py") == "skdroso._cli.main"
+    assert _module_of("/home/me/skdroso/skdroso/__init__.py") == "skdroso"
+    assert _module_of(f"{venv}/numpy/_core/numeric.py") == ""

@@ -3,6 +3,7 @@
 import argparse
 import linecache
 import os
+import re
 import sys
 import textwrap
 
@@ -59,7 +60,10 @@ def _raised_by_a_check(exc):
     undecodable image, parameters out of range), and so is an error from
     scikit-learn's parameter and data validation. The same exception type from
     deeper in numpy, OpenCV or any other library, or from a plain bug in
-    skdroso, is not, and keeps its traceback.
+    skdroso, is not, and keeps its traceback. An exception raised in a joblib
+    worker process is raised again here by joblib, with the worker's
+    traceback as text in its ``__cause__``: the innermost frame of that text
+    tells then.
     """
     tb = exc.__traceback__
     if tb is None:
@@ -67,12 +71,48 @@ def _raised_by_a_check(exc):
     while tb.tb_next is not None:
         tb = tb.tb_next
     module = tb.tb_frame.f_globals.get("__name__", "")
+    if module == "joblib" or module.startswith("joblib."):
+        return _raised_by_a_check_in_a_worker(exc.__cause__)
+    line = linecache.getline(tb.tb_frame.f_code.co_filename, tb.tb_lineno)
+    return _is_a_check(module, line)
+
+
+def _is_a_check(module, line):
+    """Whether the source ``line`` of ``module`` raises a message written for the user."""
     if module in _VALIDATION_MODULES:
         return True
     if module != "skdroso" and not module.startswith("skdroso."):
         return False
-    line = linecache.getline(tb.tb_frame.f_code.co_filename, tb.tb_lineno).strip()
-    return line.startswith("raise")
+    return line.strip().startswith("raise")
+
+
+# a frame of a formatted traceback: its file, then its source line
+_FRAME = re.compile(r'^  File "(?P<file>[^"]+)", line \d+, in [^\n]*\n(?P<line>[^\n]*)', re.M)
+
+
+def _raised_by_a_check_in_a_worker(cause):
+    """:func:`_raised_by_a_check` of a worker's traceback, kept as text by joblib."""
+    frames = _FRAME.findall(str(cause)) if cause is not None else []
+    if type(cause).__name__ != "_RemoteTraceback" or not frames:
+        return False
+    path, line = frames[-1]
+    return _is_a_check(_module_of(path), line)
+
+
+def _module_of(path):
+    """The dotted name of the skdroso or scikit-learn module at ``path``, else ``""``.
+
+    The package is the last folder of that name in the path (a checkout in a
+    folder called ``skdroso`` may hold scikit-learn in its virtual environment).
+    """
+    parts = os.path.normpath(os.path.splitext(path)[0]).split(os.sep)
+    starts = [i for i, part in enumerate(parts) if part in ("skdroso", "sklearn")]
+    if not starts:
+        return ""
+    dotted = parts[starts[-1]:]
+    if not all(part.isidentifier() for part in dotted):
+        return ""  # not a module of the package: a folder inside a checkout of it
+    return ".".join(dotted[:-1] if dotted[-1] == "__init__" else dotted)
 
 
 def is_user_error(exc):
