@@ -15,12 +15,12 @@ from skdroso import io as model_io
 from skdroso._base import check_new_places
 from skdroso._cli import main
 from skdroso._core.quantize import dequantize_int8, extend_int8, quantize_int8
+from skdroso._core.softmax import softmax
 from skdroso._core.training import (
     _full_batch_steps,
     _mini_batch_steps,
     log_normaliser,
     match_logit_scale,
-    softmax,
 )
 from skdroso.datasets import load_traversal_pair, make_traversals
 from skdroso.preprocessing import ImagePreprocessor

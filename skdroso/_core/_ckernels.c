@@ -412,6 +412,211 @@ static void floyd_indices(const SplitMix64 *k, const uint64_t *seeds, Py_ssize_t
     }
 }
 
+/* ---- Training products on binary codes (the method of the Four Russians) ----
+ *
+ * out[i, c] = sum over k < n_bits of B[i, k] * D[k, c] (+ bias[c]) for a binary
+ * B packed 8 bits a byte (bit t of byte q is column 8 q + t, as numpy's
+ * packbits(bitorder="little")), without multiplications. The trainer's
+ * logits are B = the codes, D = W; its gradient B = the codes transposed,
+ * D = the gradient with respect to the logits (skdroso/_core/kernels.py,
+ * binary_product).
+ *
+ * The columns of B are read in groups of 4 (group g: the low nibble of byte
+ * g / 2 for g even, the high one for g odd). For each group g, the 16 subset
+ * sums of the rows D[4 g .. 4 g + 3] are built by the highest bit: T_g[0] = 0,
+ * T_g[v] = T_g[v - 2^t] + D[4 g + t] for 2^t <= v < 2^(t+1) (missing rows
+ * count as 0); then out[i] = (0 + T_0[nibble_0(i)] + T_1[nibble_1(i)] + ...)
+ * + bias, the groups in order. These float32 additions, in this order, are the
+ * whole arithmetic, elementwise in the columns c: the AVX-512 loop (16
+ * columns a vector), the portable loop and the numpy reference
+ * (_binary_product_numpy) give the same bits, on every machine and for any
+ * number of threads. The columns are taken LANES16 at a time and the groups
+ * GROUP_CHUNK at a time, so that a chunk's tables (32 KB) stay in L1 while
+ * every row looks them up; a row's partial sum is kept in `out` between
+ * chunks. */
+
+#define GROUP_BITS 4
+#define GROUP_VALUES (1 << GROUP_BITS)
+#define LANES16 16
+#define GROUP_CHUNK 32
+/* rows whose sums the AVX-512 loop advances side by side */
+#define ROW_WAYS 4
+
+/* The lookups of rows i = ROW_WAYS q + s (s < ROW_WAYS) in group g:
+ * offsets[(q * n_groups + g) * ROW_WAYS + s] = the byte offset of the table row
+ * ((g % GROUP_CHUNK) * GROUP_VALUES + nibble g of row i) * LANES16 floats
+ * (0 for the rows past n_rows of the last block). */
+#define TABLE_ROW_BYTES ((uint32_t)(LANES16 * sizeof(float)))
+
+static void nibble_offsets(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bytes,
+                           Py_ssize_t n_groups, uint32_t *offsets)
+{
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    for (Py_ssize_t q = 0; q < n_blocks; q++) {
+        for (Py_ssize_t g = 0; g < n_groups; g++) {
+            for (Py_ssize_t s = 0; s < ROW_WAYS; s++) {
+                Py_ssize_t i = q * ROW_WAYS + s;
+                uint32_t nibble = i < n_rows ? (B[i * n_bytes + g / 2] >> (4 * (g % 2))) & 15 : 0;
+                offsets[(q * n_groups + g) * ROW_WAYS + s] =
+                    ((uint32_t)(g % GROUP_CHUNK) * GROUP_VALUES + nibble) * TABLE_ROW_BYTES;
+            }
+        }
+    }
+}
+
+/* the portable loop: one column at a time (tables of one float an entry) */
+static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
+                                    Py_ssize_t n_groups, const float *D, Py_ssize_t n_bits,
+                                    Py_ssize_t n_out, const float *bias, float *tables,
+                                    float *out)
+{
+    for (Py_ssize_t c = 0; c < n_out; c++) {
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += GROUP_CHUNK) {
+            Py_ssize_t g1 = g0 + GROUP_CHUNK < n_groups ? g0 + GROUP_CHUNK : n_groups;
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                float *T = tables + (g - g0) * GROUP_VALUES;
+                T[0] = 0.0f;
+                for (int t = 0; t < GROUP_BITS; t++) {
+                    Py_ssize_t k = g * GROUP_BITS + t;
+                    float w = k < n_bits ? D[k * n_out + c] : 0.0f;
+                    for (int v = 1 << t; v < 2 << t; v++) {
+                        T[v] = T[v - (1 << t)] + w;
+                    }
+                }
+            }
+            for (Py_ssize_t i = 0; i < n_rows; i++) {
+                const uint32_t *o = offsets + (i / ROW_WAYS) * n_groups * ROW_WAYS + i % ROW_WAYS;
+                float acc = g0 == 0 ? 0.0f : out[i * n_out + c];
+                for (Py_ssize_t g = g0; g < g1; g++) {
+                    acc += tables[o[g * ROW_WAYS] / TABLE_ROW_BYTES];
+                }
+                out[i * n_out + c] = g1 == n_groups && bias != NULL ? acc + bias[c] : acc;
+            }
+        }
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__) && (defined(__linux__) || defined(__APPLE__))
+#include <immintrin.h>
+#define SKD_AVX512_PRODUCT 1
+
+/* the same additions, 16 columns a vector (masked at the last columns),
+ * ROW_WAYS rows side by side */
+__attribute__((target("avx512f")))
+static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
+                                  Py_ssize_t n_groups, const float *D, Py_ssize_t n_bits,
+                                  Py_ssize_t n_out, const float *bias, float *tables,
+                                  float *out)
+{
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    const char *base = (const char *)tables;
+    for (Py_ssize_t c0 = 0; c0 < n_out; c0 += LANES16) {
+        Py_ssize_t left = n_out - c0;
+        __mmask16 lanes = left >= LANES16 ? (__mmask16)0xFFFF : (__mmask16)((1u << left) - 1);
+        __m512 b = bias == NULL ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(lanes, bias + c0);
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += GROUP_CHUNK) {
+            Py_ssize_t g1 = g0 + GROUP_CHUNK < n_groups ? g0 + GROUP_CHUNK : n_groups;
+            int first = g0 == 0, last = g1 == n_groups;
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                float *T = tables + (g - g0) * GROUP_VALUES * LANES16;
+                _mm512_storeu_ps(T, _mm512_setzero_ps());
+                for (int t = 0; t < GROUP_BITS; t++) {
+                    Py_ssize_t k = g * GROUP_BITS + t;
+                    __m512 w = k < n_bits ? _mm512_maskz_loadu_ps(lanes, D + k * n_out + c0)
+                                          : _mm512_setzero_ps();
+                    for (int v = 1 << t; v < 2 << t; v++) {
+                        __m512 from = _mm512_loadu_ps(T + (v - (1 << t)) * LANES16);
+                        _mm512_storeu_ps(T + v * LANES16, _mm512_add_ps(from, w));
+                    }
+                }
+            }
+            for (Py_ssize_t q = 0; q < n_blocks; q++) {
+                Py_ssize_t rows = n_rows - q * ROW_WAYS < ROW_WAYS ? n_rows - q * ROW_WAYS
+                                                                   : ROW_WAYS;
+                float *z = out + q * ROW_WAYS * n_out + c0;
+                __m512 acc[ROW_WAYS];
+                for (int s = 0; s < ROW_WAYS; s++) {
+                    acc[s] = first || s >= rows ? _mm512_setzero_ps()
+                                                : _mm512_maskz_loadu_ps(lanes, z + s * n_out);
+                }
+                const uint32_t *o = offsets + (q * n_groups + g0) * ROW_WAYS;
+                for (Py_ssize_t g = g0; g < g1; g++) {
+                    for (int s = 0; s < ROW_WAYS; s++) {
+                        acc[s] = _mm512_add_ps(acc[s], _mm512_loadu_ps(base + o[s]));
+                    }
+                    o += ROW_WAYS;
+                }
+                for (int s = 0; s < rows; s++) {
+                    __m512 sum = last && bias != NULL ? _mm512_add_ps(acc[s], b) : acc[s];
+                    _mm512_mask_storeu_ps(z + s * n_out, lanes, sum);
+                }
+            }
+        }
+    }
+}
+#endif
+
+/* whether binary_product runs its AVX-512 loop on this machine */
+static int binary_product_avx512_used(void)
+{
+#ifdef SKD_AVX512_PRODUCT
+    return __builtin_cpu_supports("avx512f") != 0;
+#else
+    return 0;
+#endif
+}
+
+/* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias;
+ * `offsets` (see nibble_offsets) and `tables` (GROUP_CHUNK * GROUP_VALUES *
+ * LANES16 floats) are scratch */
+static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
+                           const float *D, Py_ssize_t n_out, const float *bias, int portable,
+                           uint32_t *offsets, float *tables, float *out)
+{
+    Py_ssize_t n_bytes = (n_bits + 7) / 8, n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
+    nibble_offsets(B, n_rows, n_bytes, n_groups, offsets);
+#ifdef SKD_AVX512_PRODUCT
+    if (!portable && binary_product_avx512_used()) {
+        binary_product_avx512(offsets, n_rows, n_groups, D, n_bits, n_out, bias, tables, out);
+        return;
+    }
+#endif
+    binary_product_portable(offsets, n_rows, n_groups, D, n_bits, n_out, bias, tables, out);
+}
+
+/* One Adam step of n float32 parameters in place, numpy's operations in
+ * numpy's order and types (skdroso/_core/kernels.py, _adam_update_numpy):
+ * in float32, m = m * beta1, m = m + c1 * g, v = v * beta2, v = v + c2 * (g * g)
+ * and d = sqrt(v) + eps; then, as numpy does with the float64 step, in
+ * float64: p = (float)(p - step * m / d). Every operation is correctly
+ * rounded in both (no FMA: -ffp-contract=off). One pass instead of numpy's
+ * ten over the parameters. Without errno, sqrt is one instruction and the
+ * loop vectorises. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define SKD_NO_ERRNO __attribute__((optimize("no-math-errno")))
+#else
+#define SKD_NO_ERRNO
+#endif
+
+SKD_CLONES_512 SKD_NO_ERRNO
+static void adam_update(float *restrict p, const float *restrict g, float *restrict m,
+                        float *restrict v, Py_ssize_t n, float beta1, float c1, float beta2,
+                        float c2, double step, float eps)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float mi = m[i] * beta1;
+        mi = mi + c1 * g[i];
+        float vi = v[i] * beta2;
+        vi = vi + c2 * (g[i] * g[i]);
+        m[i] = mi;
+        v[i] = vi;
+        float d = sqrtf(vi) + eps;
+        p[i] = (float)((double)p[i] - step * (double)mi / (double)d);
+    }
+}
+
+/* ---- end of the training products ---- */
+
 /* The buffers of one kernel call: each argument's view, the items of which
  * size it must hold, and its name for the error message. */
 typedef struct {
@@ -687,6 +892,73 @@ static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* ---- wrappers of the training products ---- */
+
+/* Parse (B, n_rows, n_bits, D, n_out, bias, has_bias, portable, out) and run
+ * binary_product; `portable` forces the portable loop (for the tests). */
+static PyObject *py_binary_product(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 4};
+    Py_buffer *B = &call.args[0].view, *D = &call.args[1].view, *bias = &call.args[2].view,
+              *out = &call.args[3].view;
+    Py_ssize_t n_rows, n_bits, n_out;
+    int portable, has_bias;
+    if (!PyArg_ParseTuple(args, "y*nny*ny*ppw*", B, &n_rows, &n_bits, D, &n_out, bias,
+                          &has_bias, &portable, out)) {
+        return NULL;
+    }
+    expect(&call, 0, "B", n_rows * ((n_bits + 7) / 8), 1);
+    expect(&call, 1, "D", n_bits * n_out, sizeof(float));
+    expect(&call, 2, "bias", has_bias ? n_out : 0, sizeof(float));
+    expect(&call, 3, "out", n_rows * n_out, sizeof(float));
+    if (n_rows < 0 || n_bits < 1 || n_out < 0) {
+        PyErr_SetString(PyExc_ValueError, "need n_rows >= 0, n_bits >= 1 and n_out >= 0");
+        return finish(&call, 0);
+    }
+    Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    Py_ssize_t offset_bytes = n_blocks * ROW_WAYS * n_groups * (Py_ssize_t)sizeof(uint32_t);
+    Py_ssize_t table_bytes = GROUP_CHUNK * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
+    if (prepare(&call, offset_bytes + table_bytes) < 0) {
+        return finish(&call, 0);
+    }
+    uint32_t *offsets = call.scratch;
+    float *tables = (float *)((char *)call.scratch + offset_bytes);
+    Py_BEGIN_ALLOW_THREADS
+    binary_product(B->buf, n_rows, n_bits, D->buf, n_out, has_bias ? bias->buf : NULL, portable,
+                   offsets, tables, out->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* Parse (p, g, m, v, n, beta1, c1, beta2, c2, step, eps) and run adam_update. */
+static PyObject *py_adam_update(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 4};
+    Py_buffer *p = &call.args[0].view, *g = &call.args[1].view, *m = &call.args[2].view,
+              *v = &call.args[3].view;
+    Py_ssize_t n;
+    float beta1, c1, beta2, c2, eps;
+    double step;
+    if (!PyArg_ParseTuple(args, "w*y*w*w*nffffdf", p, g, m, v, &n, &beta1, &c1, &beta2, &c2,
+                          &step, &eps)) {
+        return NULL;
+    }
+    expect(&call, 0, "p", n, sizeof(float));
+    expect(&call, 1, "g", n, sizeof(float));
+    expect(&call, 2, "m", n, sizeof(float));
+    expect(&call, 3, "v", n, sizeof(float));
+    if (prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    adam_update(p->buf, g->buf, m->buf, v->buf, n, beta1, c1, beta2, c2, step, eps);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* ---- end of the wrappers of the training products ---- */
+
 static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
@@ -708,6 +980,11 @@ static PyMethodDef methods[] = {
     {"floyd_indices", py_floyd_indices, METH_VARARGS,
      "floyd_indices(splitmix64, seeds, n_seeds, n_neurons, n_features, c, out): projection"
      " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},
+    {"binary_product", py_binary_product, METH_VARARGS,
+     "binary_product(B, n_rows, n_bits, D, n_out, bias, has_bias, portable, out): out ="
+     " B @ D (+ bias) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
+    {"adam_update", py_adam_update, METH_VARARGS,
+     "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -721,7 +998,9 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     PyObject *m = PyModule_Create(&module);
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
-                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0)) {
+                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
+                      PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

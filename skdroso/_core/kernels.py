@@ -109,16 +109,20 @@ def available():
 
 @contextmanager
 def backend(name):
-    """Run the kernels of ``name`` inside the block: ``"auto"`` or ``"numpy"``.
+    """Run the kernels of ``name`` inside the block: ``"auto"``, ``"numpy"`` or ``"blas"``.
 
     ``"numpy"`` forces the references (the tests compare the compiled path
-    with them; benchmarks time both). The choice is read when a
-    :class:`Projection` is built and at every call of the other operations;
-    it is process-wide, a tool for tests and benchmarks, not for serving.
+    with them; benchmarks time both). ``"blas"`` is ``"auto"`` except for the
+    trainer: :func:`binary_product` runs as a BLAS product of the unpacked
+    codes and :func:`adam_update` as numpy, the training arithmetic before
+    the subset-sum products (other bits: for benchmarks only). The choice is
+    read when a :class:`Projection` is built and at every call of the other
+    operations; it is process-wide, a tool for tests and benchmarks, not for
+    serving.
 
     Parameters
     ----------
-    name : {"auto", "numpy"}
+    name : {"auto", "numpy", "blas"}
 
     Examples
     --------
@@ -128,8 +132,8 @@ def backend(name):
     False
     """
     global _backend
-    if name not in ("auto", "numpy"):
-        raise ValueError(f"backend must be 'auto' or 'numpy', got {name!r}.")
+    if name not in ("auto", "numpy", "blas"):
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'blas', got {name!r}.")
     previous, _backend = _backend, name
     try:
         yield
@@ -144,7 +148,7 @@ def compiled():
     -------
     compiled : bool
     """
-    return _ckernels is not None and _backend == "auto"
+    return _ckernels is not None and _backend != "numpy"
 
 
 def splitmix64(z):
@@ -522,3 +526,220 @@ def _range_vote_numpy(scores, r, unbounded):
         np.multiply(scores[block], inside[:m], out=kept[:m])
         f += kept[:m].sum(axis=0)
     return f
+
+
+# ---- training products on binary codes (the method of the Four Russians) ----
+
+#: Columns of a binary matrix read together by :func:`binary_product`: each
+#: group's 16 subset sums are one table.
+GROUP_BITS = 4
+_GROUP_VALUES = 1 << GROUP_BITS
+# columns per tile of the numpy reference (memory only: the sums are
+# elementwise in the columns, so the tiling changes no bit)
+_REFERENCE_TILE = 1024
+
+
+def pack_codes(O):
+    """Binary codes packed 8 a byte, the operand of :func:`binary_product`.
+
+    Bit ``t`` of byte ``q`` is column ``8 q + t`` (numpy's ``packbits`` with
+    ``bitorder="little"``); a last byte of fewer columns is padded with zeros.
+
+    Parameters
+    ----------
+    O : array-like of shape (n_rows, n_bits)
+        Binary codes: bool, or numbers that are all 0 or 1.
+
+    Returns
+    -------
+    packed : ndarray of shape (n_rows, ceil(n_bits / 8)), uint8
+
+    Raises
+    ------
+    ValueError
+        If ``O`` is not two-dimensional, has no column, or holds a value other
+        than 0 and 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import pack_codes
+    >>> pack_codes(np.array([[1, 0, 1, 0, 0, 0, 0, 0, 1]]))
+    array([[5, 1]], dtype=uint8)
+    """
+    O = np.asarray(O)
+    if O.ndim != 2 or O.shape[1] == 0:
+        raise ValueError(f"Codes must have shape (n_rows, n_bits >= 1), got {O.shape}.")
+    if O.dtype != bool:
+        binary = (O == 0) | (O == 1)
+        if not binary.all():
+            raise ValueError(
+                "The training products need binary codes (every value 0 or 1); got"
+                f" {O[~binary].flat[0]!r}. Binarise the codes first."
+            )
+        O = O != 0
+    return np.packbits(O, axis=1, bitorder="little")
+
+
+def binary_product(packed, n_bits, D, bias=None):
+    """``B @ D (+ bias)`` for a binary ``B`` packed by :func:`pack_codes`, without multiplications.
+
+    The columns of ``B`` are read in groups of :data:`GROUP_BITS` (4). For
+    each group ``g``, the 16 sums of the subsets of the rows ``D[4g:4g + 4]``
+    are built by the highest bit (``T[0] = 0``, ``T[v] = T[v - 2^t] +
+    D[4g + t]`` for ``2^t <= v < 2^(t+1)``), and row ``i`` of the result adds
+    one table row per group, the groups in order, starting from 0, then
+    ``bias``: 48 row additions instead of 192 multiply-adds for 192 columns.
+    Compiled (AVX-512 where the processor has it, a portable loop elsewhere)
+    and numpy make these float32 additions in this order: the same bits on
+    every machine and for any number of threads.
+
+    The trainer's two products: the logits ``O @ W + b`` are
+    ``binary_product(pack_codes(O), n_neurons, W, b)``, the gradient
+    ``O.T @ G`` is ``binary_product(pack_codes(O.T), n_samples, G)``.
+
+    Parameters
+    ----------
+    packed : ndarray of shape (n_rows, ceil(n_bits / 8)), uint8
+        ``B``, packed by :func:`pack_codes`.
+    n_bits : int
+        Columns of ``B``.
+    D : ndarray of shape (n_bits, n_out)
+        Dense rows, float32.
+    bias : ndarray of shape (n_out,) or None, default=None
+        Added to each row of the result.
+
+    Returns
+    -------
+    out : ndarray of shape (n_rows, n_out), float32
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import binary_product, pack_codes
+    >>> B = np.array([[1, 0, 1], [0, 1, 1]])
+    >>> D = np.arange(6, dtype=np.float32).reshape(3, 2)
+    >>> binary_product(pack_codes(B), 3, D, bias=np.array([0.5, 0.0]))
+    array([[4.5, 6. ],
+           [6.5, 8. ]], dtype=float32)
+    """
+    D = np.ascontiguousarray(D, dtype=np.float32)
+    n_bits = int(n_bits)
+    n_bytes = -(-n_bits // 8)
+    if packed.dtype != np.uint8 or packed.ndim != 2 or packed.shape[1] != n_bytes:
+        raise ValueError(
+            f"Codes packed by pack_codes for {n_bits} bits must be uint8 of shape"
+            f" (n_rows, {n_bytes}), got {packed.dtype} {packed.shape}."
+        )
+    if D.ndim != 2 or D.shape[0] != n_bits:
+        raise ValueError(f"D must have shape ({n_bits}, n_out), got {D.shape}.")
+    if bias is not None:
+        bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(D.shape[1])
+    if _backend == "blas":
+        out = _unpacked(packed, n_bits) @ D
+        return out if bias is None else out + bias
+    if not compiled():
+        return _binary_product_numpy(packed, n_bits, D, bias)
+    return _binary_product_compiled(packed, n_bits, D, bias, portable=False)
+
+
+def _binary_product_compiled(packed, n_bits, D, bias, portable):
+    # portable=True runs the portable C loop where the AVX-512 one would (tests)
+    out = np.empty((len(packed), D.shape[1]), dtype=np.float32)
+    has_bias = bias is not None
+    _ckernels.binary_product(
+        np.ascontiguousarray(packed), len(packed), n_bits, D, D.shape[1],
+        bias if has_bias else np.empty(0, dtype=np.float32), has_bias, portable, out,
+    )
+    return out
+
+
+def _binary_product_numpy(packed, n_bits, D, bias):
+    # the reference of binary_product: scipy's CSR product of the one-hot
+    # nibbles (one 1 per group, the groups in order) with the stacked tables
+    # adds a row's table rows group by group, starting from 0
+    n_rows, n_out = len(packed), D.shape[1]
+    n_groups = -(-n_bits // GROUP_BITS)
+    nibbles = np.stack([packed & 15, packed >> 4], axis=2).reshape(n_rows, -1)[:, :n_groups]
+    columns = (nibbles + np.arange(n_groups) * _GROUP_VALUES).ravel()
+    onehot = sp.csr_matrix(
+        (np.ones(len(columns), dtype=np.float32), columns,
+         np.arange(0, len(columns) + 1, n_groups)),
+        shape=(n_rows, n_groups * _GROUP_VALUES),
+    )
+    rows = np.zeros((n_groups * GROUP_BITS, n_out), dtype=np.float32)
+    rows[:n_bits] = D
+    rows = rows.reshape(n_groups, GROUP_BITS, n_out)
+    out = np.empty((n_rows, n_out), dtype=np.float32)
+    # classes a tile, so that the tables are n_groups * 16 * _REFERENCE_TILE floats
+    for lo in range(0, n_out, _REFERENCE_TILE):
+        tile = slice(lo, lo + _REFERENCE_TILE)
+        tables = np.empty((n_groups, _GROUP_VALUES, len(range(n_out)[tile])), dtype=np.float32)
+        tables[:, 0] = 0.0
+        for t in range(GROUP_BITS):
+            h = 1 << t
+            np.add(tables[:, :h], rows[:, t, None, tile], out=tables[:, h : 2 * h])
+        out[:, tile] = onehot @ tables.reshape(n_groups * _GROUP_VALUES, -1)
+    if bias is not None:
+        out += bias
+    return out
+
+
+def _unpacked(packed, n_bits):
+    # the binary matrix as float32 0/1 again, for the BLAS products of backend("blas")
+    bits = np.unpackbits(packed, axis=1, count=n_bits, bitorder="little")
+    return bits.astype(np.float32)
+
+
+def adam_update(param, grad, m, v, *, beta1, beta2, step, eps):
+    """One Adam step of float32 ``param`` in place, with its moments ``m`` and ``v``.
+
+    ``m = beta1 m + (1 - beta1) g``, ``v = beta2 v + (1 - beta2) g^2``,
+    ``param -= step * m / (sqrt(v) + eps)``: numpy's operations in numpy's
+    order and types (the moments and ``sqrt(v) + eps`` in float32, the update
+    in float64 since ``step`` is one), so compiled and numpy give the same
+    bits; compiled, one pass over the arrays instead of ten.
+
+    Parameters
+    ----------
+    param, grad, m, v : ndarray, float32, C-contiguous, of one shape
+        ``param``, ``m`` and ``v`` are updated in place.
+    beta1, beta2 : float
+        Decay of the moments.
+    step : float
+        The step size, bias corrections included.
+    eps : float
+        Added to ``sqrt(v)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import adam_update
+    >>> p, m, v = np.ones(2, np.float32), np.zeros(2, np.float32), np.zeros(2, np.float32)
+    >>> adam_update(p, np.array([1.0, -1.0], np.float32), m, v,
+    ...             beta1=0.9, beta2=0.999, step=0.1, eps=1e-8)
+    >>> p.round(3)
+    array([0.684, 1.316], dtype=float32)
+    """
+    arrays = (param, grad, m, v)
+    if not all(
+        a.dtype == np.float32 and a.flags.c_contiguous and a.shape == param.shape for a in arrays
+    ):
+        raise ValueError("adam_update needs C-contiguous float32 arrays of one shape.")
+    if not compiled() or _backend == "blas":
+        _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps)
+        return
+    _ckernels.adam_update(
+        param, grad, m, v, param.size, beta1, 1.0 - beta1, beta2, 1.0 - beta2, step, eps
+    )
+
+
+def _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps):
+    # the reference of adam_update: Python floats meet float32 arrays as
+    # float32; the float64 step makes the update float64, cast back into param
+    step = np.float64(step)
+    m *= beta1
+    m += (1.0 - beta1) * grad
+    v *= beta2
+    v += (1.0 - beta2) * (grad * grad)
+    param -= step * m / (np.sqrt(v) + eps)

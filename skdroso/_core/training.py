@@ -34,12 +34,58 @@ import scipy.sparse as sp
 from scipy.special import logsumexp
 
 from .blas import one_blas_thread
-from .softmax import softmax
+from .kernels import adam_update, binary_product, pack_codes
 
 # rows of the softmax probabilities held at once by a full-batch step
 _BLOCK_ROWS = 1024
 # classes drawn to estimate each row's softmax normaliser above softmax_rows rows
 _NORMALISER_CLASSES = 256
+
+
+class _Codes:
+    """Binary codes and the trainer's two products on them.
+
+    ``logits(W, b)`` is ``O @ W + b`` and ``gradient(G)`` is ``O.T @ G``
+    with ``G.sum(axis=0)`` (the intercepts' gradient, as a row of ones under
+    ``O.T``), both by :func:`~skdroso._core.kernels.binary_product` (sums of subset
+    sums, no multiplication: the same bits on every machine and thread count).
+    Every schedule takes its rows with ``codes[rows]``, so that all of them
+    run the same two products. ``values`` is the float32 0/1 array, for the
+    sparse target part and the own logits.
+    """
+
+    def __init__(self, values):
+        self.values = values
+        self._packed = self._packed_T = None
+
+    def __len__(self):
+        return len(self.values)
+
+    def __getitem__(self, rows):
+        return _Codes(self.values[rows])
+
+    def logits(self, W, b):
+        if self._packed is None:
+            self._packed = pack_codes(self.values)
+        return binary_product(self._packed, self.values.shape[1], W, b)
+
+    def gradient(self, G):
+        # a row of ones under the transposed codes: the same product sums G's
+        # columns, the intercepts' gradient
+        if self._packed_T is None:
+            ones = np.ones((1, len(self.values)), dtype=np.float32)
+            self._packed_T = pack_codes(np.concatenate([self.values.T, ones]))
+        both = binary_product(self._packed_T, len(self.values), G)
+        return both[:-1], both[-1]
+
+
+def _as_codes(O):
+    """``O`` as :class:`_Codes` (binary codes checked and packed once)."""
+    if isinstance(O, _Codes):
+        return O
+    O = np.asarray(O, dtype=np.float32)
+    pack_codes(O)  # refuses codes that are not binary, before any work
+    return _Codes(O)
 
 
 def _init_layer(n_neurons, n_classes, rng):
@@ -67,11 +113,10 @@ class _Adam:
         correction2 = 1.0 - self.beta2**self.t
         step = self.learning_rate * np.sqrt(correction2) / correction1
         for p, g, m, v in zip(self.params, grads, self.m, self.v):
-            m *= self.beta1
-            m += (1.0 - self.beta1) * g
-            v *= self.beta2
-            v += (1.0 - self.beta2) * (g * g)
-            p -= step * m / (np.sqrt(v) + self.eps)
+            adam_update(
+                p, np.ascontiguousarray(g, dtype=np.float32), m, v,
+                beta1=self.beta1, beta2=self.beta2, step=step, eps=self.eps,
+            )
 
 
 def unit_mean_weights(sample_weight):
@@ -173,8 +218,8 @@ def train_softmax_layer(
         L2 penalty is not included). NaN or infinite when the training
         diverged: the caller refuses such a fit.
     """
-    O = np.asarray(O, dtype=np.float32)
-    n_samples, n_neurons = O.shape
+    O = _as_codes(O)
+    n_samples, n_neurons = O.values.shape
     if sample_weight is None:
         sample_weight = np.ones(n_samples, dtype=np.float32)
     sample_weight = unit_mean_weights(sample_weight)
@@ -202,36 +247,49 @@ def train_softmax_layer(
 
 
 def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None):
-    """Gradient of ``scale * sum_i w_i * CE_i`` without its target part, and the loss."""
-    if fixed is None:
-        proba = softmax(O_rows @ W + b, copy=False)
-        own = proba[np.arange(len(y_rows)), y_rows]
-    else:
-        proba, own = _softmax_with_fixed(O_rows @ W + b, y_rows, fixed)
-    loss = scale * float(-(w_rows * np.log(own + 1e-12)).sum())
-    proba *= (scale * w_rows)[:, None]
-    return O_rows.T @ proba, proba.sum(axis=0), loss
+    """Gradient of ``scale * sum_i w_i * CE_i`` without its target part, and the loss.
 
-
-def _softmax_with_fixed(logits, y_rows, fixed):
-    """Softmax of ``logits`` beside a frozen mass ``exp(fixed)`` per row, in place.
-
-    Returns the probabilities of the trained columns and each row's
-    probability of its own class (of the frozen mass where ``y_rows == -1``).
+    The softmax normalisation of each row is folded into its weight, so the
+    ``(n_rows, n_classes)`` array is swept as few times as possible; with a
+    frozen mass ``fixed`` (see :func:`train_softmax_layer`) it joins each row's
+    normaliser, and rows of frozen classes (``y == -1``) take their own
+    probability from it.
     """
-    peak = np.maximum(logits.max(axis=1), fixed)
-    logits -= peak[:, None]
-    np.exp(logits, out=logits)
-    rest = np.exp(fixed - peak)
-    total = logits.sum(axis=1) + rest
-    logits /= total[:, None]
-    own = np.where(y_rows >= 0, logits[np.arange(len(y_rows)), y_rows], rest / total)
-    return logits, own
+    expd, total, rest = _shifted_exp(O_rows, W, b, fixed)
+    own_column = expd[np.arange(len(y_rows)), y_rows]
+    own = own_column if fixed is None else np.where(y_rows >= 0, own_column, rest)
+    own = own / total
+    loss = scale * float(-(w_rows * np.log(own + 1e-12)).sum())
+    expd *= ((scale * w_rows) / total).astype(np.float32)[:, None]
+    grad_W, grad_b = O_rows.gradient(expd)
+    return grad_W, grad_b, loss
+
+
+def _shifted_exp(O_rows, W, b, fixed=None):
+    """``exp(O W + b - peak)`` of each row, its row sums, and ``exp(fixed - peak)``.
+
+    ``peak`` is each row's largest logit (or its frozen log-mass ``fixed``,
+    where larger), so nothing overflows; ``total`` includes the frozen mass
+    ``rest`` (None without one).
+    """
+    expd = O_rows.logits(W, b)
+    peak = expd.max(axis=1)
+    if fixed is not None:
+        peak = np.maximum(peak, fixed)
+    expd -= peak[:, None]
+    np.exp(expd, out=expd)
+    total = expd.sum(axis=1)
+    rest = None
+    if fixed is not None:
+        rest = np.exp(fixed - peak)
+        total += rest
+    return expd, total, rest
 
 
 def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, fixed=None):
+    O = _as_codes(O)
     n_samples = len(O)
-    target_W, target_b = _target_part(O, y_index, sample_weight / n_samples, n_classes)
+    target_W, target_b = _target_part(O.values, y_index, sample_weight / n_samples, n_classes)
     n_blocks = -(-n_samples // softmax_rows)
     pending = []  # blocks of the current pass over the samples, one per step
 
@@ -252,7 +310,9 @@ def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, f
             None if fixed is None else fixed[rows],
         )
         own[rows] = own_rows  # exact where the block knows it
-        own_W, own_b = _target_part(O, y_index, own * sample_weight / n_samples, n_classes)
+        own_W, own_b = _target_part(
+            O.values, y_index, own * sample_weight / n_samples, n_classes
+        )
         cross_W += own_W
         cross_W -= target_W
         yield cross_W, cross_b + own_b - target_b, loss
@@ -271,28 +331,20 @@ def _cross_part(O_rows, y_rows, w_rows, W, b, fixed=None):
     row's normaliser, and rows of frozen classes (``y == -1``) have no own
     column to leave out.
     """
-    expd = O_rows @ W
-    expd += b
-    peak = expd.max(axis=1)
-    if fixed is not None:
-        peak = np.maximum(peak, fixed)
-    expd -= peak[:, None]
-    np.exp(expd, out=expd)
+    expd, total, rest = _shifted_exp(O_rows, W, b, fixed)
     r = np.arange(len(y_rows))
-    total = expd.sum(axis=1)
     if fixed is None:
         own = expd[r, y_rows] / total
         expd[r, y_rows] = 0.0
     else:
-        rest = np.exp(fixed - peak)
-        total += rest
         own = np.where(y_rows >= 0, expd[r, y_rows], rest) / total
         known = y_rows >= 0
         expd[r[known], y_rows[known]] = 0.0
     loss = float(-(w_rows * np.log(own + 1e-12)).sum()) / len(y_rows)
     row_weight = (w_rows / (len(y_rows) * total)).astype(np.float32)
-    grad_W = (O_rows * row_weight[:, None]).T @ expd
-    return grad_W, row_weight @ expd, own.astype(np.float32), loss
+    expd *= row_weight[:, None]
+    grad_W, grad_b = O_rows.gradient(expd)
+    return grad_W, grad_b, own.astype(np.float32), loss
 
 
 def _own_class_proba(O, y_index, W, b, rng, fixed=None):
@@ -338,7 +390,7 @@ def log_normaliser(O, y_index, W, b, rng):
     >>> np.exp(log_normaliser(O, np.array([0, 1]), W, b, np.random.RandomState(0)))
     array([6., 6.])
     """
-    own_logit, others = _own_and_other_logits(O, y_index, W, b, rng)
+    own_logit, others = _own_and_other_logits(_as_codes(O), y_index, W, b, rng)
     return np.logaddexp(own_logit, others)
 
 
@@ -417,8 +469,8 @@ def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     drawn = np.sort(rng.permutation(n_classes)[:_NORMALISER_CLASSES])
     known = y_index >= 0
     y_known = y_index if fixed is None else np.where(known, y_index, 0)
-    own_logit = np.einsum("ij,ji->i", O, W[:, y_known]) + b[y_known]
-    logits = O @ W[:, drawn] + b[drawn]
+    own_logit = np.einsum("ij,ji->i", O.values, W[:, y_known]) + b[y_known]
+    logits = O.logits(W[:, drawn], b[drawn])
     is_own = y_index[:, None] == drawn
     logits[is_own] = -np.inf
     n_others = len(drawn) - is_own.sum(axis=1)
@@ -440,7 +492,8 @@ def _blocked_softmax_part(O, y_index, sample_weight, rows, W, b, scale, fixed=No
     quadratic temporary.
     """
     if len(rows) <= _BLOCK_ROWS:
-        rows = slice(None) if len(rows) == len(O) else rows
+        if len(rows) == len(O):  # all rows: the codes packed once for every step
+            return _softmax_part(O, y_index, sample_weight, W, b, scale, fixed)
         return _softmax_part(
             O[rows], y_index[rows], sample_weight[rows], W, b, scale,
             None if fixed is None else fixed[rows],
@@ -457,6 +510,7 @@ def _blocked_softmax_part(O, y_index, sample_weight, rows, W, b, scale, fixed=No
 
 
 def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
+    O = _as_codes(O)
     n_samples = len(O)
     batch = min(batch_size, n_samples)
 
@@ -469,7 +523,7 @@ def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
             grad_W, grad_b, loss = _softmax_part(
                 O[idx], yb, wb, W, b, scale, None if fixed is None else fixed[idx]
             )
-            target_W, target_b = _target_part(O[idx], yb, scale * wb, W.shape[1])
+            target_W, target_b = _target_part(O.values[idx], yb, scale * wb, W.shape[1])
             yield grad_W - target_W, grad_b - target_b, loss * len(idx) / n_samples
 
     return steps
