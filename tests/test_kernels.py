@@ -12,10 +12,15 @@ from skdroso._core import kernels
 from skdroso._core.encoding import fly_projection_indices, n_connections, project
 from skdroso._core.kernels import (
     _MEMBER_BLOCK,
+    GROUP_BITS,
     Int8Layers,
     Projection,
+    _binary_product_compiled,
+    adam_update,
     available,
+    binary_product,
     floyd_indices,
+    pack_codes,
     range_vote,
     softmax_vote,
     splitmix64,
@@ -366,7 +371,7 @@ def test_numpy_backend_is_scoped_and_checked():
         with kernels.backend("auto"):
             assert kernels.compiled() == available()
     assert kernels.compiled() == before
-    with pytest.raises(ValueError, match="'auto' or 'numpy'"):
+    with pytest.raises(ValueError, match="'auto', 'numpy' or 'blas'"):
         with kernels.backend("cuda"):
             pass
 
@@ -429,3 +434,225 @@ def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeyp
     estimator._reset_derived_state()
     assert not estimator._stack().compiled  # and the pixels are drawn by numpy
     np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)
+
+
+# ---- the trainer's products on binary codes, and its Adam step ----
+
+
+def _bits(a):
+    return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
+
+
+def _subset_sum_loops(B, D, bias):
+    """binary_product by its definition, in plain loops of float32 additions."""
+    n_rows, n_bits = B.shape
+    n_out = D.shape[1]
+    n_groups = -(-n_bits // GROUP_BITS)
+    out = np.zeros((n_rows, n_out), dtype=np.float32)
+    for c in range(n_out):
+        tables = []
+        for g in range(n_groups):
+            T = [np.float32(0.0)] * (1 << GROUP_BITS)
+            for t in range(GROUP_BITS):
+                k = g * GROUP_BITS + t
+                w = D[k, c] if k < n_bits else np.float32(0.0)
+                for v in range(1 << t, 2 << t):
+                    T[v] = np.float32(T[v - (1 << t)] + w)
+            tables.append(T)
+        for i in range(n_rows):
+            acc = np.float32(0.0)
+            for g in range(n_groups):
+                bits = B[i, g * GROUP_BITS : (g + 1) * GROUP_BITS]
+                acc = np.float32(acc + tables[g][int(sum(int(x) << t for t, x in enumerate(bits)))])
+            out[i, c] = acc if bias is None else np.float32(acc + bias[c])
+    return out
+
+
+def _binary_case(rng, n_rows, n_bits, n_out, kind):
+    if kind == "random":
+        B = rng.random((n_rows, n_bits)) < 0.5
+    elif kind == "zeros":
+        B = np.zeros((n_rows, n_bits), dtype=bool)
+    elif kind == "ones":
+        B = np.ones((n_rows, n_bits), dtype=bool)
+    else:  # tied: few distinct rows and values
+        B = rng.random((2, n_bits))[rng.integers(0, 2, n_rows)] < 0.5
+    if kind == "tied":
+        D = rng.integers(-2, 3, (n_bits, n_out)).astype(np.float32) / 4
+    else:
+        D = rng.standard_normal((n_bits, n_out)).astype(np.float32)
+    return B, D
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_rows=st.integers(1, 70),  # blocks of 4 rows
+    n_bits=st.integers(1, 300),  # groups of 4 bits, chunks of 32 groups
+    n_out=st.integers(1, 40),  # vectors of 16 columns
+    kind=st.sampled_from(["random", "zeros", "ones", "tied"]),
+    with_bias=st.booleans(),
+)
+def test_binary_product_gives_the_references_bits(seed, n_rows, n_bits, n_out, kind, with_bias):
+    rng = np.random.default_rng(seed)
+    B, D = _binary_case(rng, n_rows, n_bits, n_out, kind)
+    bias = rng.standard_normal(n_out).astype(np.float32) if with_bias else None
+    packed = pack_codes(B)
+    fast = binary_product(packed, n_bits, D, bias)
+    portable = _binary_product_compiled(packed, n_bits, D, bias, portable=True)
+    reference = numpy_reference(binary_product, packed, n_bits, D, bias)
+    assert fast.shape == (n_rows, n_out) and fast.dtype == np.float32
+    np.testing.assert_array_equal(_bits(fast), _bits(reference))
+    np.testing.assert_array_equal(_bits(portable), _bits(reference))
+    exact = B.astype(np.float64) @ D + (0 if bias is None else bias)
+    np.testing.assert_allclose(fast, exact, rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "n_rows, n_bits, n_out, kind",
+    [(1, 1, 1, "random"), (5, 13, 17, "random"), (9, 130, 3, "tied"), (3, 8, 16, "ones"),
+     (6, 7, 2, "zeros")],
+)
+def test_binary_product_follows_its_definition(n_rows, n_bits, n_out, kind):
+    # plain loops over the formulas (tables by the highest bit, groups in
+    # order): every backend makes exactly these float32 additions
+    rng = np.random.default_rng(n_rows * 1000 + n_bits)
+    B, D = _binary_case(rng, n_rows, n_bits, n_out, kind)
+    bias = rng.standard_normal(n_out).astype(np.float32)
+    expected = _bits(_subset_sum_loops(B, D, bias))
+    packed = pack_codes(B)
+    np.testing.assert_array_equal(_bits(binary_product(packed, n_bits, D, bias)), expected)
+    np.testing.assert_array_equal(
+        _bits(numpy_reference(binary_product, packed, n_bits, D, bias)), expected
+    )
+
+
+def test_binary_product_of_integers_is_exact():
+    # integer-valued rows: every partial sum is an exact float32 integer
+    rng = np.random.default_rng(3)
+    B = rng.random((33, 192)) < 0.5
+    D = rng.integers(-100, 100, (192, 50)).astype(np.float32)
+    exact = (B.astype(np.int64) @ D.astype(np.int64)).astype(np.float32)
+    np.testing.assert_array_equal(binary_product(pack_codes(B), 192, D), exact)
+    np.testing.assert_array_equal(numpy_reference(binary_product, pack_codes(B), 192, D), exact)
+
+
+def test_binary_product_and_pack_codes_check_their_input():
+    with pytest.raises(ValueError, match="binary codes"):
+        pack_codes(np.array([[0.0, 0.5]]))
+    with pytest.raises(ValueError, match=r"shape \(n_rows, n_bits >= 1\)"):
+        pack_codes(np.zeros(3))
+    packed = pack_codes(np.ones((2, 9), dtype=bool))
+    with pytest.raises(ValueError, match=r"for 17 bits must be uint8 of shape \(n_rows, 3\)"):
+        binary_product(packed, 17, np.zeros((17, 2)))
+    with pytest.raises(ValueError, match=r"D must have shape \(9, n_out\)"):
+        binary_product(packed, 9, np.zeros((8, 2)))
+    with pytest.raises(ValueError, match="uint8"):
+        binary_product(packed.astype(np.int16), 9, np.zeros((9, 2)))
+
+
+@needs_kernels
+def test_raw_binary_product_checks_buffer_lengths():
+    from skdroso._core import _ckernels
+
+    B, D, none = np.zeros(2, np.uint8), np.zeros((9, 3), np.float32), np.zeros(0, np.float32)
+    with pytest.raises(ValueError, match="B has 2 bytes, expected 4"):
+        _ckernels.binary_product(B, 2, 9, D, 3, none, False, False, np.zeros((2, 3), np.float32))
+    with pytest.raises(ValueError, match="out has"):
+        _ckernels.binary_product(B, 1, 9, D, 3, none, False, False, np.zeros(2, np.float32))
+    with pytest.raises(ValueError, match="bias has"):
+        _ckernels.binary_product(B, 1, 9, D, 3, none, True, False, np.zeros(3, np.float32))
+    with pytest.raises(ValueError, match="n_bits >= 1"):
+        _ckernels.binary_product(B, 1, 0, D[:0], 3, none, False, False, np.zeros(3, np.float32))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), size=st.integers(1, 3000), t=st.integers(1, 500))
+def test_adam_update_gives_numpys_bits(seed, size, t):
+    rng = np.random.default_rng(seed)
+    arrays = [rng.standard_normal(size).astype(np.float32) * s for s in (1.0, 0.01, 0.01)]
+    arrays.append((rng.random(size) * 1e-4).astype(np.float32))  # v >= 0
+    step = 0.01 * np.sqrt(1.0 - 0.999**t) / (1.0 - 0.9**t)  # a numpy float64, as _Adam's
+    fast, reference = [a.copy() for a in arrays], [a.copy() for a in arrays]
+    adam_update(*fast, beta1=0.9, beta2=0.999, step=step, eps=1e-8)
+    numpy_reference(lambda: adam_update(*reference, beta1=0.9, beta2=0.999, step=step, eps=1e-8))
+    for a, b in zip(fast, reference):
+        np.testing.assert_array_equal(_bits(a), _bits(b))
+    assert not np.array_equal(fast[0], arrays[0])
+
+
+def test_adam_update_checks_its_arrays():
+    p = np.zeros(3, np.float32)
+    with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
+        adam_update(p, np.zeros(3), p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
+    with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
+        adam_update(p, p[:2], p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
+
+
+_SCHEDULES = {
+    "exact full batch": dict(),
+    "estimated steps": dict(softmax_rows=16),
+    "mini-batches": dict(batch_size=7),
+    "alpha": dict(alpha=0.01),
+}
+
+
+def _fitted_weights(estimator, X, y, sample_weight=None):
+    estimator.fit(X, y, sample_weight=sample_weight)
+    return estimator.weights_.copy(), estimator.intercept_.copy()
+
+
+@pytest.mark.parametrize("schedule", list(_SCHEDULES))
+@pytest.mark.parametrize("estimator", [DrosoNetClassifier, FlyNetClassifier])
+def test_fits_are_bit_reproducible_across_backends(estimator, schedule):
+    # every schedule runs the same products: fitting twice, and with the
+    # numpy references, gives identical weights (not merely close ones)
+    rng = np.random.default_rng(1)
+    X = rng.random((50, 90), dtype=np.float32)
+    y = np.arange(50) % 40
+    weights = rng.uniform(0.2, 3.0, 50) if schedule == "alpha" else None
+    params = dict(n_neurons=37, max_iter=4, random_state=0, **_SCHEDULES[schedule])
+    first = _fitted_weights(estimator(**params), X, y, weights)
+    again = _fitted_weights(estimator(**params), X, y, weights)
+    with kernels.backend("numpy"):
+        reference = _fitted_weights(estimator(**params), X, y, weights)
+    for a, b, c in zip(first, again, reference):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(_bits(a), _bits(c))
+    with kernels.backend("blas"):
+        blas = _fitted_weights(estimator(**params), X, y, weights)
+    # BLAS adds in another order: other last bits, the same fit
+    assert not all(np.array_equal(a, b) for a, b in zip(first, blas))
+    np.testing.assert_allclose(first[1], blas[1], atol=1e-3)
+
+
+def test_growing_is_bit_reproducible_across_backends():
+    rng = np.random.default_rng(2)
+    X = rng.random((30, 80), dtype=np.float32)
+
+    def grown():
+        model = DrosoNetClassifier(max_iter=3, random_state=0).fit(X[:20], np.arange(20))
+        return model.partial_fit(X[20:], np.arange(20, 30))
+
+    fast = grown()
+    with kernels.backend("numpy"):
+        reference = grown()
+    np.testing.assert_array_equal(fast.weights_, reference.weights_)
+    np.testing.assert_array_equal(_bits(fast.intercept_), _bits(reference.intercept_))
+
+
+def test_ensemble_fit_is_the_same_on_one_and_two_threads():
+    rng = np.random.default_rng(4)
+    X = rng.random((40, 100), dtype=np.float32)
+    y = np.arange(40)
+    fits = [
+        VotingDrosoEnsemble(
+            DrosoNetClassifier(n_neurons=24, max_iter=3), n_estimators=4, n_jobs=n_jobs,
+            random_state=0,
+        ).fit(X, y)
+        for n_jobs in (1, 2)
+    ]
+    for one, two in zip(*(f.estimators_ for f in fits)):
+        np.testing.assert_array_equal(one.weights_, two.weights_)
+        np.testing.assert_array_equal(_bits(one.intercept_), _bits(two.intercept_))

@@ -83,7 +83,9 @@ def _as_codes(O):
     """``O`` as :class:`_Codes` (binary codes checked and packed once)."""
     if isinstance(O, _Codes):
         return O
-    O = np.asarray(O, dtype=np.float32)
+    # C order whatever the codes' layout (the numpy projection returns them
+    # transposed): einsum's sums of the own logits depend on it
+    O = np.ascontiguousarray(O, dtype=np.float32)
     pack_codes(O)  # refuses codes that are not binary, before any work
     return _Codes(O)
 
