@@ -15,13 +15,15 @@ class BuildKernels(build_ext):
     Without it GCC fuses a multiplication and an addition into one FMA (one
     rounding) wherever the target has FMA, and the kernels' scaled logits
     would differ from numpy's in the last bit. MSVC does not contract by
-    default.
+    default. ``-fno-math-errno`` lets ``sqrtf`` (Adam's step) be one vector
+    instruction: the kernels never read ``errno``, and the square root stays
+    correctly rounded.
     """
 
     def build_extensions(self):
         if self.compiler.compiler_type != "msvc":
             for extension in self.extensions:
-                extension.extra_compile_args.append("-ffp-contract=off")
+                extension.extra_compile_args += ["-ffp-contract=off", "-fno-math-errno"]
         super().build_extensions()
 
 

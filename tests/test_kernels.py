@@ -500,13 +500,24 @@ def test_binary_product_gives_the_references_bits(seed, n_rows, n_bits, n_out, k
     bias = rng.standard_normal(n_out).astype(np.float32) if with_bias else None
     packed = pack_codes(B)
     fast = binary_product(packed, n_bits, D, bias)
-    portable = _binary_product_compiled(packed, n_bits, D, bias, portable=True)
+    portable = _binary_product_compiled(packed, n_bits, D, bias, None, portable=True)
     reference = numpy_reference(binary_product, packed, n_bits, D, bias)
     assert fast.shape == (n_rows, n_out) and fast.dtype == np.float32
     np.testing.assert_array_equal(_bits(fast), _bits(reference))
     np.testing.assert_array_equal(_bits(portable), _bits(reference))
     exact = B.astype(np.float64) @ D + (0 if bias is None else bias)
     np.testing.assert_allclose(fast, exact, rtol=1e-5, atol=1e-4)
+    # continuing partial sums (the trainer's blocks of rows), -0 included
+    partial = rng.standard_normal((n_rows, n_out)).astype(np.float32)
+    partial[:, 0] = -0.0
+    results = [
+        binary_product(packed, n_bits, D, bias, out=partial.copy()),
+        _binary_product_compiled(packed, n_bits, D, bias, partial.copy(), portable=True),
+        numpy_reference(lambda: binary_product(packed, n_bits, D, bias, out=partial.copy())),
+    ]
+    for result in results[:2]:
+        np.testing.assert_array_equal(_bits(result), _bits(results[2]))
+    np.testing.assert_allclose(results[0], exact + partial, rtol=1e-5, atol=1e-4)
 
 
 @pytest.mark.parametrize(
@@ -550,6 +561,8 @@ def test_binary_product_and_pack_codes_check_their_input():
         binary_product(packed, 9, np.zeros((8, 2)))
     with pytest.raises(ValueError, match="uint8"):
         binary_product(packed.astype(np.int16), 9, np.zeros((9, 2)))
+    with pytest.raises(ValueError, match=r"out must be C-contiguous float32 of shape \(2, 2\)"):
+        binary_product(packed, 9, np.zeros((9, 2)), out=np.zeros((2, 2)))
 
 
 @needs_kernels
@@ -557,14 +570,15 @@ def test_raw_binary_product_checks_buffer_lengths():
     from skdroso._core import _ckernels
 
     B, D, none = np.zeros(2, np.uint8), np.zeros((9, 3), np.float32), np.zeros(0, np.float32)
+    out = np.zeros((2, 3), np.float32)
     with pytest.raises(ValueError, match="B has 2 bytes, expected 4"):
-        _ckernels.binary_product(B, 2, 9, D, 3, none, False, False, np.zeros((2, 3), np.float32))
+        _ckernels.binary_product(B, 2, 9, D, 3, none, False, False, False, out)
     with pytest.raises(ValueError, match="out has"):
-        _ckernels.binary_product(B, 1, 9, D, 3, none, False, False, np.zeros(2, np.float32))
+        _ckernels.binary_product(B, 1, 9, D, 3, none, False, False, False, out[0, :2])
     with pytest.raises(ValueError, match="bias has"):
-        _ckernels.binary_product(B, 1, 9, D, 3, none, True, False, np.zeros(3, np.float32))
+        _ckernels.binary_product(B, 1, 9, D, 3, none, True, False, False, out[0])
     with pytest.raises(ValueError, match="n_bits >= 1"):
-        _ckernels.binary_product(B, 1, 0, D[:0], 3, none, False, False, np.zeros(3, np.float32))
+        _ckernels.binary_product(B, 1, 0, D[:0], 3, none, False, False, False, out[0])
 
 
 @settings(max_examples=30, deadline=None)
@@ -592,6 +606,7 @@ def test_adam_update_checks_its_arrays():
 
 _SCHEDULES = {
     "exact full batch": dict(),
+    "exact in blocks": dict(),  # blocks of 16 rows, below
     "estimated steps": dict(softmax_rows=16),
     "mini-batches": dict(batch_size=7),
     "alpha": dict(alpha=0.01),
@@ -605,9 +620,11 @@ def _fitted_weights(estimator, X, y, sample_weight=None):
 
 @pytest.mark.parametrize("schedule", list(_SCHEDULES))
 @pytest.mark.parametrize("estimator", [DrosoNetClassifier, FlyNetClassifier])
-def test_fits_are_bit_reproducible_across_backends(estimator, schedule):
+def test_fits_are_bit_reproducible_across_backends(estimator, schedule, monkeypatch):
     # every schedule runs the same products: fitting twice, and with the
     # numpy references, gives identical weights (not merely close ones)
+    if schedule == "exact in blocks":
+        monkeypatch.setattr("skdroso._core.training._BLOCK_ROWS", 16)
     rng = np.random.default_rng(1)
     X = rng.random((50, 90), dtype=np.float32)
     y = np.arange(50) % 40

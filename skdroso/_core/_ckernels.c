@@ -426,7 +426,8 @@ static void floyd_indices(const SplitMix64 *k, const uint64_t *seeds, Py_ssize_t
  * sums of the rows D[4 g .. 4 g + 3] are built by the highest bit: T_g[0] = 0,
  * T_g[v] = T_g[v - 2^t] + D[4 g + t] for 2^t <= v < 2^(t+1) (missing rows
  * count as 0); then out[i] = (0 + T_0[nibble_0(i)] + T_1[nibble_1(i)] + ...)
- * + bias, the groups in order. These float32 additions, in this order, are the
+ * + bias, the groups in order (with `accumulate`, from 0 + out instead of 0).
+ * These float32 additions, in this order, are the
  * whole arithmetic, elementwise in the columns c: the AVX-512 loop (16
  * columns a vector), the portable loop and the numpy reference
  * (_binary_product_numpy) give the same bits, on every machine and for any
@@ -467,8 +468,8 @@ static void nibble_offsets(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_byt
 /* the portable loop: one column at a time (tables of one float an entry) */
 static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
                                     Py_ssize_t n_groups, const float *D, Py_ssize_t n_bits,
-                                    Py_ssize_t n_out, const float *bias, float *tables,
-                                    float *out)
+                                    Py_ssize_t n_out, const float *bias, int accumulate,
+                                    float *tables, float *out)
 {
     for (Py_ssize_t c = 0; c < n_out; c++) {
         for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += GROUP_CHUNK) {
@@ -486,7 +487,8 @@ static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
             }
             for (Py_ssize_t i = 0; i < n_rows; i++) {
                 const uint32_t *o = offsets + (i / ROW_WAYS) * n_groups * ROW_WAYS + i % ROW_WAYS;
-                float acc = g0 == 0 ? 0.0f : out[i * n_out + c];
+                float acc = g0 > 0 ? out[i * n_out + c]
+                                   : accumulate ? 0.0f + out[i * n_out + c] : 0.0f;
                 for (Py_ssize_t g = g0; g < g1; g++) {
                     acc += tables[o[g * ROW_WAYS] / TABLE_ROW_BYTES];
                 }
@@ -505,8 +507,8 @@ static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
 __attribute__((target("avx512f")))
 static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
                                   Py_ssize_t n_groups, const float *D, Py_ssize_t n_bits,
-                                  Py_ssize_t n_out, const float *bias, float *tables,
-                                  float *out)
+                                  Py_ssize_t n_out, const float *bias, int accumulate,
+                                  float *tables, float *out)
 {
     Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
     const char *base = (const char *)tables;
@@ -536,8 +538,12 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
                 float *z = out + q * ROW_WAYS * n_out + c0;
                 __m512 acc[ROW_WAYS];
                 for (int s = 0; s < ROW_WAYS; s++) {
-                    acc[s] = first || s >= rows ? _mm512_setzero_ps()
-                                                : _mm512_maskz_loadu_ps(lanes, z + s * n_out);
+                    acc[s] = (first && !accumulate) || s >= rows
+                                 ? _mm512_setzero_ps()
+                                 : _mm512_maskz_loadu_ps(lanes, z + s * n_out);
+                    if (first && accumulate) {
+                        acc[s] = _mm512_add_ps(_mm512_setzero_ps(), acc[s]);
+                    }
                 }
                 const uint32_t *o = offsets + (q * n_groups + g0) * ROW_WAYS;
                 for (Py_ssize_t g = g0; g < g1; g++) {
@@ -566,22 +572,26 @@ static int binary_product_avx512_used(void)
 #endif
 }
 
-/* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias;
+/* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias,
+ * or with `accumulate` the sums continue from 0 + out (the partial sums of an
+ * earlier call: a product over blocks of the bits);
  * `offsets` (see nibble_offsets) and `tables` (GROUP_CHUNK * GROUP_VALUES *
  * LANES16 floats) are scratch */
 static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
-                           const float *D, Py_ssize_t n_out, const float *bias, int portable,
-                           uint32_t *offsets, float *tables, float *out)
+                           const float *D, Py_ssize_t n_out, const float *bias, int accumulate,
+                           int portable, uint32_t *offsets, float *tables, float *out)
 {
     Py_ssize_t n_bytes = (n_bits + 7) / 8, n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
     nibble_offsets(B, n_rows, n_bytes, n_groups, offsets);
 #ifdef SKD_AVX512_PRODUCT
     if (!portable && binary_product_avx512_used()) {
-        binary_product_avx512(offsets, n_rows, n_groups, D, n_bits, n_out, bias, tables, out);
+        binary_product_avx512(offsets, n_rows, n_groups, D, n_bits, n_out, bias, accumulate,
+                              tables, out);
         return;
     }
 #endif
-    binary_product_portable(offsets, n_rows, n_groups, D, n_bits, n_out, bias, tables, out);
+    binary_product_portable(offsets, n_rows, n_groups, D, n_bits, n_out, bias, accumulate,
+                            tables, out);
 }
 
 /* One Adam step of n float32 parameters in place, numpy's operations in
@@ -590,15 +600,9 @@ static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bit
  * and d = sqrt(v) + eps; then, as numpy does with the float64 step, in
  * float64: p = (float)(p - step * m / d). Every operation is correctly
  * rounded in both (no FMA: -ffp-contract=off). One pass instead of numpy's
- * ten over the parameters. Without errno, sqrt is one instruction and the
- * loop vectorises. */
-#if defined(__GNUC__) && !defined(__clang__)
-#define SKD_NO_ERRNO __attribute__((optimize("no-math-errno")))
-#else
-#define SKD_NO_ERRNO
-#endif
-
-SKD_CLONES_512 SKD_NO_ERRNO
+ * ten over the parameters (setup.py compiles with -fno-math-errno, so that
+ * sqrtf is one instruction and the loop vectorises). */
+SKD_CLONES_512
 static void adam_update(float *restrict p, const float *restrict g, float *restrict m,
                         float *restrict v, Py_ssize_t n, float beta1, float c1, float beta2,
                         float c2, double step, float eps)
@@ -894,17 +898,17 @@ static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
 
 /* ---- wrappers of the training products ---- */
 
-/* Parse (B, n_rows, n_bits, D, n_out, bias, has_bias, portable, out) and run
- * binary_product; `portable` forces the portable loop (for the tests). */
+/* Parse (B, n_rows, n_bits, D, n_out, bias, has_bias, accumulate, portable, out)
+ * and run binary_product; `portable` forces the portable loop (for the tests). */
 static PyObject *py_binary_product(PyObject *self, PyObject *args)
 {
     Call call = {.n_args = 4};
     Py_buffer *B = &call.args[0].view, *D = &call.args[1].view, *bias = &call.args[2].view,
               *out = &call.args[3].view;
     Py_ssize_t n_rows, n_bits, n_out;
-    int portable, has_bias;
-    if (!PyArg_ParseTuple(args, "y*nny*ny*ppw*", B, &n_rows, &n_bits, D, &n_out, bias,
-                          &has_bias, &portable, out)) {
+    int portable, has_bias, accumulate;
+    if (!PyArg_ParseTuple(args, "y*nny*ny*pppw*", B, &n_rows, &n_bits, D, &n_out, bias,
+                          &has_bias, &accumulate, &portable, out)) {
         return NULL;
     }
     expect(&call, 0, "B", n_rows * ((n_bits + 7) / 8), 1);
@@ -925,8 +929,8 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     uint32_t *offsets = call.scratch;
     float *tables = (float *)((char *)call.scratch + offset_bytes);
     Py_BEGIN_ALLOW_THREADS
-    binary_product(B->buf, n_rows, n_bits, D->buf, n_out, has_bias ? bias->buf : NULL, portable,
-                   offsets, tables, out->buf);
+    binary_product(B->buf, n_rows, n_bits, D->buf, n_out, has_bias ? bias->buf : NULL,
+                   accumulate, portable, offsets, tables, out->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -981,8 +985,9 @@ static PyMethodDef methods[] = {
      "floyd_indices(splitmix64, seeds, n_seeds, n_neurons, n_features, c, out): projection"
      " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},
     {"binary_product", py_binary_product, METH_VARARGS,
-     "binary_product(B, n_rows, n_bits, D, n_out, bias, has_bias, portable, out): out ="
-     " B @ D (+ bias) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
+     "binary_product(B, n_rows, n_bits, D, n_out, bias, has_bias, accumulate, portable, out):"
+     " out = B @ D (+ bias; + out with accumulate) for B binary, packed 8 bits a byte, by"
+     " subset sums of D's rows."},
     {"adam_update", py_adam_update, METH_VARARGS,
      "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
     {NULL, NULL, 0, NULL},

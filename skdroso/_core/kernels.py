@@ -13,7 +13,12 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``range_vote``;
 - :func:`softmax_vote`: the softmax, then :func:`range_vote`; ``shift_rows``,
-  numpy's ``exp``, ``normalise_vote``.
+  numpy's ``exp``, ``normalise_vote``;
+- :func:`binary_product` (the trainer's two products on binary codes, packed
+  by :func:`pack_codes`): ``_binary_product_numpy``; ``binary_product``
+  (an AVX-512 loop where the processor has it, a portable loop elsewhere);
+- :func:`adam_update` (the trainer's optimizer step): ``_adam_update_numpy``;
+  ``adam_update``.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
@@ -28,7 +33,10 @@ close values:
 - the vote makes numpy's float additions in numpy's order;
 - the fused softmax and vote subtracts the same maxima, runs numpy's own
   ``exp``, and sums each row in numpy's pairwise order before dividing;
-- the pixels are drawn with the same integer arithmetic.
+- the pixels are drawn with the same integer arithmetic;
+- the training products add the same subset sums in the same order (their
+  definition, :func:`binary_product`), whichever loop runs; Adam makes
+  numpy's float32 and float64 operations in numpy's order.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs,
 running the references under :func:`backend` ``("numpy")``.
@@ -581,15 +589,16 @@ def pack_codes(O):
     return np.packbits(O, axis=1, bitorder="little")
 
 
-def binary_product(packed, n_bits, D, bias=None):
+def binary_product(packed, n_bits, D, bias=None, out=None):
     """``B @ D (+ bias)`` for a binary ``B`` packed by :func:`pack_codes`, without multiplications.
 
     The columns of ``B`` are read in groups of :data:`GROUP_BITS` (4). For
     each group ``g``, the 16 sums of the subsets of the rows ``D[4g:4g + 4]``
     are built by the highest bit (``T[0] = 0``, ``T[v] = T[v - 2^t] +
     D[4g + t]`` for ``2^t <= v < 2^(t+1)``), and row ``i`` of the result adds
-    one table row per group, the groups in order, starting from 0, then
-    ``bias``: 48 row additions instead of 192 multiply-adds for 192 columns.
+    one table row per group, the groups in order, starting from 0 (from
+    ``0 + out`` when ``out`` is given), then ``bias``: 48 row additions instead
+    of 192 multiply-adds for 192 columns.
     Compiled (AVX-512 where the processor has it, a portable loop elsewhere)
     and numpy make these float32 additions in this order: the same bits on
     every machine and for any number of threads.
@@ -608,6 +617,9 @@ def binary_product(packed, n_bits, D, bias=None):
         Dense rows, float32.
     bias : ndarray of shape (n_out,) or None, default=None
         Added to each row of the result.
+    out : ndarray of shape (n_rows, n_out), float32, C-contiguous, or None, default=None
+        Partial sums to continue, updated in place (the trainer adds the
+        gradients of its blocks of rows into one array).
 
     Returns
     -------
@@ -635,42 +647,64 @@ def binary_product(packed, n_bits, D, bias=None):
         raise ValueError(f"D must have shape ({n_bits}, n_out), got {D.shape}.")
     if bias is not None:
         bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(D.shape[1])
+    if out is not None and not (
+        out.dtype == np.float32 and out.flags.c_contiguous
+        and out.shape == (len(packed), D.shape[1])
+    ):
+        raise ValueError(
+            f"out must be C-contiguous float32 of shape {(len(packed), D.shape[1])},"
+            f" got {out.dtype} {out.shape}."
+        )
     if _backend == "blas":
-        out = _unpacked(packed, n_bits) @ D
-        return out if bias is None else out + bias
+        product = _unpacked(packed, n_bits) @ D
+        product = product if bias is None else product + bias
+        if out is None:
+            return product
+        out += product
+        return out
     if not compiled():
-        return _binary_product_numpy(packed, n_bits, D, bias)
-    return _binary_product_compiled(packed, n_bits, D, bias, portable=False)
+        return _binary_product_numpy(packed, n_bits, D, bias, out)
+    return _binary_product_compiled(packed, n_bits, D, bias, out, portable=False)
 
 
-def _binary_product_compiled(packed, n_bits, D, bias, portable):
+def _binary_product_compiled(packed, n_bits, D, bias, out, portable):
     # portable=True runs the portable C loop where the AVX-512 one would (tests)
-    out = np.empty((len(packed), D.shape[1]), dtype=np.float32)
+    accumulate = out is not None
+    if out is None:
+        out = np.empty((len(packed), D.shape[1]), dtype=np.float32)
     has_bias = bias is not None
     _ckernels.binary_product(
         np.ascontiguousarray(packed), len(packed), n_bits, D, D.shape[1],
-        bias if has_bias else np.empty(0, dtype=np.float32), has_bias, portable, out,
+        bias if has_bias else np.empty(0, dtype=np.float32), has_bias, accumulate, portable,
+        out,
     )
     return out
 
 
-def _binary_product_numpy(packed, n_bits, D, bias):
+def _binary_product_numpy(packed, n_bits, D, bias, partial=None):
     # the reference of binary_product: scipy's CSR product of the one-hot
     # nibbles (one 1 per group, the groups in order) with the stacked tables
-    # adds a row's table rows group by group, starting from 0
+    # adds a row's table rows group by group, starting from 0; a partial sum
+    # to continue is a first column of its own per row (an identity block
+    # before the tables), so that it is added first
     n_rows, n_out = len(packed), D.shape[1]
     n_groups = -(-n_bits // GROUP_BITS)
+    lead = 0 if partial is None else 1
     nibbles = np.stack([packed & 15, packed >> 4], axis=2).reshape(n_rows, -1)[:, :n_groups]
-    columns = (nibbles + np.arange(n_groups) * _GROUP_VALUES).ravel()
+    columns = nibbles + np.arange(n_groups) * _GROUP_VALUES + lead * n_rows
+    if partial is not None:
+        columns = np.concatenate([np.arange(n_rows)[:, None], columns], axis=1)
+    columns = columns.ravel()
+    width = n_groups + lead
     onehot = sp.csr_matrix(
         (np.ones(len(columns), dtype=np.float32), columns,
-         np.arange(0, len(columns) + 1, n_groups)),
-        shape=(n_rows, n_groups * _GROUP_VALUES),
+         np.arange(0, len(columns) + 1, width)),
+        shape=(n_rows, lead * n_rows + n_groups * _GROUP_VALUES),
     )
     rows = np.zeros((n_groups * GROUP_BITS, n_out), dtype=np.float32)
     rows[:n_bits] = D
     rows = rows.reshape(n_groups, GROUP_BITS, n_out)
-    out = np.empty((n_rows, n_out), dtype=np.float32)
+    out = np.empty((n_rows, n_out), dtype=np.float32) if partial is None else partial
     # classes a tile, so that the tables are n_groups * 16 * _REFERENCE_TILE floats
     for lo in range(0, n_out, _REFERENCE_TILE):
         tile = slice(lo, lo + _REFERENCE_TILE)
@@ -679,7 +713,10 @@ def _binary_product_numpy(packed, n_bits, D, bias):
         for t in range(GROUP_BITS):
             h = 1 << t
             np.add(tables[:, :h], rows[:, t, None, tile], out=tables[:, h : 2 * h])
-        out[:, tile] = onehot @ tables.reshape(n_groups * _GROUP_VALUES, -1)
+        stacked = tables.reshape(n_groups * _GROUP_VALUES, -1)
+        if partial is not None:
+            stacked = np.concatenate([partial[:, tile], stacked])
+        out[:, tile] = onehot @ stacked
     if bias is not None:
         out += bias
     return out

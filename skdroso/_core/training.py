@@ -36,7 +36,12 @@ from scipy.special import logsumexp
 from .blas import one_blas_thread
 from .kernels import adam_update, binary_product, pack_codes
 
-# rows of the softmax probabilities held at once by a full-batch step
+# rows of the softmax probabilities held at once by a full-batch step; the
+# blocks' gradients add into one array (kernels.binary_product's partial
+# sums), so the block size is part of the arithmetic, fixed here. Blocks of
+# 256 rows, whose logits, softmax and gradient stay in L2 at 1000 places,
+# measured no faster than one block of 1000 (0.344 against 0.338 s of CPU
+# for a member's fit, medians of 5)
 _BLOCK_ROWS = 1024
 # classes drawn to estimate each row's softmax normaliser above softmax_rows rows
 _NORMALISER_CLASSES = 256
@@ -69,14 +74,14 @@ class _Codes:
             self._packed = pack_codes(self.values)
         return binary_product(self._packed, self.values.shape[1], W, b)
 
-    def gradient(self, G):
+    def gradient(self, G, out=None):
+        """``[O.T @ G; G.sum(axis=0)]``, added to ``out`` where given."""
         # a row of ones under the transposed codes: the same product sums G's
         # columns, the intercepts' gradient
         if self._packed_T is None:
             ones = np.ones((1, len(self.values)), dtype=np.float32)
             self._packed_T = pack_codes(np.concatenate([self.values.T, ones]))
-        both = binary_product(self._packed_T, len(self.values), G)
-        return both[:-1], both[-1]
+        return binary_product(self._packed_T, len(self.values), G, out=out)
 
 
 def _as_codes(O):
@@ -248,10 +253,12 @@ def train_softmax_layer(
     return W, b, loss_curve
 
 
-def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None):
+def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None, out=None):
     """Gradient of ``scale * sum_i w_i * CE_i`` without its target part, and the loss.
 
-    The softmax normalisation of each row is folded into its weight, so the
+    The gradient is ``(n_neurons + 1, n_classes)``, the intercepts' in its last
+    row (see :meth:`_Codes.gradient`), added to ``out`` where given. The
+    softmax normalisation of each row is folded into its weight, so the
     ``(n_rows, n_classes)`` array is swept as few times as possible; with a
     frozen mass ``fixed`` (see :func:`train_softmax_layer`) it joins each row's
     normaliser, and rows of frozen classes (``y == -1``) take their own
@@ -263,8 +270,7 @@ def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None):
     own = own / total
     loss = scale * float(-(w_rows * np.log(own + 1e-12)).sum())
     expd *= ((scale * w_rows) / total).astype(np.float32)[:, None]
-    grad_W, grad_b = O_rows.gradient(expd)
-    return grad_W, grad_b, loss
+    return O_rows.gradient(expd, out), loss
 
 
 def _shifted_exp(O_rows, W, b, fixed=None):
@@ -295,9 +301,14 @@ def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, f
     n_blocks = -(-n_samples // softmax_rows)
     pending = []  # blocks of the current pass over the samples, one per step
 
+    # the blocks of rows of an exact step, their codes packed once for every step
+    blocks = [O] if n_samples <= _BLOCK_ROWS else [
+        O[lo : lo + _BLOCK_ROWS] for lo in range(0, n_samples, _BLOCK_ROWS)
+    ]
+
     def exact_steps(W, b):
         grad_W, grad_b, loss = _blocked_softmax_part(
-            O, y_index, sample_weight, np.arange(n_samples), W, b, 1.0 / n_samples, fixed
+            blocks, y_index, sample_weight, W, b, 1.0 / n_samples, fixed
         )
         yield grad_W - target_W, grad_b - target_b, loss
 
@@ -345,8 +356,8 @@ def _cross_part(O_rows, y_rows, w_rows, W, b, fixed=None):
     loss = float(-(w_rows * np.log(own + 1e-12)).sum()) / len(y_rows)
     row_weight = (w_rows / (len(y_rows) * total)).astype(np.float32)
     expd *= row_weight[:, None]
-    grad_W, grad_b = O_rows.gradient(expd)
-    return grad_W, grad_b, own.astype(np.float32), loss
+    grad = O_rows.gradient(expd)
+    return grad[:-1], grad[-1], own.astype(np.float32), loss
 
 
 def _own_class_proba(O, y_index, W, b, rng, fixed=None):
@@ -486,29 +497,23 @@ def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     return own_logit, others
 
 
-def _blocked_softmax_part(O, y_index, sample_weight, rows, W, b, scale, fixed=None):
-    """:func:`_softmax_part` of ``rows``, at most ``_BLOCK_ROWS`` rows at a time.
+def _blocked_softmax_part(blocks, y_index, sample_weight, W, b, scale, fixed=None):
+    """:func:`_softmax_part` of all rows, taken in ``blocks`` of consecutive rows.
 
     The probabilities of a block are ``(block, n_classes)``, never
     ``(n_samples, n_classes)``, so an exact gradient over many places needs no
-    quadratic temporary.
+    quadratic temporary; the blocks' gradients add into one array.
     """
-    if len(rows) <= _BLOCK_ROWS:
-        if len(rows) == len(O):  # all rows: the codes packed once for every step
-            return _softmax_part(O, y_index, sample_weight, W, b, scale, fixed)
-        return _softmax_part(
-            O[rows], y_index[rows], sample_weight[rows], W, b, scale,
-            None if fixed is None else fixed[rows],
+    grad, loss, lo = None, 0.0, 0
+    for block in blocks:
+        rows = slice(lo, lo + len(block))
+        lo += len(block)
+        grad, part = _softmax_part(
+            block, y_index[rows], sample_weight[rows], W, b, scale,
+            None if fixed is None else fixed[rows], out=grad,
         )
-    grad_W, grad_b, loss = 0.0, 0.0, 0.0
-    for lo in range(0, len(rows), _BLOCK_ROWS):
-        block = rows[lo : lo + _BLOCK_ROWS]
-        part = _softmax_part(
-            O[block], y_index[block], sample_weight[block], W, b, scale,
-            None if fixed is None else fixed[block],
-        )
-        grad_W, grad_b, loss = grad_W + part[0], grad_b + part[1], loss + part[2]
-    return grad_W, grad_b, loss
+        loss += part
+    return grad[:-1], grad[-1], loss
 
 
 def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
@@ -522,9 +527,10 @@ def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
             idx = order[start : start + batch]
             yb, wb = y_index[idx], sample_weight[idx]
             scale = 1.0 / len(idx)
-            grad_W, grad_b, loss = _softmax_part(
+            grad, loss = _softmax_part(
                 O[idx], yb, wb, W, b, scale, None if fixed is None else fixed[idx]
             )
+            grad_W, grad_b = grad[:-1], grad[-1]
             target_W, target_b = _target_part(O.values[idx], yb, scale * wb, W.shape[1])
             yield grad_W - target_W, grad_b - target_b, loss * len(idx) / n_samples
 
