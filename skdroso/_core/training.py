@@ -7,18 +7,22 @@ mini-batches. Everything random (initial weights, the order of samples, the
 rows and classes drawn above ``softmax_rows`` samples) comes from the
 ``RandomState`` passed in, whose stream numpy keeps stable across versions.
 
-Training runs BLAS on one thread: the products are small (a few hundred
-neurons), so threads gain little, while with several threads a busy machine
-slowed fits by more than ten times, and float sums could differ with the
-number of threads. One thread makes a fit bit-reproducible on any machine;
-ensembles get their parallelism from training members side by side.
+The two products of a step, the logits ``O @ W + b`` and the gradient
+``O.T @ G``, multiply nothing: the codes are binary, and
+:func:`~skdroso._core.kernels.binary_product` adds subset sums of 4 neurons'
+(or 4 samples') rows, in one fixed order, so that a fit gives the same bits
+on every machine and for any number of threads, compiled or not. Every
+schedule reaches them through :class:`_Codes`. The trainer still holds BLAS
+to one thread for whatever else of a fit calls it: with several, a busy
+machine slowed fits by more than ten times; ensembles get their parallelism
+from training members side by side.
 
 Cost: a mini-batch epoch touches every (sample, class, neuron) triple once,
-``n_samples * n_classes * n_neurons`` multiply-adds for the forward pass and as
-many for the gradient, whatever the batch size: quadratic in the number of
-places when each place is one image. A full-batch step is exact (the same
-quadratic cost) up to ``softmax_rows`` samples and costs about
-``(softmax_rows + 256) * n_classes * n_neurons`` above: linear (see
+``n_samples * n_classes * n_neurons / 4`` table additions for the forward
+pass and as many for the gradient, whatever the batch size: quadratic in the
+number of places when each place is one image. A full-batch step is exact
+(the same quadratic cost) up to ``softmax_rows`` samples and costs about
+``(softmax_rows + 256) * n_classes * n_neurons / 4`` above: linear (see
 :func:`train_softmax_layer` and ``docs/scaling.rst``).
 
 The schedules are closures ``steps(W, b)``: the trainer calls one once per
@@ -179,14 +183,15 @@ def train_softmax_layer(
         ``W`` the steps of one pass average to the exact part.
 
       A step then costs about ``(softmax_rows + 256) * n_classes *
-      n_neurons`` multiply-adds: linear, not quadratic, in the number of
-      places, and ``softmax_rows * n_classes`` floats of memory.
+      n_neurons / 4`` table additions: linear, not quadratic, in the number
+      of places, and ``softmax_rows * n_classes`` floats of memory.
     - ``batch_size=k``: shuffled mini-batches of ``k`` samples per step.
 
     Parameters
     ----------
     O : ndarray of shape (n_samples, n_neurons)
-        Binary codes (bool or float).
+        Binary codes (bool, or numbers that are all 0 or 1: others are
+        refused with a ValueError).
     y_index : ndarray of shape (n_samples,), dtype int
         Class index of each sample, in ``[0, n_classes)``.
     n_classes : int
