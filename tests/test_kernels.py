@@ -500,7 +500,7 @@ def test_binary_product_gives_the_references_bits(seed, n_rows, n_bits, n_out, k
     bias = rng.standard_normal(n_out).astype(np.float32) if with_bias else None
     packed = pack_codes(B)
     fast = binary_product(packed, n_bits, D, bias)
-    portable = _binary_product_compiled(packed, n_bits, D, bias, None, portable=True)
+    portable = _binary_product_compiled(packed, n_bits, D, bias, None, None, portable=True)
     reference = numpy_reference(binary_product, packed, n_bits, D, bias)
     assert fast.shape == (n_rows, n_out) and fast.dtype == np.float32
     np.testing.assert_array_equal(_bits(fast), _bits(reference))
@@ -512,12 +512,21 @@ def test_binary_product_gives_the_references_bits(seed, n_rows, n_bits, n_out, k
     partial[:, 0] = -0.0
     results = [
         binary_product(packed, n_bits, D, bias, out=partial.copy()),
-        _binary_product_compiled(packed, n_bits, D, bias, partial.copy(), portable=True),
+        _binary_product_compiled(packed, n_bits, D, bias, partial.copy(), None, portable=True),
         numpy_reference(lambda: binary_product(packed, n_bits, D, bias, out=partial.copy())),
     ]
     for result in results[:2]:
         np.testing.assert_array_equal(_bits(result), _bits(results[2]))
     np.testing.assert_allclose(results[0], exact + partial, rtol=1e-5, atol=1e-4)
+    # rows of D weighted while the tables are built: the bits of weighting first
+    scale = rng.uniform(-2, 2, n_bits).astype(np.float32)
+    weighted = numpy_reference(binary_product, packed, n_bits, D * scale[:, None], bias)
+    for result in (
+        binary_product(packed, n_bits, D, bias, row_scale=scale),
+        _binary_product_compiled(packed, n_bits, D, bias, None, scale, portable=True),
+        numpy_reference(lambda: binary_product(packed, n_bits, D, bias, row_scale=scale)),
+    ):
+        np.testing.assert_array_equal(_bits(result), _bits(weighted))
 
 
 @pytest.mark.parametrize(
@@ -572,13 +581,17 @@ def test_raw_binary_product_checks_buffer_lengths():
     B, D, none = np.zeros(2, np.uint8), np.zeros((9, 3), np.float32), np.zeros(0, np.float32)
     out = np.zeros((2, 3), np.float32)
     with pytest.raises(ValueError, match="B has 2 bytes, expected 4"):
-        _ckernels.binary_product(B, 2, 9, D, 3, none, False, False, False, out)
+        _ckernels.binary_product(B, 2, 9, D, none, False, 3, none, False, False, False, out)
     with pytest.raises(ValueError, match="out has"):
-        _ckernels.binary_product(B, 1, 9, D, 3, none, False, False, False, out[0, :2])
+        _ckernels.binary_product(B, 1, 9, D, none, False, 3, none, False, False, False,
+                                 out[0, :2])
     with pytest.raises(ValueError, match="bias has"):
-        _ckernels.binary_product(B, 1, 9, D, 3, none, True, False, False, out[0])
+        _ckernels.binary_product(B, 1, 9, D, none, False, 3, none, True, False, False, out[0])
+    with pytest.raises(ValueError, match="row_scale has"):
+        _ckernels.binary_product(B, 1, 9, D, none, True, 3, none, False, False, False, out[0])
     with pytest.raises(ValueError, match="n_bits >= 1"):
-        _ckernels.binary_product(B, 1, 0, D[:0], 3, none, False, False, False, out[0])
+        _ckernels.binary_product(B, 1, 0, D[:0], none, False, 3, none, False, False, False,
+                                 out[0])
 
 
 @settings(max_examples=30, deadline=None)

@@ -467,9 +467,9 @@ static void nibble_offsets(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_byt
 
 /* the portable loop: one column at a time (tables of one float an entry) */
 static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
-                                    Py_ssize_t n_groups, const float *D, Py_ssize_t n_bits,
-                                    Py_ssize_t n_out, const float *bias, int accumulate,
-                                    float *tables, float *out)
+                                    Py_ssize_t n_groups, const float *D, const float *row_scale,
+                                    Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
+                                    int accumulate, float *tables, float *out)
 {
     for (Py_ssize_t c = 0; c < n_out; c++) {
         for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += GROUP_CHUNK) {
@@ -479,7 +479,9 @@ static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
                 T[0] = 0.0f;
                 for (int t = 0; t < GROUP_BITS; t++) {
                     Py_ssize_t k = g * GROUP_BITS + t;
-                    float w = k < n_bits ? D[k * n_out + c] : 0.0f;
+                    float w = k >= n_bits ? 0.0f
+                              : row_scale == NULL ? D[k * n_out + c]
+                                                  : D[k * n_out + c] * row_scale[k];
                     for (int v = 1 << t; v < 2 << t; v++) {
                         T[v] = T[v - (1 << t)] + w;
                     }
@@ -506,9 +508,9 @@ static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
  * ROW_WAYS rows side by side */
 __attribute__((target("avx512f")))
 static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
-                                  Py_ssize_t n_groups, const float *D, Py_ssize_t n_bits,
-                                  Py_ssize_t n_out, const float *bias, int accumulate,
-                                  float *tables, float *out)
+                                  Py_ssize_t n_groups, const float *D, const float *row_scale,
+                                  Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
+                                  int accumulate, float *tables, float *out)
 {
     Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
     const char *base = (const char *)tables;
@@ -526,6 +528,9 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
                     Py_ssize_t k = g * GROUP_BITS + t;
                     __m512 w = k < n_bits ? _mm512_maskz_loadu_ps(lanes, D + k * n_out + c0)
                                           : _mm512_setzero_ps();
+                    if (row_scale != NULL && k < n_bits) {
+                        w = _mm512_mul_ps(w, _mm512_set1_ps(row_scale[k]));
+                    }
                     for (int v = 1 << t; v < 2 << t; v++) {
                         __m512 from = _mm512_loadu_ps(T + (v - (1 << t)) * LANES16);
                         _mm512_storeu_ps(T + v * LANES16, _mm512_add_ps(from, w));
@@ -574,24 +579,27 @@ static int binary_product_avx512_used(void)
 
 /* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias,
  * or with `accumulate` the sums continue from 0 + out (the partial sums of an
- * earlier call: a product over blocks of the bits);
+ * earlier call: a product over blocks of the bits); with `row_scale` (n_bits
+ * floats, or NULL) row k of D is D[k] * row_scale[k], rounded to float32,
+ * multiplied as the tables are built;
  * `offsets` (see nibble_offsets) and `tables` (GROUP_CHUNK * GROUP_VALUES *
  * LANES16 floats) are scratch */
 static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
-                           const float *D, Py_ssize_t n_out, const float *bias, int accumulate,
-                           int portable, uint32_t *offsets, float *tables, float *out)
+                           const float *D, const float *row_scale, Py_ssize_t n_out,
+                           const float *bias, int accumulate, int portable, uint32_t *offsets,
+                           float *tables, float *out)
 {
     Py_ssize_t n_bytes = (n_bits + 7) / 8, n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
     nibble_offsets(B, n_rows, n_bytes, n_groups, offsets);
 #ifdef SKD_AVX512_PRODUCT
     if (!portable && binary_product_avx512_used()) {
-        binary_product_avx512(offsets, n_rows, n_groups, D, n_bits, n_out, bias, accumulate,
-                              tables, out);
+        binary_product_avx512(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+                              accumulate, tables, out);
         return;
     }
 #endif
-    binary_product_portable(offsets, n_rows, n_groups, D, n_bits, n_out, bias, accumulate,
-                            tables, out);
+    binary_product_portable(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+                            accumulate, tables, out);
 }
 
 /* One Adam step of n float32 parameters in place, numpy's operations in
@@ -898,23 +906,25 @@ static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
 
 /* ---- wrappers of the training products ---- */
 
-/* Parse (B, n_rows, n_bits, D, n_out, bias, has_bias, accumulate, portable, out)
- * and run binary_product; `portable` forces the portable loop (for the tests). */
+/* Parse (B, n_rows, n_bits, D, row_scale, has_scale, n_out, bias, has_bias,
+ * accumulate, portable, out) and run binary_product; `portable` forces the
+ * portable loop (for the tests). */
 static PyObject *py_binary_product(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 4};
-    Py_buffer *B = &call.args[0].view, *D = &call.args[1].view, *bias = &call.args[2].view,
-              *out = &call.args[3].view;
+    Call call = {.n_args = 5};
+    Py_buffer *B = &call.args[0].view, *D = &call.args[1].view, *scale = &call.args[2].view,
+              *bias = &call.args[3].view, *out = &call.args[4].view;
     Py_ssize_t n_rows, n_bits, n_out;
-    int portable, has_bias, accumulate;
-    if (!PyArg_ParseTuple(args, "y*nny*ny*pppw*", B, &n_rows, &n_bits, D, &n_out, bias,
-                          &has_bias, &accumulate, &portable, out)) {
+    int portable, has_bias, has_scale, accumulate;
+    if (!PyArg_ParseTuple(args, "y*nny*y*pny*pppw*", B, &n_rows, &n_bits, D, scale, &has_scale,
+                          &n_out, bias, &has_bias, &accumulate, &portable, out)) {
         return NULL;
     }
     expect(&call, 0, "B", n_rows * ((n_bits + 7) / 8), 1);
     expect(&call, 1, "D", n_bits * n_out, sizeof(float));
-    expect(&call, 2, "bias", has_bias ? n_out : 0, sizeof(float));
-    expect(&call, 3, "out", n_rows * n_out, sizeof(float));
+    expect(&call, 2, "row_scale", has_scale ? n_bits : 0, sizeof(float));
+    expect(&call, 3, "bias", has_bias ? n_out : 0, sizeof(float));
+    expect(&call, 4, "out", n_rows * n_out, sizeof(float));
     if (n_rows < 0 || n_bits < 1 || n_out < 0) {
         PyErr_SetString(PyExc_ValueError, "need n_rows >= 0, n_bits >= 1 and n_out >= 0");
         return finish(&call, 0);
@@ -929,8 +939,9 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     uint32_t *offsets = call.scratch;
     float *tables = (float *)((char *)call.scratch + offset_bytes);
     Py_BEGIN_ALLOW_THREADS
-    binary_product(B->buf, n_rows, n_bits, D->buf, n_out, has_bias ? bias->buf : NULL,
-                   accumulate, portable, offsets, tables, out->buf);
+    binary_product(B->buf, n_rows, n_bits, D->buf, has_scale ? scale->buf : NULL, n_out,
+                   has_bias ? bias->buf : NULL, accumulate, portable, offsets, tables,
+                   out->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -985,9 +996,9 @@ static PyMethodDef methods[] = {
      "floyd_indices(splitmix64, seeds, n_seeds, n_neurons, n_features, c, out): projection"
      " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},
     {"binary_product", py_binary_product, METH_VARARGS,
-     "binary_product(B, n_rows, n_bits, D, n_out, bias, has_bias, accumulate, portable, out):"
-     " out = B @ D (+ bias; + out with accumulate) for B binary, packed 8 bits a byte, by"
-     " subset sums of D's rows."},
+     "binary_product(B, n_rows, n_bits, D, row_scale, has_scale, n_out, bias, has_bias,"
+     " accumulate, portable, out): out = B @ (D * row_scale[:, None]) (+ bias; + out with"
+     " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
     {"adam_update", py_adam_update, METH_VARARGS,
      "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
     {NULL, NULL, 0, NULL},

@@ -589,7 +589,7 @@ def pack_codes(O):
     return np.packbits(O, axis=1, bitorder="little")
 
 
-def binary_product(packed, n_bits, D, bias=None, out=None):
+def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
     """``B @ D (+ bias)`` for a binary ``B`` packed by :func:`pack_codes`, without multiplications.
 
     The columns of ``B`` are read in groups of :data:`GROUP_BITS` (4). For
@@ -620,6 +620,10 @@ def binary_product(packed, n_bits, D, bias=None, out=None):
     out : ndarray of shape (n_rows, n_out), float32, C-contiguous, or None, default=None
         Partial sums to continue, updated in place (the trainer adds the
         gradients of its blocks of rows into one array).
+    row_scale : ndarray of shape (n_bits,) or None, default=None
+        Each row of ``D`` multiplied by its factor first (``D *
+        row_scale[:, None]`` in float32), while the tables are built: the
+        trainer's row weights, without a pass over ``D``.
 
     Returns
     -------
@@ -647,6 +651,8 @@ def binary_product(packed, n_bits, D, bias=None, out=None):
         raise ValueError(f"D must have shape ({n_bits}, n_out), got {D.shape}.")
     if bias is not None:
         bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(D.shape[1])
+    if row_scale is not None:
+        row_scale = np.ascontiguousarray(row_scale, dtype=np.float32).reshape(n_bits)
     if out is not None and not (
         out.dtype == np.float32 and out.flags.c_contiguous
         and out.shape == (len(packed), D.shape[1])
@@ -656,6 +662,8 @@ def binary_product(packed, n_bits, D, bias=None, out=None):
             f" got {out.dtype} {out.shape}."
         )
     if _backend == "blas":
+        if row_scale is not None:
+            D = D * row_scale[:, None]
         product = _unpacked(packed, n_bits) @ D
         product = product if bias is None else product + bias
         if out is None:
@@ -663,20 +671,22 @@ def binary_product(packed, n_bits, D, bias=None, out=None):
         out += product
         return out
     if not compiled():
+        if row_scale is not None:
+            D = D * row_scale[:, None]
         return _binary_product_numpy(packed, n_bits, D, bias, out)
-    return _binary_product_compiled(packed, n_bits, D, bias, out, portable=False)
+    return _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable=False)
 
 
-def _binary_product_compiled(packed, n_bits, D, bias, out, portable):
+def _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable):
     # portable=True runs the portable C loop where the AVX-512 one would (tests)
     accumulate = out is not None
     if out is None:
         out = np.empty((len(packed), D.shape[1]), dtype=np.float32)
-    has_bias = bias is not None
+    none = np.empty(0, dtype=np.float32)
     _ckernels.binary_product(
-        np.ascontiguousarray(packed), len(packed), n_bits, D, D.shape[1],
-        bias if has_bias else np.empty(0, dtype=np.float32), has_bias, accumulate, portable,
-        out,
+        np.ascontiguousarray(packed), len(packed), n_bits, D,
+        none if row_scale is None else row_scale, row_scale is not None, D.shape[1],
+        none if bias is None else bias, bias is not None, accumulate, portable, out,
     )
     return out
 

@@ -78,14 +78,16 @@ class _Codes:
             self._packed = pack_codes(self.values)
         return binary_product(self._packed, self.values.shape[1], W, b)
 
-    def gradient(self, G, out=None):
-        """``[O.T @ G; G.sum(axis=0)]``, added to ``out`` where given."""
+    def gradient(self, G, out=None, row_weight=None):
+        """``[O.T @ G'; G'.sum(axis=0)]``, ``G' = G * row_weight[:, None]``, added to ``out``."""
         # a row of ones under the transposed codes: the same product sums G's
         # columns, the intercepts' gradient
         if self._packed_T is None:
             ones = np.ones((1, len(self.values)), dtype=np.float32)
             self._packed_T = pack_codes(np.concatenate([self.values.T, ones]))
-        return binary_product(self._packed_T, len(self.values), G, out=out)
+        return binary_product(
+            self._packed_T, len(self.values), G, out=out, row_scale=row_weight
+        )
 
 
 def _as_codes(O):
@@ -274,8 +276,8 @@ def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None, out=None):
     own = own_column if fixed is None else np.where(y_rows >= 0, own_column, rest)
     own = own / total
     loss = scale * float(-(w_rows * np.log(own + 1e-12)).sum())
-    expd *= ((scale * w_rows) / total).astype(np.float32)[:, None]
-    return O_rows.gradient(expd, out), loss
+    row_weight = ((scale * w_rows) / total).astype(np.float32)
+    return O_rows.gradient(expd, out, row_weight), loss
 
 
 def _shifted_exp(O_rows, W, b, fixed=None):
@@ -360,8 +362,7 @@ def _cross_part(O_rows, y_rows, w_rows, W, b, fixed=None):
         expd[r[known], y_rows[known]] = 0.0
     loss = float(-(w_rows * np.log(own + 1e-12)).sum()) / len(y_rows)
     row_weight = (w_rows / (len(y_rows) * total)).astype(np.float32)
-    expd *= row_weight[:, None]
-    grad = O_rows.gradient(expd)
+    grad = O_rows.gradient(expd, row_weight=row_weight)
     return grad[:-1], grad[-1], own.astype(np.float32), loss
 
 
