@@ -10,7 +10,9 @@ repeat; reports the median fit time of each and the median of the per-repeat
 ratios. Then times where one member's fit goes: one DrosoNet fit, its
 projection and binarisation, and one full-batch step's parts (the forward
 product ``O @ W + b``, the softmax, the gradient ``O.T @ G``, Adam) under
-both, medians of 30 calls.
+both, medians of 30 calls (the gradient includes the row weights, which the
+shipped product applies while it builds its tables and BLAS in a pass of its
+own).
 
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_training.py
 
@@ -96,15 +98,16 @@ def member_parts(X, y):
     b = np.zeros(n_classes, dtype=np.float32)
     w = np.ones(len(y), dtype=np.float32)
     expd, total, _ = _shifted_exp(codes, W, b)
-    expd *= (w / len(y) / total)[:, None].astype(np.float32)
+    row_weight = (w / len(y) / total).astype(np.float32)
     for label, backend in BACKENDS.items():
         with kernels.backend(backend), one_blas_thread():
             optimizer = _Adam([W.copy(), b.copy()], 0.01)
             grads = [W * 0.01, b + 0.01]
 
             def softmax_only():
-                e, t, _ = _shifted_exp(codes, W, b)
-                e *= (w / len(y) / t)[:, None].astype(np.float32)
+                # as _softmax_part: the row weights go into the gradient's tables
+                _, t, _ = _shifted_exp(codes, W, b)
+                (w / len(y) / t).astype(np.float32)
 
             forward = median_time(lambda: codes.logits(W, b))
             parts = {
@@ -112,7 +115,7 @@ def member_parts(X, y):
                 "encode_s": median_time(lambda: model._stack().codes(X), 3),
                 "forward_s": forward,
                 "softmax_s": median_time(softmax_only) - forward,
-                "gradient_s": median_time(lambda: codes.gradient(expd)),
+                "gradient_s": median_time(lambda: codes.gradient(expd, row_weight=row_weight)),
                 "adam_s": median_time(lambda: optimizer.step(grads)),
             }
         rows.append({"method": label, **{k: 1e3 * v for k, v in parts.items()}})
