@@ -239,9 +239,11 @@ def test_raw_kernels_check_buffer_lengths():
     with pytest.raises(TypeError):
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
     with pytest.raises(ValueError, match="scores has"):
-        _ckernels.range_vote(np.zeros(5, np.float32), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
-    with pytest.raises(ValueError, match="members_per_block >= 1"):
-        _ckernels.range_vote(np.zeros(6, np.float32), 1, 1, 6, 1, 0, np.zeros(6, np.float32))
+        _ckernels.vote_members(np.zeros(5, np.float32), 1, 1, 6, 1, np.zeros(6, np.float32))
+    with pytest.raises(ValueError, match="block has"):
+        _ckernels.vote_members(np.zeros(6, np.float32), 1, 1, 6, 1, np.zeros(5, np.float32))
+    with pytest.raises(ValueError, match="r >= 0"):
+        _ckernels.vote_members(np.zeros(6, np.float32), 1, 1, 6, -1, np.zeros(6, np.float32))
 
 
 @needs_kernels
@@ -337,7 +339,7 @@ def test_compiled_softmax_vote_needs_writable_scores():
 
     scores = np.zeros(6, np.float32)
     with pytest.raises(TypeError):
-        _ckernels.normalise_vote(scores.tobytes(), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
+        _ckernels.normalise_vote_members(scores.tobytes(), 1, 1, 6, 1, np.zeros(6, np.float32))
     with pytest.raises(ValueError, match="A has 24 bytes, expected 28"):
         _ckernels.shift_rows(scores, 1, 7)
 

@@ -17,7 +17,7 @@
  *   numpy does: (float)sum * scale, rounded, + bias, rounded. setup.py
  *   compiles with -ffp-contract=off so that no compiler fuses the two into an
  *   FMA (one rounding instead of two).
- * - range_vote sums the members' scores inside their windows in the order of
+ * - vote_members sums the members' scores inside their windows in the order of
  *   skdroso._core.kernels._range_vote_numpy: members in blocks, each block summed member by
  *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
@@ -58,27 +58,89 @@
 #define SKD_CLONES_512
 #endif
 
-/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
+/* Groups of LANES neurons whose sums the frame-by-frame projection runs side
+ * by side: one group's LANES sums form one chain of dependent additions, and
+ * the loads of several groups' pixels overlap (measured on this project's
+ * benchmark model, 64 x 192 neurons of 205 pixels: one group 0.75 ms a frame,
+ * two 0.55, four with the AVX2 gathers 0.41; docs/results.rst). */
+#define GROUPS 4
+
+/* f[g * LANES + l] = sum_j x[lanes[g, j, l]] for the groups [g0, g1), GROUPS
+ * at a time where they fill the block: portable C that the compiler
+ * vectorises where it can. */
 SKD_CLONES
+static void project_groups(const float *restrict x, const uint16_t *restrict lanes, Py_ssize_t c,
+                           Py_ssize_t g0, Py_ssize_t g1, float *restrict f)
+{
+    for (Py_ssize_t g = g0; g < g1; g += GROUPS) {
+        int n = g1 - g < GROUPS ? (int)(g1 - g) : GROUPS;
+        float acc[GROUPS][LANES] = {{0.0f}};
+        for (Py_ssize_t j = 0; j < c; j++) {
+            for (int u = 0; u < n; u++) {
+                const uint16_t *ix = lanes + ((g + u) * c + j) * LANES;
+                for (int l = 0; l < LANES; l++) {
+                    acc[u][l] += x[ix[l]];
+                }
+            }
+        }
+        for (int u = 0; u < n; u++) {
+            for (int l = 0; l < LANES; l++) {
+                f[(g + u) * LANES + l] = acc[u][l];
+            }
+        }
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#define SKD_GATHERS 1
+/* project_groups for whole blocks of GROUPS groups with AVX2 gathers: the
+ * compiler does not interleave the groups' gathers by itself. The same
+ * additions in the same order (one IEEE single addition a pixel). */
+__attribute__((target("avx2")))
+static Py_ssize_t project_groups_avx2(const float *x, const uint16_t *lanes, Py_ssize_t c,
+                                      Py_ssize_t n_groups, float *f)
+{
+    Py_ssize_t g = 0;
+    for (; g + GROUPS <= n_groups; g += GROUPS) {
+        const uint16_t *ix = lanes + g * c * LANES;
+        __m256 acc[GROUPS];
+        for (int u = 0; u < GROUPS; u++) {
+            acc[u] = _mm256_setzero_ps();
+        }
+        for (Py_ssize_t j = 0; j < c; j++) {
+            for (int u = 0; u < GROUPS; u++) {
+                __m128i pixels = _mm_loadu_si128((const __m128i *)(ix + (u * c + j) * LANES));
+                __m256 values = _mm256_i32gather_ps(x, _mm256_cvtepu16_epi32(pixels), 4);
+                acc[u] = _mm256_add_ps(acc[u], values);
+            }
+        }
+        for (int u = 0; u < GROUPS; u++) {
+            _mm256_storeu_ps(f + (g + u) * LANES, acc[u]);
+        }
+    }
+    return g; /* the groups done */
+}
+#endif
+
+/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
 static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_t n_features,
                         const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
                         float *restrict F)
 {
+#if defined(SKD_GATHERS)
+    int gathers = __builtin_cpu_supports("avx2");
+#endif
     for (Py_ssize_t s = 0; s < n_samples; s++) {
         const float *x = X + s * n_features;
         float *f = F + s * n_groups * LANES;
-        for (Py_ssize_t g = 0; g < n_groups; g++) {
-            const uint16_t *ix = lanes + g * c * LANES;
-            float acc[LANES] = {0.0f};
-            for (Py_ssize_t j = 0; j < c; j++) {
-                for (int l = 0; l < LANES; l++) {
-                    acc[l] += x[ix[j * LANES + l]];
-                }
-            }
-            for (int l = 0; l < LANES; l++) {
-                f[g * LANES + l] = acc[l];
-            }
+        Py_ssize_t done = 0;
+#if defined(SKD_GATHERS)
+        if (gathers) {
+            done = project_groups_avx2(x, lanes, c, n_groups, f);
         }
+#endif
+        project_groups(x, lanes, c, done, n_groups, f);
     }
 }
 
@@ -302,44 +364,34 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
-/* f[q, :] = sum over blocks of (sum over members d of the block of s[d, q, :]
- * inside [best_d - r, best_d + r]); best_d = first argmax of s[d, q, :], as numpy's
- * (a NaN counts as the maximum). `block` holds n_places floats of scratch.
- * With `normalise`, each row s[d, q, :] first becomes s / sum(s) in place
- * (numpy's pairwise sum, then one division per value): the last step of
- * softmax.py's softmax, on the row while it is in cache. */
+/* block[q, :] += s[d, q, :] inside [best_d - r, best_d + r] for every member d
+ * of `scores` (n_members x n_queries x n_places), member after member; best_d
+ * = first argmax of s[d, q, :], as numpy's (a NaN counts as the maximum).
+ * The caller zeroes `block` at the start of a block of members and adds it
+ * to the total at its end, so that the float additions are those of
+ * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
+ * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
+ * sum, then one division per value): the last step of softmax.py's softmax,
+ * on the row while it is in cache. */
 SKD_CLONES
-static void range_vote(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
-                       Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t members_per_block,
-                       int normalise, float *block, float *f)
+static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
+                         Py_ssize_t n_places, Py_ssize_t r, int normalise, float *block)
 {
-    for (Py_ssize_t q = 0; q < n_queries; q++) {
-        float *fq = f + q * n_places;
-        for (Py_ssize_t i = 0; i < n_places; i++) {
-            fq[i] = 0.0f;
-        }
-        for (Py_ssize_t lo = 0; lo < n_members; lo += members_per_block) {
-            Py_ssize_t hi = lo + members_per_block < n_members ? lo + members_per_block : n_members;
-            for (Py_ssize_t i = 0; i < n_places; i++) {
-                block[i] = 0.0f;
-            }
-            for (Py_ssize_t d = lo; d < hi; d++) {
-                float *sd = scores + (d * n_queries + q) * n_places;
-                if (normalise) {
-                    float total = pairwise_sum(sd, n_places);
-                    for (Py_ssize_t i = 0; i < n_places; i++) {
-                        sd[i] /= total;
-                    }
-                }
-                Py_ssize_t best = row_argmax(sd, n_places);
-                Py_ssize_t first = best - r > 0 ? best - r : 0;
-                Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
-                for (Py_ssize_t i = first; i <= last; i++) {
-                    block[i] += sd[i];
+    for (Py_ssize_t d = 0; d < n_members; d++) {
+        for (Py_ssize_t q = 0; q < n_queries; q++) {
+            float *sd = scores + (d * n_queries + q) * n_places;
+            float *bq = block + q * n_places;
+            if (normalise) {
+                float total = pairwise_sum(sd, n_places);
+                for (Py_ssize_t i = 0; i < n_places; i++) {
+                    sd[i] /= total;
                 }
             }
-            for (Py_ssize_t i = 0; i < n_places; i++) {
-                fq[i] += block[i];
+            Py_ssize_t best = row_argmax(sd, n_places);
+            Py_ssize_t first = best - r > 0 ? best - r : 0;
+            Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
+            for (Py_ssize_t i = first; i <= last; i++) {
+                bq[i] += sd[i];
             }
         }
     }
@@ -572,21 +624,22 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-/* Parse (scores, n_members, n_queries, n_places, r, members_per_block, f) and
- * run the vote; `normalise` (scores writable) divides each row by its sum first. */
+/* Parse (scores, n_members, n_queries, n_places, r, block) and add the
+ * members' votes into block; `normalise` (scores writable) divides each row
+ * by its sum first. */
 static PyObject *run_vote(PyObject *args, int normalise)
 {
     Call call = {.n_args = 2};
-    Py_buffer *scores = &call.args[0].view, *f = &call.args[1].view;
-    Py_ssize_t n_members, n_queries, n_places, r, members_per_block;
-    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnnw*" : "y*nnnnnw*", scores, &n_members,
-                          &n_queries, &n_places, &r, &members_per_block, f)) {
+    Py_buffer *scores = &call.args[0].view, *block = &call.args[1].view;
+    Py_ssize_t n_members, n_queries, n_places, r;
+    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*" : "y*nnnnw*", scores, &n_members,
+                          &n_queries, &n_places, &r, block)) {
         return NULL;
     }
     expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
-    expect(&call, 1, "f", n_queries * n_places, sizeof(float));
-    if (n_places < 1 || r < 0 || members_per_block < 1) {
-        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0, members_per_block >= 1");
+    expect(&call, 1, "block", n_queries * n_places, sizeof(float));
+    if (n_places < 1 || r < 0) {
+        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0");
         return finish(&call, 0);
     }
     /* a window wider than the route is the whole route; the clamp also keeps
@@ -594,23 +647,22 @@ static PyObject *run_vote(PyObject *args, int normalise)
     if (r > n_places) {
         r = n_places;
     }
-    if (prepare(&call, n_places * (Py_ssize_t)sizeof(float)) < 0) {
+    if (prepare(&call, 0) < 0) {
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
     /* without normalise the scores are only read */
-    range_vote(scores->buf, n_members, n_queries, n_places, r, members_per_block, normalise,
-               call.scratch, f->buf);
+    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise, block->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
 
-static PyObject *py_range_vote(PyObject *self, PyObject *args)
+static PyObject *py_vote_members(PyObject *self, PyObject *args)
 {
     return run_vote(args, 0);
 }
 
-static PyObject *py_normalise_vote(PyObject *self, PyObject *args)
+static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
 {
     return run_vote(args, 1);
 }
@@ -696,11 +748,12 @@ static PyMethodDef methods[] = {
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
-    {"range_vote", py_range_vote, METH_VARARGS,
-     "range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f): the vote."},
-    {"normalise_vote", py_normalise_vote, METH_VARARGS,
-     "normalise_vote(E, n_members, n_queries, n_places, r, members_per_block, f): each row"
-     " of E divided by its sum in place, then the vote."},
+    {"vote_members", py_vote_members, METH_VARARGS,
+     "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
+     " windowed scores into block."},
+    {"normalise_vote_members", py_normalise_vote_members, METH_VARARGS,
+     "normalise_vote_members(E, n_members, n_queries, n_places, r, block): each row of E"
+     " divided by its sum in place, then vote_members."},
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
     {"pairwise_sum", py_pairwise_sum, METH_VARARGS,

@@ -11,9 +11,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
 - :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``;
-- :func:`range_vote`: ``_range_vote_numpy``; ``range_vote``;
-- :func:`softmax_vote`: the softmax, then :func:`range_vote`; ``shift_rows``,
-  numpy's ``exp``, ``normalise_vote``.
+- :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
+- :func:`softmax_vote`, :func:`streamed_softmax_vote`: the softmax, then
+  :func:`range_vote`; ``shift_rows``, numpy's ``exp``, ``normalise_vote_members``.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
@@ -72,6 +72,11 @@ _GATHER_MAX_ROWS = 4
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
 _MEMBER_BLOCK = 8
+# Fused softmax and vote: bytes of logits normalised and voted at a time (a
+# part of members), so that they, the block of the vote and the total stay in
+# the 2 MB L2 cache of a core; measured on 64 members x 128 queries x 1000
+# places: see docs/results.rst.
+_PART_BYTES = 512 * 1024
 # Floyd's sampling: rows per block, so a block's membership table stays in cache.
 _FLOYD_BLOCK_ROWS = 1024
 
@@ -353,7 +358,7 @@ class Int8Layers:
         self.scale = np.ascontiguousarray(scale, dtype=np.float32).reshape(n_members)
         self.bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(n_members, n_classes)
 
-    def __call__(self, codes):
+    def __call__(self, codes, members=None):
         """Logits of binary codes, shape (n_members, n_samples, n_classes), float32.
 
         Parameters
@@ -361,6 +366,10 @@ class Int8Layers:
         codes : ndarray of shape (n_samples, n_members, n_neurons), bool
             Any number of ones per code (up to 258 the sums run in int16,
             ``258 * 127 < 2**15``, above in int32).
+        members : tuple of int, default=None
+            ``(lo, hi)``: the logits of members ``lo`` to ``hi - 1`` only, of
+            shape (hi - lo, n_samples, n_classes), the same bits as those rows
+            of all the members' logits; ``None`` is every member.
         """
         n_members, n_neurons, n_classes = self.weights.shape
         if codes.dtype != bool or codes.ndim != 3 or codes.shape[1:] != (n_members, n_neurons):
@@ -368,16 +377,24 @@ class Int8Layers:
                 f"Int8Layers needs boolean codes of shape (n_samples, {n_members}, {n_neurons}),"
                 f" got {codes.dtype} {codes.shape}."
             )
+        lo, hi = (0, n_members) if members is None else members
+        if not 0 <= lo < hi <= n_members:
+            raise ValueError(f"members must be (lo, hi) with 0 <= lo < hi <= {n_members},"
+                             f" got {members!r}.")
+        part = slice(lo, hi)
+        if members is not None:
+            codes = codes[:, part]
+        scale, bias = self.scale[part], self.bias[part]
         n_samples = codes.shape[0]
         if not self.compiled:
-            acc = _code_sums_numpy(self.weights, codes)
-            acc *= self.scale[:, None, None]
-            acc += self.bias[:, None, :]
+            acc = _code_sums_numpy(self.weights[part], codes)
+            acc *= scale[:, None, None]
+            acc += bias[:, None, :]
             return acc
-        out = np.empty((n_members, n_samples, n_classes), dtype=np.float32)
+        out = np.empty((hi - lo, n_samples, n_classes), dtype=np.float32)
         _ckernels.logits(
-            self._padded, n_members, n_neurons, n_classes, self._padded.shape[2],
-            np.ascontiguousarray(codes).view(np.uint8), n_samples, self.scale, self.bias, out,
+            self._padded[part], hi - lo, n_neurons, n_classes, self._padded.shape[2],
+            np.ascontiguousarray(codes).view(np.uint8), n_samples, scale, bias, out,
         )
         return out
 
@@ -453,10 +470,7 @@ def range_vote(scores, r):
     if not (compiled() and scores.dtype == np.float32 and n_places > 0):
         return _range_vote_numpy(scores, r, unbounded)
     scores = np.ascontiguousarray(scores)
-    block = max(1, n_members) if unbounded else _MEMBER_BLOCK
-    f = np.empty((n_queries, n_places), dtype=np.float32)
-    _ckernels.range_vote(scores, n_members, n_queries, n_places, r, block, f)
-    return f
+    return _compiled_vote(lambda lo, hi: scores[lo:hi], scores.shape, r, normalise=False)
 
 
 def softmax_vote(logits, r):
@@ -493,12 +507,72 @@ def softmax_vote(logits, r):
     ):
         scores = softmax(logits.reshape(-1, n_places), copy=False)
         return range_vote(scores.reshape(logits.shape), r)
+    return _compiled_vote(lambda lo, hi: logits[lo:hi], logits.shape, r, normalise=True)
+
+
+def streamed_softmax_vote(member_logits, shape, r):
+    """:func:`softmax_vote` of logits computed a few members at a time.
+
+    ``member_logits(lo, hi)`` gives the logits of members ``lo`` to ``hi - 1``;
+    compiled, each part is normalised and voted while it is in cache (about
+    ``_PART_BYTES`` a part), so that the logits of a large batch are
+    never all in memory at once. The same bits as :func:`softmax_vote` of all
+    the logits.
+
+    Parameters
+    ----------
+    member_logits : callable
+        ``member_logits(lo, hi)``: float32 logits of shape
+        ``(hi - lo, n_queries, n_places)``, C-contiguous, which the call may
+        overwrite.
+    shape : tuple of int
+        ``(n_members, n_queries, n_places)``.
+    r : int
+        Window half-width in places, at least 0.
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places), float32
+        The vote score of each query, as :func:`softmax_vote` returns it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import softmax_vote, streamed_softmax_vote
+    >>> logits = np.random.default_rng(0).random((3, 2, 5), dtype=np.float32)
+    >>> f = streamed_softmax_vote(lambda lo, hi: logits[lo:hi].copy(), logits.shape, 1)
+    >>> bool((f == softmax_vote(logits.copy(), 1)).all())
+    True
+    """
+    n_members, n_queries, n_places = shape
+    if not (compiled() and n_places > 0):
+        return softmax_vote(member_logits(0, n_members), r)
+    return _compiled_vote(member_logits, shape, r, normalise=True)
+
+
+def _compiled_vote(member_scores, shape, r, normalise):
+    # range_vote (of softmax scores, with normalise: member_scores gives
+    # logits) of the members' scores, a part of members at a time: each
+    # block of members summed into `block`, then added to f, as the reference
+    n_members, n_queries, n_places = shape
     r = min(r, n_places)
-    block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
-    _ckernels.shift_rows(logits, n_members * n_queries, n_places)
-    np.exp(logits, out=logits)
-    f = np.empty((n_queries, n_places), dtype=np.float32)
-    _ckernels.normalise_vote(logits, n_members, n_queries, n_places, r, block, f)
+    members_per_block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
+    part = max(1, _PART_BYTES // max(1, 4 * n_queries * n_places))
+    f = np.zeros((n_queries, n_places), dtype=np.float32)
+    block = np.empty_like(f)
+    for lo in range(0, n_members, members_per_block):
+        hi = min(lo + members_per_block, n_members)
+        block.fill(0)
+        for a in range(lo, hi, part):
+            b = min(a + part, hi)
+            scores = member_scores(a, b)
+            if normalise:
+                _ckernels.shift_rows(scores, (b - a) * n_queries, n_places)
+                np.exp(scores, out=scores)
+                _ckernels.normalise_vote_members(scores, b - a, n_queries, n_places, r, block)
+            else:
+                _ckernels.vote_members(scores, b - a, n_queries, n_places, r, block)
+        f += block
     return f
 
 

@@ -22,7 +22,7 @@ A single DrosoNet is a stack of one member: there is one inference path.
 import numpy as np
 
 from .encoding import binarize_top, fly_projection_indices, project
-from .kernels import Int8Layers, Projection, softmax_vote
+from .kernels import Int8Layers, Projection, softmax_vote, streamed_softmax_vote
 from .softmax import softmax
 
 
@@ -163,9 +163,16 @@ class FlyStack:
 
         :func:`~skdroso._core.kernels.range_vote` of :meth:`proba`, the same
         bits, with the softmax and the vote fused
-        (:func:`~skdroso._core.kernels.softmax_vote`).
+        (:func:`~skdroso._core.kernels.streamed_softmax_vote`: the logits of a
+        few members at a time, each part normalised and voted while it is in
+        cache).
         """
-        return softmax_vote(self.logits(X), r)
+        codes = self._sample_codes(X)
+        if self._layers is None:
+            return softmax_vote(self.logits_of_codes(codes), r)
+        # the logits of a few members at a time, each part voted while in cache
+        shape = (self.n_members, len(X), self.n_classes)
+        return streamed_softmax_vote(lambda lo, hi: self._layers(codes, (lo, hi)), shape, r)
 
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
