@@ -599,7 +599,8 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         # threads work to share
         chunks = list(chunk_slices(len(X), self._vote_row_bytes(), max_rows=_CHUNK_ROWS))
         if len(chunks) == 1:
-            return self._vote_rows(X)
+            # one chunk, even one frame, can still share two cores (n_jobs allowing)
+            return self._vote_rows(X, n_threads=effective_n_jobs(self.n_jobs))
         self._stack()  # built once here, not by every thread
         # the work releases the GIL: threads share the chunks, each BLAS call
         # on one thread so that threads and BLAS do not oversubscribe the cores
@@ -615,12 +616,13 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         """Bytes the vote of one query holds (a hook for subclasses)."""
         return candidate_vote_bytes(len(self.estimators_), len(self.classes_), self.n_candidates)
 
-    def _vote_rows(self, X):
+    def _vote_rows(self, X, n_threads=1):
+        """The vote of one chunk of rows, on up to ``n_threads`` threads (a hook for subclasses)."""
         stack = self._stack()
         # one stack of every member (not a subclass's stacks of regions): the
         # paper's vote with the softmax fused into it, the same bits
         if isinstance(stack, FlyStack) and self.n_candidates == 1:
-            return stack.vote(X, self.vote_range_)
+            return stack.vote(X, self.vote_range_, n_threads=n_threads)
         return candidate_vote(self._member_scores(X), self.vote_range_, self.n_candidates)
 
     def _vote_scale(self):

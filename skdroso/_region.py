@@ -550,7 +550,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         ]
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    def _vote_rows(self, X):
+    def _vote_rows(self, X, n_threads=1):
+        # one thread: the regions' members are scored stack by stack
         scores = self._member_scores(X)
         r, n = self.vote_range_, self.n_candidates
         if self.region_norm is None:

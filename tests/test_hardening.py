@@ -382,9 +382,10 @@ def test_7_a_huge_vote_range_is_the_whole_route_on_both_paths(r):
     np.testing.assert_array_equal(kernels._range_vote_numpy(scores, r, False), whole)
     np.testing.assert_array_equal(kernels.range_vote(scores, r), kernels.range_vote(scores, 7))
     if kernels.available():  # the C loop clamps too, called directly
-        f = np.empty((3, 7), np.float32)
-        kernels._ckernels.range_vote(scores, 9, 3, 7, r, 8, f)
-        np.testing.assert_array_equal(f, whole)
+        # every member into one block: the unbounded vote's member-by-member sum
+        block = np.zeros((3, 7), np.float32)
+        kernels._ckernels.vote_members(scores, 9, 3, 7, r, block)
+        np.testing.assert_array_equal(block, kernels._range_vote_numpy(scores, 7, True))
 
 
 # --- 8. sample_weight scale ---------------------------------------------------------

@@ -1,6 +1,9 @@
 """The compiled kernels give the bits of the numpy and scipy path, and check their input."""
 
+import multiprocessing
 import os
+import sys
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -19,6 +22,7 @@ from skdroso._core.kernels import (
     range_vote,
     softmax_vote,
     splitmix64,
+    streamed_softmax_vote,
 )
 from skdroso._core.stack import FlyStack
 
@@ -110,6 +114,29 @@ def test_lane_projection_is_the_sparse_product(n_samples):
 
 
 @needs_kernels
+@pytest.mark.parametrize("n_neurons", [5, 8, 24, 31, 32, 40, 57, 72])
+def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
+    # one frame: groups of LANES neurons four at a time (AVX2 gathers) and
+    # the ragged rest (the portable loop); any part (lo, hi) of the neurons
+    rng = np.random.default_rng(n_neurons)
+    parts = fly_projection_indices(300, n_neurons, 0.2, [7, 8])
+    X = rng.random((3, 300), dtype=np.float32)
+    projection = Projection(list(parts), 300)
+    reference = numpy_reference(Projection, list(parts), 300)
+    total = 2 * n_neurons
+    for n_samples in (1, 3):
+        F = project(X[:n_samples], projection)
+        np.testing.assert_array_equal(F, project(X[:n_samples], reference))
+        for lo, hi in [(0, total), (1, total - 1), (n_neurons, total), (3, 4)]:
+            np.testing.assert_array_equal(project(X[:n_samples], projection, (lo, hi)),
+                                          F[:, lo:hi])
+            np.testing.assert_array_equal(project(X[:n_samples], reference, (lo, hi)),
+                                          F[:, lo:hi])
+    with pytest.raises(ValueError, match=r"neurons must be \(lo, hi\)"):
+        projection(X, (4, total + 1))
+
+
+@needs_kernels
 def test_lane_projection_memory_is_two_bytes_per_connection():
     parts = fly_projection_indices(2048, 192, 0.1, list(range(64)))
     lanes = Projection(list(parts), 2048)
@@ -158,16 +185,33 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
     assert sums[0, 0, 0] == 127 * n_active
 
 
+@contextmanager
+def logits_kernel(name):
+    """Int8Layers' compiled logits from the row sums or the dot products, whatever the batch."""
+    from skdroso._core import _ckernels
+
+    if name == "dot" and not _ckernels.DOT:
+        pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernel never runs here")
+    saved = kernels._DOT_MIN_ROWS
+    kernels._DOT_MIN_ROWS = 0 if name == "dot" else 2**62
+    try:
+        yield
+    finally:
+        kernels._DOT_MIN_ROWS = saved
+
+
 @needs_kernels
+@pytest.mark.parametrize("kernel", ["rows", "dot"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
-    # members, neurons, classes (blocks of 256, 128, 64 and ragged ends), samples
+    # members, neurons (quads and ragged ends), classes (blocks of 256, 128,
+    # 64, vectors of 16 and ragged ends), samples (blocks of 8 and ragged ends)
     shape=st.tuples(st.integers(1, 4), st.integers(1, 50), st.integers(1, 700),
-                    st.integers(0, 6)),
+                    st.integers(0, 19)),
     density=st.floats(0.0, 1.0),
 )
-def test_int8_layers_match_plain_loops(seed, shape, density):
+def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
     # the slow reference: the formula, one sample, member and class at a time,
     # with codes of any number of ones (the numpy path's per-member gathers)
     n_members, n_neurons, n_classes, n_samples = shape
@@ -176,7 +220,8 @@ def test_int8_layers_match_plain_loops(seed, shape, density):
     codes = rng.random((n_samples, n_members, n_neurons)) < density
     scale = rng.uniform(1e-4, 1, n_members).astype(np.float32)
     bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
-    fast = Int8Layers(weights, scale, bias)(codes)
+    with logits_kernel(kernel):
+        fast = Int8Layers(weights, scale, bias)(codes)
     assert fast.shape == (n_members, n_samples, n_classes) and fast.dtype == np.float32
     expected = np.empty_like(fast)
     for m in range(n_members):
@@ -188,6 +233,28 @@ def test_int8_layers_match_plain_loops(seed, shape, density):
     np.testing.assert_array_equal(fast, expected)
     reference = numpy_reference(Int8Layers, weights, scale, bias)
     np.testing.assert_array_equal(reference(codes), expected)
+
+
+@needs_kernels
+@pytest.mark.parametrize("kernel", ["rows", "dot"])
+def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
+    # a thread's or a fused part's members: the same bits as all members' logits
+    rng = np.random.default_rng(1)
+    weights = rng.integers(-127, 128, (6, 23, 90), dtype=np.int8)
+    scale = rng.uniform(1e-3, 1, 6).astype(np.float32)
+    bias = rng.standard_normal((6, 90)).astype(np.float32)
+    codes = rng.random((11, 6, 23)) < 0.4
+    with logits_kernel(kernel):
+        layers = Int8Layers(weights, scale, bias)
+        every = layers(codes)
+        for lo, hi in [(0, 1), (2, 5), (5, 6), (0, 6)]:
+            np.testing.assert_array_equal(layers(codes[:, lo:hi], (lo, hi)), every[lo:hi])
+        with pytest.raises(ValueError, match=r"members must be \(lo, hi\)"):
+            layers(codes[:, :0], (3, 3))
+        with pytest.raises(ValueError, match=r"codes of shape \(n_samples, 2, 23\)"):
+            layers(codes, (1, 3))
+    reference = numpy_reference(Int8Layers, weights, scale, bias)
+    np.testing.assert_array_equal(reference(codes[:, 2:5], (2, 5)), every[2:5])
 
 
 @needs_kernels
@@ -238,6 +305,17 @@ def test_raw_kernels_check_buffer_lengths():
         _ckernels.floyd_indices(mix, np.zeros(1, np.uint64), 1, 2, 4, 2, np.zeros(4, np.int32))
     with pytest.raises(TypeError):
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
+    if _ckernels.DOT:
+        with pytest.raises(ValueError, match="W has 128 bytes, expected 512"):
+            _ckernels.logits_dot(np.zeros(128, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
+                                 one, zero, zero)
+        with pytest.raises(ValueError, match="stride a multiple of 64"):
+            _ckernels.logits_dot(np.zeros(12, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1,
+                                 one, zero, zero)
+    else:
+        with pytest.raises(RuntimeError, match="AVX-512 VNNI"):
+            _ckernels.logits_dot(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
+                                 one, zero, zero)
     with pytest.raises(ValueError, match="scores has"):
         _ckernels.vote_members(np.zeros(5, np.float32), 1, 1, 6, 1, np.zeros(6, np.float32))
     with pytest.raises(ValueError, match="block has"):
@@ -309,6 +387,13 @@ def test_compiled_pairwise_sum_is_numpys(n, seed, scale):
         assert np.float32(_ckernels.pairwise_sum(row, n)) == total
 
 
+def _random_logits(rng, shape, ties=False):
+    if ties:
+        # equal logits: equal maxima, and the first opens the window on both paths
+        return rng.integers(-2, 3, shape).astype(np.float32)
+    return (rng.standard_normal(shape) * 10.0 ** rng.integers(-2, 3)).astype(np.float32)
+
+
 @needs_kernels
 @settings(max_examples=60, deadline=None)
 @given(
@@ -318,12 +403,7 @@ def test_compiled_pairwise_sum_is_numpys(n, seed, scale):
     ties=st.booleans(),
 )
 def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
-    rng = np.random.default_rng(seed)
-    if ties:
-        # equal logits: equal maxima, and the first opens the window on both paths
-        logits = rng.integers(-2, 3, shape).astype(np.float32)
-    else:
-        logits = (rng.standard_normal(shape) * 10.0 ** rng.integers(-2, 3)).astype(np.float32)
+    logits = _random_logits(np.random.default_rng(seed), shape, ties)
     scores = logits.copy()
     f = softmax_vote(scores, r)
     expected_scores = logits.copy()
@@ -331,6 +411,35 @@ def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
     assert f.dtype == np.float32
     np.testing.assert_array_equal(f, expected)
     np.testing.assert_array_equal(scores, expected_scores)  # the softmax, in place
+
+
+@needs_kernels
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 20), st.integers(1, 4), st.integers(1, 60)),
+    r=st.integers(0, 70),
+    part_bytes=st.sampled_from([1, 500, 10**9]),
+    ties=st.booleans(),
+)
+def test_streamed_softmax_vote_is_softmax_then_vote(seed, shape, r, part_bytes, ties):
+    # the logits handed over a part of members at a time (one member, a few,
+    # all): the bits of the softmax of all of them, then the vote
+    logits = _random_logits(np.random.default_rng(seed), shape, ties)
+    asked = []
+
+    def member_logits(lo, hi):
+        asked.append((lo, hi))
+        return logits[lo:hi].copy()
+
+    saved, kernels._PART_BYTES = kernels._PART_BYTES, part_bytes
+    try:
+        f = streamed_softmax_vote(member_logits, shape, r)
+    finally:
+        kernels._PART_BYTES = saved
+    np.testing.assert_array_equal(f, numpy_reference(softmax_vote, logits.copy(), r))
+    # every member once, in order
+    assert [m for lo, hi in asked for m in range(lo, hi)] == list(range(shape[0]))
 
 
 @needs_kernels
@@ -431,3 +540,64 @@ def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeyp
     estimator._reset_derived_state()
     assert not estimator._stack().compiled  # and the pixels are drawn by numpy
     np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)
+
+
+def _split_stack(rng, n_members=5):
+    fast, _ = _stack(rng, n_members, 200, 36, 0.2, 40, 9)
+    return fast
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_rows", [1, 2, 7])
+def test_stack_vote_on_two_threads_gives_the_bits_of_one(n_rows, monkeypatch):
+    # one frame: members split between two threads; more rows: rows split
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(n_rows)
+    stack = _split_stack(rng)
+    X = rng.random((n_rows, 200), dtype=np.float32)
+    expected = stack.vote(X, 3)
+    np.testing.assert_array_equal(stack.vote(X, 3, n_threads=2), expected)
+    np.testing.assert_array_equal(stack.vote(X, 3, n_threads=8), expected)
+    np.testing.assert_array_equal(expected, range_vote(stack.proba(X), 3))
+
+
+@needs_kernels
+def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(0)
+    X = rng.random((30, 120), dtype=np.float32)
+    ensemble = VotingDrosoEnsemble(
+        DrosoNetClassifier(n_neurons=24, max_iter=3), n_estimators=6, random_state=0
+    ).fit(X, np.arange(30))
+    expected = ensemble.predict_proba(X[:1])
+    handed = []
+    real = ensemble._stack()._member_logits
+    monkeypatch.setattr(ensemble._stack(), "_member_logits",
+                        lambda *args: handed.append(args[1]) or real(*args))
+    np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
+    assert handed == []  # n_jobs=None: one core
+    ensemble.set_params(n_jobs=2)
+    np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
+    assert sorted(handed) == [(0, 3), (3, 6)]
+
+
+def _vote_in_child(stack, X, expected, queue):
+    queue.put(bool((stack.vote(X, 3, n_threads=2) == expected).all()))
+
+
+@needs_kernels
+@pytest.mark.skipif(sys.platform != "linux", reason="fork is the default start only on Linux")
+def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
+    # the parent's helper thread does not exist in a child: it must start its own
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(0)
+    stack = _split_stack(rng)
+    X = rng.random((1, 200), dtype=np.float32)
+    expected = stack.vote(X, 3, n_threads=2)  # the parent's thread started
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_vote_in_child, args=(stack, X, expected, queue))
+    child.start()
+    child.join(60)
+    assert child.exitcode == 0, "the child hung or failed"
+    assert queue.get(timeout=5)

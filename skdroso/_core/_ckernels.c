@@ -93,7 +93,9 @@ static void project_groups(const float *restrict x, const uint16_t *restrict lan
 
 #if defined(__GNUC__) && defined(__x86_64__)
 #include <immintrin.h>
-#define SKD_GATHERS 1
+/* x86-64 loops written with intrinsics, each behind a run-time check of the
+ * CPU and beside the portable loop that runs elsewhere */
+#define SKD_X86 1
 /* project_groups for whole blocks of GROUPS groups with AVX2 gathers: the
  * compiler does not interleave the groups' gathers by itself. The same
  * additions in the same order (one IEEE single addition a pixel). */
@@ -128,14 +130,14 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
                         const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
                         float *restrict F)
 {
-#if defined(SKD_GATHERS)
+#if defined(SKD_X86)
     int gathers = __builtin_cpu_supports("avx2");
 #endif
     for (Py_ssize_t s = 0; s < n_samples; s++) {
         const float *x = X + s * n_features;
         float *f = F + s * n_groups * LANES;
         Py_ssize_t done = 0;
-#if defined(SKD_GATHERS)
+#if defined(SKD_X86)
         if (gathers) {
             done = project_groups_avx2(x, lanes, c, n_groups, f);
         }
@@ -274,6 +276,93 @@ DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
 
 DEFINE_LOGITS(logits16, wide16, narrow16, WIDE)
 DEFINE_LOGITS(logits32, wide32, narrow32, WIDE / 2)
+
+/* Samples and vectors of 16 classes whose int32 sums the dot-product kernel
+ * keeps in registers (16 of 32 AVX-512 registers); measured for 64 members of
+ * 192 neurons and 1000 classes, 128 samples: 8 x 2 0.083 ms a sample, 4 x 4
+ * 0.11, 16 x 1 0.096, the row sums of `logits` 0.175 (docs/results.rst). */
+#define DOT_SAMPLES 8
+#define DOT_VECTORS 2
+
+#if defined(SKD_X86)
+/* The logits of `logits` from dot products (AVX-512 VNNI): W packed as
+ * Wp[m, j / 4, k, j % 4] (n4 = ceil(n_neurons / 4) quads of neurons, rows of
+ * `stride` classes, a multiple of 16 * DOT_VECTORS), the codes as 0/1 bytes;
+ * vpdpbusd adds code * weight over four neurons into int32 sums, all neurons
+ * (the zeros of a code add nothing), DOT_SAMPLES samples at a time, whose
+ * codes are first copied into `quads` (DOT_SAMPLES * n4 * 4 bytes), zero-padded.
+ * The sums are exact integers, as the row sums'; the scaling is theirs
+ * (one rounded multiplication, then one rounded addition). */
+__attribute__((target("avx512f,avx512bw,avx512vnni")))
+static void logits_dot(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                       Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                       Py_ssize_t n_samples, const float *scale, const float *bias,
+                       uint8_t *quads, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        __m512 sc = _mm512_set1_ps(scale[m]);
+        for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += DOT_SAMPLES) {
+            int n_rows = n_samples - s0 < DOT_SAMPLES ? (int)(n_samples - s0) : DOT_SAMPLES;
+            memset(quads, 0, (size_t)(DOT_SAMPLES * n4 * 4));
+            for (int q = 0; q < n_rows; q++) {
+                memcpy(quads + q * n4 * 4, codes + ((s0 + q) * n_members + m) * n_neurons,
+                       (size_t)n_neurons);
+            }
+            for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += 16 * DOT_VECTORS) {
+                __m512i acc[DOT_SAMPLES][DOT_VECTORS];
+                for (int q = 0; q < DOT_SAMPLES; q++) {
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        acc[q][t] = _mm512_setzero_si512();
+                    }
+                }
+                for (Py_ssize_t j4 = 0; j4 < n4; j4++) {
+                    const int8_t *w = Wm + (j4 * stride + k0) * 4;
+                    __m512i b[DOT_VECTORS];
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        b[t] = _mm512_loadu_si512((const void *)(w + 64 * t));
+                    }
+                    for (int q = 0; q < DOT_SAMPLES; q++) {
+                        int32_t four;
+                        memcpy(&four, quads + (q * n4 + j4) * 4, sizeof four);
+                        __m512i a = _mm512_set1_epi32(four);
+                        for (int t = 0; t < DOT_VECTORS; t++) {
+                            acc[q][t] = _mm512_dpbusd_epi32(acc[q][t], a, b[t]);
+                        }
+                    }
+                }
+                for (int q = 0; q < n_rows; q++) {
+                    float *o = out + (m * n_samples + s0 + q) * n_classes;
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        Py_ssize_t k = k0 + 16 * t;
+                        if (k >= n_classes) {
+                            break;
+                        }
+                        int n = n_classes - k < 16 ? (int)(n_classes - k) : 16;
+                        __mmask16 keep = (__mmask16)((1u << n) - 1u);
+                        __m512 scaled = _mm512_mul_ps(_mm512_cvtepi32_ps(acc[q][t]), sc);
+                        __m512 shifted = _mm512_add_ps(scaled, _mm512_maskz_loadu_ps(keep, bm + k));
+                        _mm512_mask_storeu_ps(o + k, keep, shifted);
+                    }
+                }
+            }
+        }
+    }
+}
+#endif
+
+/* Whether logits_dot runs on this CPU. */
+static int has_dot(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+           __builtin_cpu_supports("avx512vnni");
+#else
+    return 0;
+#endif
+}
 
 /* numpy's pairwise summation of float32 (pairwise_sum in numpy's
  * numpy/_core/src/umath/loops_utils.h.src, which np.add.reduce runs on a
@@ -577,26 +666,49 @@ static PyObject *py_project_many(PyObject *self, PyObject *args)
     return run_projection(args, 1);
 }
 
+/* The sizes of a logits call. */
+typedef struct {
+    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
+} LogitsShape;
+
+/* Parse (W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+ * bias, out) into call->args and z, and check them; W has rows of `stride`
+ * classes for every neuron, or (quads) for every neuron of ceil(n_neurons / 4)
+ * quads, 4 bytes a class. 0, or -1 with the exception set (call to finish). */
+static int parse_logits(PyObject *args, Call *call, LogitsShape *z, int quads)
+{
+    Arg *a = call->args;
+    call->n_args = 0;
+    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", &a[0].view, &z->n_members, &z->n_neurons,
+                          &z->n_classes, &z->stride, &a[1].view, &z->n_samples, &a[2].view,
+                          &a[3].view, &a[4].view)) {
+        return -1;
+    }
+    call->n_args = 5;
+    Py_ssize_t rows = quads ? 4 * ((z->n_neurons + 3) / 4) : z->n_neurons;
+    expect(call, 0, "W", z->n_members * rows * z->stride, 1);
+    expect(call, 1, "codes", z->n_samples * z->n_members * z->n_neurons, 1);
+    expect(call, 2, "scale", z->n_members, sizeof(float));
+    expect(call, 3, "bias", z->n_members * z->n_classes, sizeof(float));
+    expect(call, 4, "out", z->n_members * z->n_samples * z->n_classes, sizeof(float));
+    if (z->n_classes < 1 || z->stride < z->n_classes || z->stride % NARROW != 0) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
+                     " got n_classes=%zd, stride=%zd", NARROW, z->n_classes, z->stride);
+        return -1;
+    }
+    return 0;
+}
+
 static PyObject *py_logits(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 5};
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    if (parse_logits(args, &call, &z, 0) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
     Py_buffer *W = &call.args[0].view, *codes = &call.args[1].view, *scale = &call.args[2].view,
               *bias = &call.args[3].view, *out = &call.args[4].view;
-    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
-    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", W, &n_members, &n_neurons, &n_classes,
-                          &stride, codes, &n_samples, scale, bias, out)) {
-        return NULL;
-    }
-    expect(&call, 0, "W", n_members * n_neurons * stride, 1);
-    expect(&call, 1, "codes", n_samples * n_members * n_neurons, 1);
-    expect(&call, 2, "scale", n_members, sizeof(float));
-    expect(&call, 3, "bias", n_members * n_classes, sizeof(float));
-    expect(&call, 4, "out", n_members * n_samples * n_classes, sizeof(float));
-    if (n_classes < 1 || stride < n_classes || stride % NARROW != 0) {
-        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
-                     " got n_classes=%zd, stride=%zd", NARROW, n_classes, stride);
-        return finish(&call, 0);
-    }
+    Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
     Py_ssize_t n_rows = n_samples * n_neurons;
     if (prepare(&call, (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t)) < 0) {
         return finish(&call, 0);
@@ -614,13 +726,37 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
         most = n > most ? n : most;
     }
     if (most <= INT16_MAX / 127) {
-        logits16(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+        logits16(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     } else {
-        logits32(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+        logits32(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     }
     Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    if (parse_logits(args, &call, &z, 1) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
+    if (!has_dot()) {
+        PyErr_SetString(PyExc_RuntimeError, "logits_dot needs a CPU with AVX-512 VNNI");
+        return finish(&call, 0);
+    }
+    if (prepare(&call, DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4)) < 0) {
+        return finish(&call, 0);
+    }
+#if defined(SKD_X86)
+    Py_BEGIN_ALLOW_THREADS
+    logits_dot(call.args[0].view.buf, z.n_members, z.n_neurons, z.n_classes, z.stride,
+               call.args[1].view.buf, z.n_samples, call.args[2].view.buf, call.args[3].view.buf,
+               call.scratch, call.args[4].view.buf);
+    Py_END_ALLOW_THREADS
+#endif
     return finish(&call, 1);
 }
 
@@ -748,6 +884,10 @@ static PyMethodDef methods[] = {
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
+    {"logits_dot", py_logits_dot, METH_VARARGS,
+     "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
+     " (n_members, ceil(n_neurons / 4), stride, 4)."},
     {"vote_members", py_vote_members, METH_VARARGS,
      "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
      " windowed scores into block."},
@@ -774,7 +914,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     PyObject *m = PyModule_Create(&module);
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
-                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0)) {
+                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "DOT", has_dot()) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

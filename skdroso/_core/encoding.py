@@ -103,7 +103,7 @@ def fly_projection_indices(n_features, n_neurons, sampling_ratio, seeds):
     return indices[0] if scalar else indices
 
 
-def project(X, projection):
+def project(X, projection, neurons=None):
     """Activations ``F = X @ H``, checked for overflow.
 
     Parameters
@@ -112,6 +112,9 @@ def project(X, projection):
         Pixel rows.
     projection : skdroso._core.kernels.Projection
         The (stacked) projection ``H``.
+    neurons : tuple of int, default=None
+        ``(lo, hi)``: the activations of neurons ``lo`` to ``hi - 1`` only;
+        ``None`` is every neuron.
 
     Returns
     -------
@@ -122,7 +125,7 @@ def project(X, projection):
     ValueError
         If a sum overflows float32 (pixels near ``3e38 / c``).
     """
-    F = projection(X)
+    F = projection(X, neurons)
     check_activations(F, X)
     return F
 

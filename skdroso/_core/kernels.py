@@ -68,6 +68,14 @@ _ONE_MAX_ROWS = 8
 # member). Without the kernels, numpy's gathered row sums beat BLAS up to
 # _GATHER_MAX_ROWS images.
 _GATHER_MAX_ROWS = 4
+# Integer logits of this many codes and more: int8 dot products (AVX-512
+# VNNI, where the CPU has it) over every neuron, instead of the sums of the
+# rows a code selects. They read every row, twice the row sums' bytes, and
+# win from 4 codes: 64 members of 192 neurons, 1000 classes, ms a code, row
+# sums / dot products: 1 code 0.33 / 0.58, 2 codes 0.25 / 0.33, 4 codes
+# 0.19 / 0.17, 8 codes 0.17 / 0.13, 128 codes 0.18 / 0.09 (Int8Layers alone,
+# best of repeats, load 2.3 on 2 cores).
+_DOT_MIN_ROWS = 4
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
@@ -77,6 +85,12 @@ _MEMBER_BLOCK = 8
 # the 2 MB L2 cache of a core; measured on 64 members x 128 queries x 1000
 # places: see docs/results.rst.
 _PART_BYTES = 512 * 1024
+# One frame on two threads (FlyStack.vote with n_threads=2, each thread half
+# the members): from this many connections in the stack. Below it the hand-off
+# to the other thread (about 0.05 ms) costs more than half the work saves;
+# measured in docs/results.rst (64 x 192 neurons of 205 pixels, 2.5 million
+# connections: 1.0 ms on one thread, 0.62 on two).
+_SPLIT_MIN_CONNECTIONS = 2**18
 # Floyd's sampling: rows per block, so a block's membership table stays in cache.
 _FLOYD_BLOCK_ROWS = 1024
 
@@ -279,16 +293,28 @@ class Projection:
             self._layout = _csr_projection(indices_list, self.n_features)
             self.n_neurons = self._layout.shape[0]
 
-    def __call__(self, X):
-        """Activations of float32 rows ``X``, shape (n_samples, n_neurons), float32."""
+    def __call__(self, X, neurons=None):
+        """Activations of float32 rows ``X``, shape (n_samples, n_neurons), float32.
+
+        ``neurons=(lo, hi)`` computes the neurons ``lo`` to ``hi - 1`` only
+        (the same bits as those columns of all the activations): the part of
+        a thread that shares one frame's members with another.
+        """
+        lo, hi = (0, self.n_neurons) if neurons is None else neurons
+        if not 0 <= lo < hi <= self.n_neurons:
+            raise ValueError(f"neurons must be (lo, hi) with 0 <= lo < hi <= {self.n_neurons},"
+                             f" got {neurons!r}.")
         if not self.compiled:
             # HT @ X.T sums each neuron's pixels in index order for every sample
             # alike, so single images and batches give bit-identical activations
-            return np.asarray(self._layout @ np.ascontiguousarray(X.T, dtype=np.float32)).T
+            HT = self._layout if neurons is None else self._layout[lo:hi]
+            return np.asarray(HT @ np.ascontiguousarray(X.T, dtype=np.float32)).T
         X = np.ascontiguousarray(X, dtype=np.float32)
         n_samples = len(X)
-        F = np.empty((n_samples, self.n_groups * LANES), dtype=np.float32)
-        shape = (n_samples, self.n_features, self._layout, self.c, self.n_groups, F)
+        # the groups of LANES neurons that hold [lo, hi)
+        g0, g1 = lo // LANES, -(-hi // LANES)
+        F = np.empty((n_samples, (g1 - g0) * LANES), dtype=np.float32)
+        shape = (n_samples, self.n_features, self._layout[g0:g1], self.c, g1 - g0, F)
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
         else:
@@ -297,7 +323,7 @@ class Projection:
             XT = np.zeros((self.n_features, stride), dtype=np.float32)
             XT[:, :n_samples] = X.T
             _ckernels.project_many(XT, *shape)
-        return F[:, : self.n_neurons]
+        return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
     @property
     def nbytes(self):
@@ -354,6 +380,7 @@ class Int8Layers:
             self._padded = np.zeros((n_members, n_neurons, stride), dtype=np.int8)
             self._padded[..., :n_classes] = weights
             weights = self._padded[..., :n_classes]
+        self._packed = None
         self.weights = weights
         self.scale = np.ascontiguousarray(scale, dtype=np.float32).reshape(n_members)
         self.bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(n_members, n_classes)
@@ -365,25 +392,24 @@ class Int8Layers:
         ----------
         codes : ndarray of shape (n_samples, n_members, n_neurons), bool
             Any number of ones per code (up to 258 the sums run in int16,
-            ``258 * 127 < 2**15``, above in int32).
+            ``258 * 127 < 2**15``, above in int32); with ``members``, the
+            codes of those members, shape (n_samples, hi - lo, n_neurons).
         members : tuple of int, default=None
             ``(lo, hi)``: the logits of members ``lo`` to ``hi - 1`` only, of
             shape (hi - lo, n_samples, n_classes), the same bits as those rows
             of all the members' logits; ``None`` is every member.
         """
         n_members, n_neurons, n_classes = self.weights.shape
-        if codes.dtype != bool or codes.ndim != 3 or codes.shape[1:] != (n_members, n_neurons):
-            raise ValueError(
-                f"Int8Layers needs boolean codes of shape (n_samples, {n_members}, {n_neurons}),"
-                f" got {codes.dtype} {codes.shape}."
-            )
         lo, hi = (0, n_members) if members is None else members
         if not 0 <= lo < hi <= n_members:
             raise ValueError(f"members must be (lo, hi) with 0 <= lo < hi <= {n_members},"
                              f" got {members!r}.")
+        if codes.dtype != bool or codes.ndim != 3 or codes.shape[1:] != (hi - lo, n_neurons):
+            raise ValueError(
+                f"Int8Layers needs boolean codes of shape (n_samples, {hi - lo}, {n_neurons}),"
+                f" got {codes.dtype} {codes.shape}."
+            )
         part = slice(lo, hi)
-        if members is not None:
-            codes = codes[:, part]
         scale, bias = self.scale[part], self.bias[part]
         n_samples = codes.shape[0]
         if not self.compiled:
@@ -392,17 +418,35 @@ class Int8Layers:
             acc += bias[:, None, :]
             return acc
         out = np.empty((hi - lo, n_samples, n_classes), dtype=np.float32)
-        _ckernels.logits(
-            self._padded[part], hi - lo, n_neurons, n_classes, self._padded.shape[2],
-            np.ascontiguousarray(codes).view(np.uint8), n_samples, scale, bias, out,
-        )
+        stride = self._padded.shape[2]
+        codes = np.ascontiguousarray(codes).view(np.uint8)
+        if _ckernels.DOT and n_samples >= _DOT_MIN_ROWS:
+            _ckernels.logits_dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
+                                 codes, n_samples, scale, bias, out)
+        else:
+            _ckernels.logits(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes,
+                             n_samples, scale, bias, out)
         return out
+
+    def _quads(self):
+        # the layout of the dot-product kernel, built on its first use:
+        # (n_members, ceil(n_neurons / 4), stride, 4), the neurons padded with zeros
+        if self._packed is None:
+            n_members, n_neurons, stride = self._padded.shape
+            n4 = -(-n_neurons // 4)
+            rows = np.zeros((n_members, 4 * n4, stride), dtype=np.int8)
+            rows[:, :n_neurons] = self._padded
+            self._packed = np.ascontiguousarray(
+                rows.reshape(n_members, n4, 4, stride).transpose(0, 1, 3, 2)
+            )
+        return self._packed
 
     @property
     def nbytes(self):
-        """Bytes of the layout (weights, scale and bias)."""
+        """Bytes of the layouts (weights, scale and bias)."""
         weights = self._padded if self.compiled else self.weights
-        return weights.nbytes + self.scale.nbytes + self.bias.nbytes
+        packed = 0 if self._packed is None else self._packed.nbytes
+        return weights.nbytes + packed + self.scale.nbytes + self.bias.nbytes
 
 
 def _code_sums_numpy(weights, codes):

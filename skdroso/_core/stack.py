@@ -21,9 +21,45 @@ A single DrosoNet is a stack of one member: there is one inference path.
 
 import numpy as np
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
 from .encoding import binarize_top, fly_projection_indices, project
-from .kernels import Int8Layers, Projection, softmax_vote, streamed_softmax_vote
+from .kernels import (
+    _SPLIT_MIN_CONNECTIONS,
+    Int8Layers,
+    Projection,
+    softmax_vote,
+    streamed_softmax_vote,
+)
 from .softmax import softmax
+
+_pool = None
+_pool_lock = threading.Lock()
+
+
+def _worker():
+    """The one thread that shares a prediction with its caller (started on first use).
+
+    The kernels release the GIL, so the caller and this thread run on two
+    cores. A child process after ``fork`` starts its own (the parent's
+    thread does not exist there).
+    """
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="skdroso-stack")
+        return _pool
+
+
+def _forget_pool():
+    global _pool, _pool_lock
+    _pool, _pool_lock = None, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 class FlyStack:
@@ -135,12 +171,14 @@ class FlyStack:
             bias,
         )
 
-    def _sample_codes(self, X):
-        # (n_samples, n_members, n_neurons), C-contiguous
-        F = project(X, self._projection)  # (n_samples, n_members * n_neurons)
-        F = F.reshape(len(X) * self.n_members, self.n_neurons)
+    def _sample_codes(self, X, members=None):
+        # (n_samples, hi - lo, n_neurons), C-contiguous: the codes of members lo..hi-1
+        lo, hi = (0, self.n_members) if members is None else members
+        neurons = None if members is None else (lo * self.n_neurons, hi * self.n_neurons)
+        F = project(X, self._projection, neurons)  # (n_samples, (hi - lo) * n_neurons)
+        F = F.reshape(len(X) * (hi - lo), self.n_neurons)
         O = binarize_top(F, self.n_active)
-        return O.reshape(len(X), self.n_members, self.n_neurons)
+        return O.reshape(len(X), hi - lo, self.n_neurons)
 
     def codes(self, X):
         """Binary codes of every member, shape (n_members, n_samples, n_neurons)."""
@@ -158,7 +196,11 @@ class FlyStack:
         acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
         return acc + self.bias[:, None, :]
 
-    def vote(self, X, r):
+    def _member_logits(self, X, members):
+        # logits of members lo..hi-1 from the pixels (the work of one thread)
+        return self._layers(self._sample_codes(X, members), members)
+
+    def vote(self, X, r, n_threads=1):
         """The members' range vote of every row, shape (n_samples, n_classes).
 
         :func:`~skdroso._core.kernels.range_vote` of :meth:`proba`, the same
@@ -166,13 +208,40 @@ class FlyStack:
         (:func:`~skdroso._core.kernels.streamed_softmax_vote`: the logits of a
         few members at a time, each part normalised and voted while it is in
         cache).
+
+        Parameters
+        ----------
+        X : ndarray of shape (n_samples, n_features), float32
+        r : int
+            Window half-width of the vote, in places.
+        n_threads : int, default=1
+            Threads that may share the work (at most two are used): the rows
+            split in two, or one row's members where the stack is large
+            (at least ``kernels._SPLIT_MIN_CONNECTIONS`` connections). The
+            same bits with any number.
         """
+        if n_threads > 1 and self._layers is not None:
+            if len(X) > 1:
+                # rows are independent: each half gets the bits it gets alone
+                half = len(X) // 2
+                other = _worker().submit(self.vote, X[half:], r)
+                return np.concatenate([self.vote(X[:half], r), other.result()])
+            if self.n_members > 1 and self.n_members * self.n_neurons * self._projection.c >= (
+                _SPLIT_MIN_CONNECTIONS
+            ):
+                # one frame: each thread projects, encodes and scores half the members
+                half = self.n_members // 2
+                other = _worker().submit(self._member_logits, X, (half, self.n_members))
+                logits = np.concatenate([self._member_logits(X, (0, half)), other.result()])
+                return softmax_vote(logits, r)
         codes = self._sample_codes(X)
         if self._layers is None:
             return softmax_vote(self.logits_of_codes(codes), r)
         # the logits of a few members at a time, each part voted while in cache
         shape = (self.n_members, len(X), self.n_classes)
-        return streamed_softmax_vote(lambda lo, hi: self._layers(codes, (lo, hi)), shape, r)
+        return streamed_softmax_vote(
+            lambda lo, hi: self._layers(codes[:, lo:hi], (lo, hi)), shape, r
+        )
 
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
