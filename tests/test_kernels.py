@@ -20,10 +20,13 @@ from skdroso._core.kernels import (
     available,
     floyd_indices,
     range_vote,
+    softmax_rows,
     softmax_vote,
     splitmix64,
     streamed_softmax_vote,
+    top_k,
 )
+from skdroso._core.softmax import softmax
 from skdroso._core.stack import FlyStack
 
 needs_kernels = pytest.mark.skipif(
@@ -134,6 +137,38 @@ def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
                                           F[:, lo:hi])
     with pytest.raises(ValueError, match=r"neurons must be \(lo, hi\)"):
         projection(X, (4, total + 1))
+
+
+@needs_kernels
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 6), st.integers(2, 300)),
+    values=st.sampled_from(["normal", "ties", "equal", "signed zeros", "huge"]),
+    k_fraction=st.floats(0.0, 1.0),
+)
+def test_compiled_top_k_is_the_reference_and_the_rule(seed, shape, values, k_fraction):
+    rng = np.random.default_rng(seed)
+    n_rows, n = shape
+    k = min(n, 1 + int(k_fraction * n))
+    if values == "normal":
+        F = rng.standard_normal(shape)
+    elif values == "ties":
+        F = rng.integers(0, 3, shape).astype(float)  # many values equal the k-th
+    elif values == "equal":
+        F = np.full(shape, rng.standard_normal())  # keys that share every bit
+    elif values == "signed zeros":
+        F = rng.choice([-0.0, 0.0, 1.0, -1.0], shape)  # -0 and +0 tie
+    else:
+        F = rng.choice([np.inf, -np.inf, 3e38, -3e38, 1.0], shape)
+    F = F.astype(np.float32)
+    O = top_k(F, k)
+    assert O.dtype == bool and O.shape == shape
+    np.testing.assert_array_equal(O, numpy_reference(top_k, F, k))
+    # the rule itself: the first k of a stable sort by decreasing value
+    for row, o in zip(F, O):
+        order = sorted(range(n), key=lambda j: -float(row[j]))
+        assert set(np.flatnonzero(o)) == set(order[:k])
 
 
 @needs_kernels
@@ -316,6 +351,10 @@ def test_raw_kernels_check_buffer_lengths():
         with pytest.raises(RuntimeError, match="AVX-512 VNNI"):
             _ckernels.logits_dot(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
                                  one, zero, zero)
+    with pytest.raises(ValueError, match="O has 5 bytes, expected 6"):
+        _ckernels.top_k(np.zeros(6, np.float32), 2, 3, 1, np.zeros(5, np.uint8))
+    with pytest.raises(ValueError, match="need 1 <= k < n"):
+        _ckernels.top_k(np.zeros(6, np.float32), 2, 3, 3, np.zeros(6, np.uint8))
     with pytest.raises(ValueError, match="scores has"):
         _ckernels.vote_members(np.zeros(5, np.float32), 1, 1, 6, 1, np.zeros(6, np.float32))
     with pytest.raises(ValueError, match="block has"):
@@ -411,6 +450,22 @@ def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
     assert f.dtype == np.float32
     np.testing.assert_array_equal(f, expected)
     np.testing.assert_array_equal(scores, expected_scores)  # the softmax, in place
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 5), st.integers(1, 4), st.integers(1, 300)),
+    ties=st.booleans(),
+)
+def test_compiled_softmax_rows_is_the_softmax(seed, shape, ties):
+    logits = _random_logits(np.random.default_rng(seed), shape, ties)
+    scores = softmax_rows(logits.copy())
+    assert scores.dtype == np.float32 and scores.shape == shape
+    expected = softmax(logits.reshape(-1, shape[-1])).reshape(shape)
+    np.testing.assert_array_equal(scores, expected)
+    np.testing.assert_array_equal(numpy_reference(softmax_rows, logits.copy()), expected)
 
 
 @needs_kernels
@@ -571,8 +626,8 @@ def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
     ).fit(X, np.arange(30))
     expected = ensemble.predict_proba(X[:1])
     handed = []
-    real = ensemble._stack()._member_logits
-    monkeypatch.setattr(ensemble._stack(), "_member_logits",
+    real = ensemble._stack()._member_proba
+    monkeypatch.setattr(ensemble._stack(), "_member_proba",
                         lambda *args: handed.append(args[1]) or real(*args))
     np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
     assert handed == []  # n_jobs=None: one core

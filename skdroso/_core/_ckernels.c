@@ -439,6 +439,65 @@ SKD_INLINE Py_ssize_t row_argmax(const float *a, Py_ssize_t n)
     return i;
 }
 
+/* An unsigned key of a float that sorts as the float does, with -0 and +0 one
+ * key (they compare equal, as in numpy's partition). */
+SKD_INLINE uint32_t float_key(float v)
+{
+    uint32_t u;
+    memcpy(&u, &v, sizeof u);
+    u = u == 0x80000000u ? 0u : u;
+    return u ^ ((0u - (u >> 31)) | 0x80000000u);
+}
+
+/* O[row, :] = the k largest of F[row, :] (n values, 1 <= k < n), the lowest
+ * indices first among values equal to the k-th largest: the rule of
+ * skdroso._core.encoding.binarize_top. The k-th largest key is found a bit at
+ * a time, from the highest bit in which the keys differ: the largest t with
+ * at least k keys >= t, each step one branch-free count that the compiler
+ * vectorises (a quickselect's unpredictable branches made it slower than
+ * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
+ * this 0.034 with every bit). `keys` holds n uint32 of scratch. */
+SKD_CLONES
+static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
+                  uint8_t *O)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        const float *f = F + row * n;
+        uint8_t *o = O + row * n;
+        uint32_t differ = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            keys[j] = float_key(f[j]);
+            differ |= keys[j] ^ keys[0];
+        }
+        /* the bits every key shares are the threshold's: search below them */
+        int bit = 31;
+        while (bit >= 0 && !(differ >> bit)) {
+            bit--;
+        }
+        uint32_t threshold = bit < 0 ? keys[0] : bit == 31 ? 0 : keys[0] & ~((2u << bit) - 1u);
+        for (; bit >= 0; bit--) {
+            uint32_t candidate = threshold | (1u << bit);
+            uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
+            for (Py_ssize_t j = 0; j < n; j++) {
+                count += (uint32_t)(keys[j] >= candidate);
+            }
+            threshold = (Py_ssize_t)count >= k ? candidate : threshold;
+        }
+        Py_ssize_t above = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            o[j] = (uint8_t)(keys[j] > threshold);
+            above += keys[j] > threshold;
+        }
+        Py_ssize_t missing = k - above;
+        for (Py_ssize_t j = 0; j < n && missing > 0; j++) {
+            if (keys[j] == threshold) {
+                o[j] = 1;
+                missing--;
+            }
+        }
+    }
+}
+
 /* A[row, :] -= max(A[row, :]) for every row of n values (a NaN is the maximum,
  * as numpy's max): the first step of softmax.py's softmax. */
 SKD_CLONES
@@ -450,6 +509,24 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
         for (Py_ssize_t i = 0; i < n; i++) {
             a[i] -= peak;
         }
+    }
+}
+
+/* a[0..n) /= sum(a) in numpy's pairwise order: softmax.py's last step. */
+SKD_INLINE void normalise_row(float *a, Py_ssize_t n)
+{
+    float total = pairwise_sum(a, n);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        a[i] /= total;
+    }
+}
+
+/* Every row of E (n_rows of n values) divided by its sum, in place. */
+SKD_CLONES
+static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        normalise_row(E + row * n, n);
     }
 }
 
@@ -471,10 +548,7 @@ static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queri
             float *sd = scores + (d * n_queries + q) * n_places;
             float *bq = block + q * n_places;
             if (normalise) {
-                float total = pairwise_sum(sd, n_places);
-                for (Py_ssize_t i = 0; i < n_places; i++) {
-                    sd[i] /= total;
-                }
+                normalise_row(sd, n_places);
             }
             Py_ssize_t best = row_argmax(sd, n_places);
             Py_ssize_t first = best - r > 0 ? best - r : 0;
@@ -803,7 +877,8 @@ static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
     return run_vote(args, 1);
 }
 
-static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+/* Parse (A, n_rows, n) and run `op` on the rows of A, in place. */
+static PyObject *run_rows(PyObject *args, void (*op)(float *, Py_ssize_t, Py_ssize_t))
 {
     Call call = {.n_args = 1};
     Py_buffer *A = &call.args[0].view;
@@ -820,7 +895,40 @@ static PyObject *py_shift_rows(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    shift_rows(A->buf, n_rows, n);
+    op(A->buf, n_rows, n);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+{
+    return run_rows(args, shift_rows);
+}
+
+static PyObject *py_normalise_rows(PyObject *self, PyObject *args)
+{
+    return run_rows(args, normalise_rows);
+}
+
+static PyObject *py_top_k(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 2};
+    Py_buffer *F = &call.args[0].view, *O = &call.args[1].view;
+    Py_ssize_t n_rows, n, k;
+    if (!PyArg_ParseTuple(args, "y*nnnw*", F, &n_rows, &n, &k, O)) {
+        return NULL;
+    }
+    expect(&call, 0, "F", n_rows * n, sizeof(float));
+    expect(&call, 1, "O", n_rows * n, 1);
+    if (k < 1 || k >= n || n > UINT32_MAX) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= k < n < 2**32, got k=%zd, n=%zd", k, n);
+        return finish(&call, 0);
+    }
+    if (prepare(&call, n * (Py_ssize_t)sizeof(uint32_t)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    top_k(F->buf, n_rows, n, k, call.scratch, O->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -896,6 +1004,12 @@ static PyMethodDef methods[] = {
      " divided by its sum in place, then vote_members."},
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
+    {"top_k", py_top_k, METH_VARARGS,
+     "top_k(F, n_rows, n, k, O): O[row] = the k largest of F[row], the lowest indices first"
+     " among ties at the k-th."},
+    {"normalise_rows", py_normalise_rows, METH_VARARGS,
+     "normalise_rows(A, n_rows, n): each row divided by its sum (numpy's pairwise order),"
+     " in place."},
     {"pairwise_sum", py_pairwise_sum, METH_VARARGS,
      "pairwise_sum(a, n): the float32 sum of a, in numpy's pairwise order (for the tests)."},
     {"floyd_indices", py_floyd_indices, METH_VARARGS,

@@ -180,20 +180,7 @@ def binarize_top(F, k):
     >>> binarize_top(np.array([[1.0, 1.0, 1.0, 1.0]]), 2).astype(int)
     array([[1, 1, 0, 0]])
     """
-    n_neurons = F.shape[1]
-    if k >= n_neurons:
-        return np.ones(F.shape, dtype=bool)
-    # the k-th largest value is the (n - k)-th smallest
-    threshold = np.partition(F, n_neurons - k, axis=1)[:, n_neurons - k, None]
-    above = F > threshold
-    at = F == threshold
-    missing = k - above.sum(axis=1, keepdims=True)
-    tied = (at.sum(axis=1, keepdims=True) > missing).ravel()
-    if tied.any():
-        # more values equal the threshold than places left: lowest indices first
-        rank = np.cumsum(at[tied], axis=1, dtype=np.int32)
-        at[tied] &= rank <= missing[tied]
-    return above | at
+    return kernels.top_k(F, k)
 
 
 def fly_encode(X, projection, k):

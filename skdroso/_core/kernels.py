@@ -11,7 +11,10 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
 - :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``;
+- :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
+- :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
+  numpy's ``exp``, ``normalise_rows``;
 - :func:`softmax_vote`, :func:`streamed_softmax_vote`: the softmax, then
   :func:`range_vote`; ``shift_rows``, numpy's ``exp``, ``normalise_vote_members``.
 
@@ -476,6 +479,51 @@ def _code_sums_numpy(weights, codes):
     return acc
 
 
+def top_k(F, k):
+    """The ``k`` largest values of each row of ``F`` as ones, the lowest index first on ties.
+
+    The binarisation of :func:`skdroso._core.encoding.binarize_top` (see
+    there); compiled for C-contiguous float32 activations, by quickselect on
+    integer keys of the floats (``-0`` and ``+0`` one key, as numpy compares
+    them), numpy's partition otherwise.
+
+    Parameters
+    ----------
+    F : ndarray of shape (n_samples, n_neurons)
+        Finite activations.
+    k : int
+        Ones per row, ``1 <= k <= n_neurons``.
+
+    Returns
+    -------
+    O : ndarray of shape (n_samples, n_neurons), bool
+    """
+    n_rows, n = F.shape
+    if k >= n:
+        return np.ones(F.shape, dtype=bool)
+    if not (compiled() and F.dtype == np.float32 and F.flags.c_contiguous):
+        return _top_k_numpy(F, k)
+    O = np.empty(F.shape, dtype=bool)
+    _ckernels.top_k(F, n_rows, n, k, O.view(np.uint8))
+    return O
+
+
+def _top_k_numpy(F, k):
+    # the reference of top_k
+    n_neurons = F.shape[1]
+    # the k-th largest value is the (n - k)-th smallest
+    threshold = np.partition(F, n_neurons - k, axis=1)[:, n_neurons - k, None]
+    above = F > threshold
+    at = F == threshold
+    missing = k - above.sum(axis=1, keepdims=True)
+    tied = (at.sum(axis=1, keepdims=True) > missing).ravel()
+    if tied.any():
+        # more values equal the threshold than places left: lowest indices first
+        rank = np.cumsum(at[tied], axis=1, dtype=np.int32)
+        at[tied] &= rank <= missing[tied]
+    return above | at
+
+
 def range_vote(scores, r):
     """Sum of the members' scores inside a window around each member's best place.
 
@@ -554,6 +602,41 @@ def softmax_vote(logits, r):
     return _compiled_vote(lambda lo, hi: logits[lo:hi], logits.shape, r, normalise=True)
 
 
+def softmax_rows(logits):
+    """The softmax of every row of ``logits``, in place: :func:`~skdroso._core.softmax.softmax`.
+
+    The same bits as ``softmax(logits, copy=False)``: the same maxima
+    subtracted, numpy's ``exp``, each row divided by its sum in numpy's
+    pairwise order.
+
+    Parameters
+    ----------
+    logits : ndarray of shape (..., n_classes)
+        Overwritten with the scores (the compiled path needs float32
+        C-contiguous logits; others take the reference).
+
+    Returns
+    -------
+    scores : ndarray of the shape of ``logits``
+        ``logits`` itself where it was overwritten.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import softmax_rows
+    >>> softmax_rows(np.log(np.array([[1, 3]], dtype=np.float32)))
+    array([[0.25, 0.75]], dtype=float32)
+    """
+    n = logits.shape[-1]
+    if not (compiled() and logits.dtype == np.float32 and logits.flags.c_contiguous and n > 0):
+        return softmax(logits.reshape(-1, n), copy=False).reshape(logits.shape)
+    n_rows = logits.size // n
+    _ckernels.shift_rows(logits, n_rows, n)
+    np.exp(logits, out=logits)
+    _ckernels.normalise_rows(logits, n_rows, n)
+    return logits
+
+
 def streamed_softmax_vote(member_logits, shape, r):
     """:func:`softmax_vote` of logits computed a few members at a time.
 
@@ -596,27 +679,32 @@ def streamed_softmax_vote(member_logits, shape, r):
 
 def _compiled_vote(member_scores, shape, r, normalise):
     # range_vote (of softmax scores, with normalise: member_scores gives
-    # logits) of the members' scores, a part of members at a time: each
-    # block of members summed into `block`, then added to f, as the reference
+    # logits) of the members' scores, fetched a part of members at a time:
+    # each block of members summed into `block`, then added to f, as the
+    # reference does; a part may hold several blocks (one frame: all members)
     n_members, n_queries, n_places = shape
     r = min(r, n_places)
     members_per_block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
     part = max(1, _PART_BYTES // max(1, 4 * n_queries * n_places))
     f = np.zeros((n_queries, n_places), dtype=np.float32)
     block = np.empty_like(f)
-    for lo in range(0, n_members, members_per_block):
-        hi = min(lo + members_per_block, n_members)
-        block.fill(0)
-        for a in range(lo, hi, part):
-            b = min(a + part, hi)
-            scores = member_scores(a, b)
-            if normalise:
-                _ckernels.shift_rows(scores, (b - a) * n_queries, n_places)
-                np.exp(scores, out=scores)
-                _ckernels.normalise_vote_members(scores, b - a, n_queries, n_places, r, block)
-            else:
-                _ckernels.vote_members(scores, b - a, n_queries, n_places, r, block)
-        f += block
+    for a in range(0, n_members, part):
+        b = min(a + part, n_members)
+        scores = member_scores(a, b)
+        if normalise:
+            _ckernels.shift_rows(scores, (b - a) * n_queries, n_places)
+            np.exp(scores, out=scores)
+        vote = _ckernels.normalise_vote_members if normalise else _ckernels.vote_members
+        lo = a
+        while lo < b:
+            # the members of this part in lo's block
+            hi = min(b, (lo // members_per_block + 1) * members_per_block)
+            if lo % members_per_block == 0:
+                block.fill(0)
+            vote(scores[lo - a : hi - a], hi - lo, n_queries, n_places, r, block)
+            if hi % members_per_block == 0 or hi == n_members:
+                f += block
+            lo = hi
     return f
 
 

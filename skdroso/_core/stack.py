@@ -30,6 +30,8 @@ from .kernels import (
     _SPLIT_MIN_CONNECTIONS,
     Int8Layers,
     Projection,
+    range_vote,
+    softmax_rows,
     softmax_vote,
     streamed_softmax_vote,
 )
@@ -196,9 +198,9 @@ class FlyStack:
         acc = np.matmul(O.astype(np.float64), self.weights).astype(np.float32)
         return acc + self.bias[:, None, :]
 
-    def _member_logits(self, X, members):
-        # logits of members lo..hi-1 from the pixels (the work of one thread)
-        return self._layers(self._sample_codes(X, members), members)
+    def _member_proba(self, X, members):
+        # softmax scores of members lo..hi-1 from the pixels (the work of one thread)
+        return softmax_rows(self._layers(self._sample_codes(X, members), members))
 
     def vote(self, X, r, n_threads=1):
         """The members' range vote of every row, shape (n_samples, n_classes).
@@ -229,11 +231,12 @@ class FlyStack:
             if self.n_members > 1 and self.n_members * self.n_neurons * self._projection.c >= (
                 _SPLIT_MIN_CONNECTIONS
             ):
-                # one frame: each thread projects, encodes and scores half the members
+                # one frame: each thread projects, encodes, scores and
+                # normalises half the members; the vote adds them all in order
                 half = self.n_members // 2
-                other = _worker().submit(self._member_logits, X, (half, self.n_members))
-                logits = np.concatenate([self._member_logits(X, (0, half)), other.result()])
-                return softmax_vote(logits, r)
+                other = _worker().submit(self._member_proba, X, (half, self.n_members))
+                scores = np.concatenate([self._member_proba(X, (0, half)), other.result()])
+                return range_vote(scores, r)
         codes = self._sample_codes(X)
         if self._layers is None:
             return softmax_vote(self.logits_of_codes(codes), r)
