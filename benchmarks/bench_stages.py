@@ -6,12 +6,18 @@ frame at a time and in chunks of 128 queries (the chunk the ensemble's threads
 share), once with the compiled kernels of ``skdroso._core._ckernels`` and once with
 the numpy and scipy implementations they replace. Both paths give the same
 bits (checked here too); the ratio column is numpy time / kernel time,
-measured in the same run. One thread; medians over the frames (or chunks).
+measured in the same run. The stages run one after the other on one thread
+(the logits of every member at once); the rows "as predict" time
+``FlyStack.vote``, the path of ``predict``: the logits a few members at a
+time, each part normalised and voted while in cache, and with two threads
+(one frame: half the members each; a chunk: half the rows each). Medians
+over the frames (or chunks).
 
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_stages.py
 """
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -27,11 +33,12 @@ from skdroso._core.stack import FlyStack
 # compiled, the logits kernel scales and shifts in its pass, and the softmax's
 # normalisation runs inside the vote's pass: those stages are timed together
 STAGES = ("projection", "binarisation", "logits, scale and bias", "softmax and vote")
+AS_PREDICT = {1: "as predict, one thread", 2: "as predict, two threads"}
 
 
 def _stage_times(stack, X, r, n_rows, repeats):
     """Median seconds per query of each stage over ``repeats`` calls of ``n_rows`` rows."""
-    times = {stage: [] for stage in STAGES}
+    times = {stage: [] for stage in (*STAGES, *AS_PREDICT.values())}
     times["total"] = []
     outputs = []
     for i in range(repeats):
@@ -54,6 +61,12 @@ def _stage_times(stack, X, r, n_rows, repeats):
         f = softmax_vote(acc, r)
         lap("softmax and vote")
         times["total"].append((time.perf_counter() - start) / len(x))
+        for n_threads in (1, 2):
+            t = time.perf_counter()
+            voted = stack.vote(x, r, n_threads=n_threads)
+            lap(AS_PREDICT[n_threads])
+            if i < 3:
+                outputs.append(voted)
         if i < 3:
             outputs.append(f)
     return {stage: float(np.median(v)) for stage, v in times.items()}, outputs
@@ -90,7 +103,7 @@ def main(argv=None):
                 del stack
             for a, b in zip(measured[True][1], measured[False][1]):
                 np.testing.assert_array_equal(a, b)  # the same bits on both paths
-            for stage in (*STAGES, "total"):
+            for stage in (*STAGES, "total", *AS_PREDICT.values()):
                 fast, slow = measured[True][0][stage], measured[False][0][stage]
                 rows.append({
                     "rows": label, "stage": stage, "kernels": 1e3 * fast,
@@ -101,9 +114,11 @@ def main(argv=None):
     print(
         f"\n{args.n_estimators} members, {args.n_places} places, {args.n_pixels} pixels;"
         f" vote range {r}; ms per query, medians of {args.frames} frames and"
-        f" {args.chunks} chunks; one thread. 'numpy': the numpy and scipy path"
-        f" (vote in blocks of {kernels._MEMBER_BLOCK} members); the bits of both paths are"
-        " checked equal.\n"
+        f" {args.chunks} chunks; one thread but the last row of each. 'numpy': the numpy and"
+        " scipy path"
+        f" (vote in blocks of {kernels._MEMBER_BLOCK} members); the bits of both paths, and"
+        f" of the rows as predict, are checked equal; load {os.getloadavg()[0]:.1f} at the"
+        " end.\n"
     )
     print(markdown_table(rows, [
         ("rows", "rows", ""), ("stage", "stage", ""), ("kernels", "kernels (ms)", ".3f"),

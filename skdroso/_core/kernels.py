@@ -273,6 +273,8 @@ class Projection:
         Whether the compiled kernels run this projection.
     n_neurons : int
         Neurons of all projections together.
+    n_connections : int
+        Pixel connections of all neurons together.
     nbytes : int
         Bytes of the layout.
     """
@@ -295,6 +297,7 @@ class Projection:
         else:
             self._layout = _csr_projection(indices_list, self.n_features)
             self.n_neurons = self._layout.shape[0]
+        self.n_connections = sum(ix.size for ix in indices_list)
 
     def __call__(self, X, neurons=None):
         """Activations of float32 rows ``X``, shape (n_samples, n_neurons), float32.

@@ -228,9 +228,7 @@ class FlyStack:
                 half = len(X) // 2
                 other = _worker().submit(self.vote, X[half:], r)
                 return np.concatenate([self.vote(X[:half], r), other.result()])
-            if self.n_members > 1 and self.n_members * self.n_neurons * self._projection.c >= (
-                _SPLIT_MIN_CONNECTIONS
-            ):
+            if self.n_members > 1 and self._projection.n_connections >= _SPLIT_MIN_CONNECTIONS:
                 # one frame: each thread projects, encodes, scores and
                 # normalises half the members; the vote adds them all in order
                 half = self.n_members // 2
