@@ -636,12 +636,31 @@ def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
     assert sorted(handed) == [(0, 3), (3, 6)]
 
 
+@needs_kernels
+@pytest.mark.parametrize("n_rows", [1, 5])
+def test_a_helper_without_a_core_leaves_its_half_to_the_caller(n_rows, monkeypatch):
+    # the helper never starts (a loaded machine): the caller does both halves
+    from concurrent.futures import Future
+
+    class Busy:
+        def submit(self, function, *args):
+            return Future()  # pending for ever, so cancel() succeeds
+
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    monkeypatch.setattr("skdroso._core.stack._worker", Busy)
+    rng = np.random.default_rng(n_rows)
+    stack = _split_stack(rng)
+    X = rng.random((n_rows, 200), dtype=np.float32)
+    np.testing.assert_array_equal(stack.vote(X, 3, n_threads=2), stack.vote(X, 3))
+
+
 def _vote_in_child(stack, X, expected, queue):
     queue.put(bool((stack.vote(X, 3, n_threads=2) == expected).all()))
 
 
 @needs_kernels
 @pytest.mark.skipif(sys.platform != "linux", reason="fork is the default start only on Linux")
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded")  # Python 3.12+
 def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
     # the parent's helper thread does not exist in a child: it must start its own
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)

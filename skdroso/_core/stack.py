@@ -55,6 +55,19 @@ def _worker():
         return _pool
 
 
+def _shared(function, first, second):
+    """``function(*first), function(*second)``, the second on the helper thread.
+
+    Where the helper has not started the second call by the time the first
+    is done (the cores busy with other work), the caller takes it back and
+    runs it itself: a loaded machine costs one thread's time, not a wait
+    for a core.
+    """
+    other = _worker().submit(function, *second)
+    done = function(*first)
+    return done, function(*second) if other.cancel() else other.result()
+
+
 def _forget_pool():
     global _pool, _pool_lock
     _pool, _pool_lock = None, threading.Lock()
@@ -226,15 +239,14 @@ class FlyStack:
             if len(X) > 1:
                 # rows are independent: each half gets the bits it gets alone
                 half = len(X) // 2
-                other = _worker().submit(self.vote, X[half:], r)
-                return np.concatenate([self.vote(X[:half], r), other.result()])
+                first, second = _shared(self.vote, (X[:half], r), (X[half:], r))
+                return np.concatenate([first, second])
             if self.n_members > 1 and self._projection.n_connections >= _SPLIT_MIN_CONNECTIONS:
                 # one frame: each thread projects, encodes, scores and
                 # normalises half the members; the vote adds them all in order
                 half = self.n_members // 2
-                other = _worker().submit(self._member_proba, X, (half, self.n_members))
-                scores = np.concatenate([self._member_proba(X, (0, half)), other.result()])
-                return range_vote(scores, r)
+                parts = _shared(self._member_proba, (X, (0, half)), (X, (half, self.n_members)))
+                return range_vote(np.concatenate(parts), r)
         codes = self._sample_codes(X)
         if self._layers is None:
             return softmax_vote(self.logits_of_codes(codes), r)
