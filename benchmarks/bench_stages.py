@@ -69,7 +69,9 @@ def _stage_times(stack, X, r, n_rows, repeats):
                 outputs.append(voted)
         if i < 3:
             outputs.append(f)
-    return {stage: float(np.median(v)) for stage, v in times.items()}, outputs
+    medians = {stage: float(np.median(v)) for stage, v in times.items()}
+    best = {stage: float(np.min(v)) for stage, v in times.items()}
+    return medians, outputs, best
 
 
 def main(argv=None):
@@ -107,6 +109,7 @@ def main(argv=None):
                 fast, slow = measured[True][0][stage], measured[False][0][stage]
                 rows.append({
                     "rows": label, "stage": stage, "kernels": 1e3 * fast,
+                    "best": 1e3 * measured[True][2][stage],
                     "numpy": 1e3 * slow, "ratio": slow / fast,
                 })
 
@@ -114,7 +117,8 @@ def main(argv=None):
     print(
         f"\n{args.n_estimators} members, {args.n_places} places, {args.n_pixels} pixels;"
         f" vote range {r}; ms per query, medians of {args.frames} frames and"
-        f" {args.chunks} chunks; one thread but the last row of each. 'numpy': the numpy and"
+        f" {args.chunks} chunks (best: the fastest of them, what the code does when it has a"
+        " core to itself); one thread but the last row of each. 'numpy': the numpy and"
         " scipy path"
         f" (vote in blocks of {kernels._MEMBER_BLOCK} members); the bits of both paths, and"
         f" of the rows as predict, are checked equal; load {os.getloadavg()[0]:.1f} at the"
@@ -122,6 +126,7 @@ def main(argv=None):
     )
     print(markdown_table(rows, [
         ("rows", "rows", ""), ("stage", "stage", ""), ("kernels", "kernels (ms)", ".3f"),
+        ("best", "kernels, best (ms)", ".3f"),
         ("numpy", "numpy, scipy (ms)", ".3f"), ("ratio", "numpy / kernels", ".1f"),
     ]))
 

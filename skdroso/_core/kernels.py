@@ -10,7 +10,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
 - :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
-- :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``;
+- :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
+  (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
+  AVX-512 VNNI, ``logits_dot`` (int8 dot products);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
 - :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
@@ -25,7 +27,10 @@ close values:
 - a neuron's activation is the float32 sum of its pixels in the order of its
   indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
   exactly 1 performs the same additions);
-- logits are sums of int8 weights, exact in any order, then one float32
+- a code's ones are the same: the k largest activations, the lowest index
+  first on ties, the compiled path comparing integer keys of the floats;
+- logits are sums of int8 weights, exact in any order (the selected rows'
+  sums and the dot products over every neuron alike), then one float32
   multiplication and one addition, each rounded (the extension is compiled
   with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
