@@ -61,8 +61,9 @@
 /* Groups of LANES neurons whose sums the frame-by-frame projection runs side
  * by side: one group's LANES sums form one chain of dependent additions, and
  * the loads of several groups' pixels overlap (measured on this project's
- * benchmark model, 64 x 192 neurons of 205 pixels: one group 0.75 ms a frame,
- * two 0.55, four with the AVX2 gathers 0.41; docs/results.rst). */
+ * benchmark model, 64 x 192 neurons of 205 pixels: the portable loop 0.75 ms
+ * a frame for one group at a time, 0.55 for two; AVX2 gathers of two groups
+ * 0.45, four 0.41, eight 0.41; docs/results.rst). */
 #define GROUPS 4
 
 /* f[g * LANES + l] = sum_j x[lanes[g, j, l]] for the groups [g0, g1), GROUPS

@@ -88,16 +88,20 @@ _DOT_MIN_ROWS = 4
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
 _MEMBER_BLOCK = 8
-# Fused softmax and vote: bytes of logits normalised and voted at a time (a
-# part of members), so that they, the block of the vote and the total stay in
-# the 2 MB L2 cache of a core; measured on 64 members x 128 queries x 1000
-# places: see docs/results.rst.
+# Fused softmax and vote: bytes of logits computed, normalised and voted at a
+# time (a part of members), so that they, the block of the vote and the total
+# stay in the 2 MB L2 cache of a core. For 64 members x 128 queries x 1000
+# places no time difference was measurable (0.41 to 0.45 ms a query for
+# parts of 128 KB to all 32 MB: exp and the divisions bound it); the parts
+# keep 0.5 MB of logits a chunk instead of 32 MB.
 _PART_BYTES = 512 * 1024
 # One frame on two threads (FlyStack.vote with n_threads=2, each thread half
-# the members): from this many connections in the stack. Below it the hand-off
-# to the other thread (about 0.05 ms) costs more than half the work saves;
-# measured in docs/results.rst (64 x 192 neurons of 205 pixels, 2.5 million
-# connections: 1.0 ms on one thread, 0.62 on two).
+# the members): from this many pixel connections in the stack. The hand-off
+# to the helper thread and back costs 0.02 to 0.05 ms; at 2**18 connections
+# (a tenth of the 64 x 192 neurons of 205 pixels of the benchmark) a frame's
+# projection and logits take about 0.1 ms, half of which the split saves.
+# The benchmark model at load 1.5: 1.07 ms a frame on two threads, 1.27 on
+# one (best of 200; docs/results.rst, "Prediction stages").
 _SPLIT_MIN_CONNECTIONS = 2**18
 # Floyd's sampling: rows per block, so a block's membership table stays in cache.
 _FLOYD_BLOCK_ROWS = 1024
