@@ -324,9 +324,11 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     sort alphabetically (``"place10"`` before ``"place2"``), unless
     ``vote_range=None``, whose vote has no neighbours.
 
-    ``n_jobs`` also shares a large prediction among threads: queries go in
+    ``n_jobs`` also shares a prediction among threads: queries go in
     chunks of 128, each chunk's results bit-identical to predicting its
-    queries one by one.
+    queries one by one; with ``n_jobs`` of 2 or more, a call of up to 128
+    queries is split in two halves of its rows, and a single frame of a large
+    ensemble in two halves of its members, on two threads (the same bits).
 
     References
     ----------

@@ -19,11 +19,11 @@ single call encodes every member and computes every member's logits:
 A single DrosoNet is a stack of one member: there is one inference path.
 """
 
-import numpy as np
-
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
 
 from .encoding import binarize_top, fly_projection_indices, project
 from .kernels import (
