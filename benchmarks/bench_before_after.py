@@ -26,6 +26,7 @@ and the median of the per-pair ratios (before / after).
 """
 
 import argparse
+import copy
 import importlib
 import os
 import sys
@@ -40,6 +41,11 @@ from skdroso import VotingDrosoEnsemble
 
 def _fitted(cls, X, n_estimators):
     return cls(n_estimators=n_estimators, random_state=0, n_jobs=2).fit(X, np.arange(len(X)))
+
+
+def clone_fitted(model, n_jobs):
+    """A copy of a fitted model that predicts with ``n_jobs``."""
+    return copy.deepcopy(model).set_params(n_jobs=n_jobs)
 
 
 def _paired(calls, n):
@@ -80,10 +86,8 @@ def main():
     loads = [os.getloadavg()[0]]
 
     def predictor(model, n_jobs, rows):
-        def call(i):
-            model.set_params(n_jobs=n_jobs)
-            model.predict(rows(i))
-        return call
+        model = clone_fitted(model, n_jobs)  # set once, outside the timed calls
+        return lambda i: model.predict(rows(i))
 
     frame = lambda i: Xq[i % len(Xq):][:1]  # noqa: E731
     chunk = lambda i: Xq[(128 * i) % (len(Xq) - 127):][:128]  # noqa: E731
