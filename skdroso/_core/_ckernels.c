@@ -17,7 +17,7 @@
  *   numpy does: (float)sum * scale, rounded, + bias, rounded. setup.py
  *   compiles with -ffp-contract=off so that no compiler fuses the two into an
  *   FMA (one rounding instead of two).
- * - range_vote sums the members' scores inside their windows in the order of
+ * - vote_members sums the members' scores inside their windows in the order of
  *   skdroso._core.kernels._range_vote_numpy: members in blocks, each block summed member by
  *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
@@ -58,27 +58,92 @@
 #define SKD_CLONES_512
 #endif
 
-/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
+/* Groups of LANES neurons whose sums the frame-by-frame projection runs side
+ * by side: one group's LANES sums form one chain of dependent additions, and
+ * the loads of several groups' pixels overlap (measured on this project's
+ * benchmark model, 64 x 192 neurons of 205 pixels: the portable loop 0.75 ms
+ * a frame for one group at a time, 0.55 for two; AVX2 gathers of two groups
+ * 0.45, four 0.41, eight 0.41; docs/results.rst). */
+#define GROUPS 4
+
+/* f[g * LANES + l] = sum_j x[lanes[g, j, l]] for the groups [g0, g1), GROUPS
+ * at a time where they fill the block: portable C that the compiler
+ * vectorises where it can. */
 SKD_CLONES
+static void project_groups(const float *restrict x, const uint16_t *restrict lanes, Py_ssize_t c,
+                           Py_ssize_t g0, Py_ssize_t g1, float *restrict f)
+{
+    for (Py_ssize_t g = g0; g < g1; g += GROUPS) {
+        int n = g1 - g < GROUPS ? (int)(g1 - g) : GROUPS;
+        float acc[GROUPS][LANES] = {{0.0f}};
+        for (Py_ssize_t j = 0; j < c; j++) {
+            for (int u = 0; u < n; u++) {
+                const uint16_t *ix = lanes + ((g + u) * c + j) * LANES;
+                for (int l = 0; l < LANES; l++) {
+                    acc[u][l] += x[ix[l]];
+                }
+            }
+        }
+        for (int u = 0; u < n; u++) {
+            for (int l = 0; l < LANES; l++) {
+                f[(g + u) * LANES + l] = acc[u][l];
+            }
+        }
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+/* x86-64 loops written with intrinsics, each behind a run-time check of the
+ * CPU and beside the portable loop that runs elsewhere */
+#define SKD_X86 1
+/* project_groups for whole blocks of GROUPS groups with AVX2 gathers: the
+ * compiler does not interleave the groups' gathers by itself. The same
+ * additions in the same order (one IEEE single addition a pixel). */
+__attribute__((target("avx2")))
+static Py_ssize_t project_groups_avx2(const float *x, const uint16_t *lanes, Py_ssize_t c,
+                                      Py_ssize_t n_groups, float *f)
+{
+    Py_ssize_t g = 0;
+    for (; g + GROUPS <= n_groups; g += GROUPS) {
+        const uint16_t *ix = lanes + g * c * LANES;
+        __m256 acc[GROUPS];
+        for (int u = 0; u < GROUPS; u++) {
+            acc[u] = _mm256_setzero_ps();
+        }
+        for (Py_ssize_t j = 0; j < c; j++) {
+            for (int u = 0; u < GROUPS; u++) {
+                __m128i pixels = _mm_loadu_si128((const __m128i *)(ix + (u * c + j) * LANES));
+                __m256 values = _mm256_i32gather_ps(x, _mm256_cvtepu16_epi32(pixels), 4);
+                acc[u] = _mm256_add_ps(acc[u], values);
+            }
+        }
+        for (int u = 0; u < GROUPS; u++) {
+            _mm256_storeu_ps(f + (g + u) * LANES, acc[u]);
+        }
+    }
+    return g; /* the groups done */
+}
+#endif
+
+/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
 static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_t n_features,
                         const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
                         float *restrict F)
 {
+#if defined(SKD_X86)
+    int gathers = __builtin_cpu_supports("avx2");
+#endif
     for (Py_ssize_t s = 0; s < n_samples; s++) {
         const float *x = X + s * n_features;
         float *f = F + s * n_groups * LANES;
-        for (Py_ssize_t g = 0; g < n_groups; g++) {
-            const uint16_t *ix = lanes + g * c * LANES;
-            float acc[LANES] = {0.0f};
-            for (Py_ssize_t j = 0; j < c; j++) {
-                for (int l = 0; l < LANES; l++) {
-                    acc[l] += x[ix[j * LANES + l]];
-                }
-            }
-            for (int l = 0; l < LANES; l++) {
-                f[g * LANES + l] = acc[l];
-            }
+        Py_ssize_t done = 0;
+#if defined(SKD_X86)
+        if (gathers) {
+            done = project_groups_avx2(x, lanes, c, n_groups, f);
         }
+#endif
+        project_groups(x, lanes, c, done, n_groups, f);
     }
 }
 
@@ -213,6 +278,93 @@ DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
 DEFINE_LOGITS(logits16, wide16, narrow16, WIDE)
 DEFINE_LOGITS(logits32, wide32, narrow32, WIDE / 2)
 
+/* Samples and vectors of 16 classes whose int32 sums the dot-product kernel
+ * keeps in registers (16 of 32 AVX-512 registers); measured for 64 members of
+ * 192 neurons and 1000 classes, 128 samples: 8 x 2 0.083 ms a sample, 4 x 4
+ * 0.11, 16 x 1 0.096, the row sums of `logits` 0.175 (docs/results.rst). */
+#define DOT_SAMPLES 8
+#define DOT_VECTORS 2
+
+#if defined(SKD_X86)
+/* The logits of `logits` from dot products (AVX-512 VNNI): W packed as
+ * Wp[m, j / 4, k, j % 4] (n4 = ceil(n_neurons / 4) quads of neurons, rows of
+ * `stride` classes, a multiple of 16 * DOT_VECTORS), the codes as 0/1 bytes;
+ * vpdpbusd adds code * weight over four neurons into int32 sums, all neurons
+ * (the zeros of a code add nothing), DOT_SAMPLES samples at a time, whose
+ * codes are first copied into `quads` (DOT_SAMPLES * n4 * 4 bytes), zero-padded.
+ * The sums are exact integers, as the row sums'; the scaling is theirs
+ * (one rounded multiplication, then one rounded addition). */
+__attribute__((target("avx512f,avx512bw,avx512vnni")))
+static void logits_dot(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                       Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                       Py_ssize_t n_samples, const float *scale, const float *bias,
+                       uint8_t *quads, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        __m512 sc = _mm512_set1_ps(scale[m]);
+        for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += DOT_SAMPLES) {
+            int n_rows = n_samples - s0 < DOT_SAMPLES ? (int)(n_samples - s0) : DOT_SAMPLES;
+            memset(quads, 0, (size_t)(DOT_SAMPLES * n4 * 4));
+            for (int q = 0; q < n_rows; q++) {
+                memcpy(quads + q * n4 * 4, codes + ((s0 + q) * n_members + m) * n_neurons,
+                       (size_t)n_neurons);
+            }
+            for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += 16 * DOT_VECTORS) {
+                __m512i acc[DOT_SAMPLES][DOT_VECTORS];
+                for (int q = 0; q < DOT_SAMPLES; q++) {
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        acc[q][t] = _mm512_setzero_si512();
+                    }
+                }
+                for (Py_ssize_t j4 = 0; j4 < n4; j4++) {
+                    const int8_t *w = Wm + (j4 * stride + k0) * 4;
+                    __m512i b[DOT_VECTORS];
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        b[t] = _mm512_loadu_si512((const void *)(w + 64 * t));
+                    }
+                    for (int q = 0; q < DOT_SAMPLES; q++) {
+                        int32_t four;
+                        memcpy(&four, quads + (q * n4 + j4) * 4, sizeof four);
+                        __m512i a = _mm512_set1_epi32(four);
+                        for (int t = 0; t < DOT_VECTORS; t++) {
+                            acc[q][t] = _mm512_dpbusd_epi32(acc[q][t], a, b[t]);
+                        }
+                    }
+                }
+                for (int q = 0; q < n_rows; q++) {
+                    float *o = out + (m * n_samples + s0 + q) * n_classes;
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        Py_ssize_t k = k0 + 16 * t;
+                        if (k >= n_classes) {
+                            break;
+                        }
+                        int n = n_classes - k < 16 ? (int)(n_classes - k) : 16;
+                        __mmask16 keep = (__mmask16)((1u << n) - 1u);
+                        __m512 scaled = _mm512_mul_ps(_mm512_cvtepi32_ps(acc[q][t]), sc);
+                        __m512 shifted = _mm512_add_ps(scaled, _mm512_maskz_loadu_ps(keep, bm + k));
+                        _mm512_mask_storeu_ps(o + k, keep, shifted);
+                    }
+                }
+            }
+        }
+    }
+}
+#endif
+
+/* Whether logits_dot runs on this CPU. */
+static int has_dot(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+           __builtin_cpu_supports("avx512vnni");
+#else
+    return 0;
+#endif
+}
+
 /* numpy's pairwise summation of float32 (pairwise_sum in numpy's
  * numpy/_core/src/umath/loops_utils.h.src, which np.add.reduce runs on a
  * contiguous row): the same additions in the same order, so the same bits;
@@ -288,6 +440,65 @@ SKD_INLINE Py_ssize_t row_argmax(const float *a, Py_ssize_t n)
     return i;
 }
 
+/* An unsigned key of a float that sorts as the float does, with -0 and +0 one
+ * key (they compare equal, as in numpy's partition). */
+SKD_INLINE uint32_t float_key(float v)
+{
+    uint32_t u;
+    memcpy(&u, &v, sizeof u);
+    u = u == 0x80000000u ? 0u : u;
+    return u ^ ((0u - (u >> 31)) | 0x80000000u);
+}
+
+/* O[row, :] = the k largest of F[row, :] (n values, 1 <= k < n), the lowest
+ * indices first among values equal to the k-th largest: the rule of
+ * skdroso._core.encoding.binarize_top. The k-th largest key is found a bit at
+ * a time, from the highest bit in which the keys differ: the largest t with
+ * at least k keys >= t, each step one branch-free count that the compiler
+ * vectorises (a quickselect's unpredictable branches made it slower than
+ * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
+ * this 0.034 with every bit). `keys` holds n uint32 of scratch. */
+SKD_CLONES
+static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
+                  uint8_t *O)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        const float *f = F + row * n;
+        uint8_t *o = O + row * n;
+        uint32_t differ = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            keys[j] = float_key(f[j]);
+            differ |= keys[j] ^ keys[0];
+        }
+        /* the bits every key shares are the threshold's: search below them */
+        int bit = 31;
+        while (bit >= 0 && !(differ >> bit)) {
+            bit--;
+        }
+        uint32_t threshold = bit < 0 ? keys[0] : bit == 31 ? 0 : keys[0] & ~((2u << bit) - 1u);
+        for (; bit >= 0; bit--) {
+            uint32_t candidate = threshold | (1u << bit);
+            uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
+            for (Py_ssize_t j = 0; j < n; j++) {
+                count += (uint32_t)(keys[j] >= candidate);
+            }
+            threshold = (Py_ssize_t)count >= k ? candidate : threshold;
+        }
+        Py_ssize_t above = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            o[j] = (uint8_t)(keys[j] > threshold);
+            above += keys[j] > threshold;
+        }
+        Py_ssize_t missing = k - above;
+        for (Py_ssize_t j = 0; j < n && missing > 0; j++) {
+            if (keys[j] == threshold) {
+                o[j] = 1;
+                missing--;
+            }
+        }
+    }
+}
+
 /* A[row, :] -= max(A[row, :]) for every row of n values (a NaN is the maximum,
  * as numpy's max): the first step of softmax.py's softmax. */
 SKD_CLONES
@@ -302,44 +513,49 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
-/* f[q, :] = sum over blocks of (sum over members d of the block of s[d, q, :]
- * inside [best_d - r, best_d + r]); best_d = first argmax of s[d, q, :], as numpy's
- * (a NaN counts as the maximum). `block` holds n_places floats of scratch.
- * With `normalise`, each row s[d, q, :] first becomes s / sum(s) in place
- * (numpy's pairwise sum, then one division per value): the last step of
- * softmax.py's softmax, on the row while it is in cache. */
-SKD_CLONES
-static void range_vote(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
-                       Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t members_per_block,
-                       int normalise, float *block, float *f)
+/* a[0..n) /= sum(a) in numpy's pairwise order: softmax.py's last step. */
+SKD_INLINE void normalise_row(float *a, Py_ssize_t n)
 {
-    for (Py_ssize_t q = 0; q < n_queries; q++) {
-        float *fq = f + q * n_places;
-        for (Py_ssize_t i = 0; i < n_places; i++) {
-            fq[i] = 0.0f;
-        }
-        for (Py_ssize_t lo = 0; lo < n_members; lo += members_per_block) {
-            Py_ssize_t hi = lo + members_per_block < n_members ? lo + members_per_block : n_members;
-            for (Py_ssize_t i = 0; i < n_places; i++) {
-                block[i] = 0.0f;
+    float total = pairwise_sum(a, n);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        a[i] /= total;
+    }
+}
+
+/* Every row of E (n_rows of n values) divided by its sum, in place. */
+SKD_CLONES
+static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        normalise_row(E + row * n, n);
+    }
+}
+
+/* block[q, :] += s[d, q, :] inside [best_d - r, best_d + r] for every member d
+ * of `scores` (n_members x n_queries x n_places), member after member; best_d
+ * = first argmax of s[d, q, :], as numpy's (a NaN counts as the maximum).
+ * The caller zeroes `block` at the start of a block of members and adds it
+ * to the total at its end, so that the float additions are those of
+ * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
+ * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
+ * sum, then one division per value): the last step of softmax.py's softmax,
+ * on the row while it is in cache. */
+SKD_CLONES
+static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
+                         Py_ssize_t n_places, Py_ssize_t r, int normalise, float *block)
+{
+    for (Py_ssize_t d = 0; d < n_members; d++) {
+        for (Py_ssize_t q = 0; q < n_queries; q++) {
+            float *sd = scores + (d * n_queries + q) * n_places;
+            float *bq = block + q * n_places;
+            if (normalise) {
+                normalise_row(sd, n_places);
             }
-            for (Py_ssize_t d = lo; d < hi; d++) {
-                float *sd = scores + (d * n_queries + q) * n_places;
-                if (normalise) {
-                    float total = pairwise_sum(sd, n_places);
-                    for (Py_ssize_t i = 0; i < n_places; i++) {
-                        sd[i] /= total;
-                    }
-                }
-                Py_ssize_t best = row_argmax(sd, n_places);
-                Py_ssize_t first = best - r > 0 ? best - r : 0;
-                Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
-                for (Py_ssize_t i = first; i <= last; i++) {
-                    block[i] += sd[i];
-                }
-            }
-            for (Py_ssize_t i = 0; i < n_places; i++) {
-                fq[i] += block[i];
+            Py_ssize_t best = row_argmax(sd, n_places);
+            Py_ssize_t first = best - r > 0 ? best - r : 0;
+            Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
+            for (Py_ssize_t i = first; i <= last; i++) {
+                bq[i] += sd[i];
             }
         }
     }
@@ -742,26 +958,49 @@ static PyObject *py_project_many(PyObject *self, PyObject *args)
     return run_projection(args, 1);
 }
 
+/* The sizes of a logits call. */
+typedef struct {
+    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
+} LogitsShape;
+
+/* Parse (W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+ * bias, out) into call->args and z, and check them; W has rows of `stride`
+ * classes for every neuron, or (quads) for every neuron of ceil(n_neurons / 4)
+ * quads, 4 bytes a class. 0, or -1 with the exception set (call to finish). */
+static int parse_logits(PyObject *args, Call *call, LogitsShape *z, int quads)
+{
+    Arg *a = call->args;
+    call->n_args = 0;
+    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", &a[0].view, &z->n_members, &z->n_neurons,
+                          &z->n_classes, &z->stride, &a[1].view, &z->n_samples, &a[2].view,
+                          &a[3].view, &a[4].view)) {
+        return -1;
+    }
+    call->n_args = 5;
+    Py_ssize_t rows = quads ? 4 * ((z->n_neurons + 3) / 4) : z->n_neurons;
+    expect(call, 0, "W", z->n_members * rows * z->stride, 1);
+    expect(call, 1, "codes", z->n_samples * z->n_members * z->n_neurons, 1);
+    expect(call, 2, "scale", z->n_members, sizeof(float));
+    expect(call, 3, "bias", z->n_members * z->n_classes, sizeof(float));
+    expect(call, 4, "out", z->n_members * z->n_samples * z->n_classes, sizeof(float));
+    if (z->n_classes < 1 || z->stride < z->n_classes || z->stride % NARROW != 0) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
+                     " got n_classes=%zd, stride=%zd", NARROW, z->n_classes, z->stride);
+        return -1;
+    }
+    return 0;
+}
+
 static PyObject *py_logits(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 5};
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    if (parse_logits(args, &call, &z, 0) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
     Py_buffer *W = &call.args[0].view, *codes = &call.args[1].view, *scale = &call.args[2].view,
               *bias = &call.args[3].view, *out = &call.args[4].view;
-    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
-    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", W, &n_members, &n_neurons, &n_classes,
-                          &stride, codes, &n_samples, scale, bias, out)) {
-        return NULL;
-    }
-    expect(&call, 0, "W", n_members * n_neurons * stride, 1);
-    expect(&call, 1, "codes", n_samples * n_members * n_neurons, 1);
-    expect(&call, 2, "scale", n_members, sizeof(float));
-    expect(&call, 3, "bias", n_members * n_classes, sizeof(float));
-    expect(&call, 4, "out", n_members * n_samples * n_classes, sizeof(float));
-    if (n_classes < 1 || stride < n_classes || stride % NARROW != 0) {
-        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
-                     " got n_classes=%zd, stride=%zd", NARROW, n_classes, stride);
-        return finish(&call, 0);
-    }
+    Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
     Py_ssize_t n_rows = n_samples * n_neurons;
     if (prepare(&call, (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t)) < 0) {
         return finish(&call, 0);
@@ -779,31 +1018,56 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
         most = n > most ? n : most;
     }
     if (most <= INT16_MAX / 127) {
-        logits16(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+        logits16(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     } else {
-        logits32(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+        logits32(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     }
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
 
-/* Parse (scores, n_members, n_queries, n_places, r, members_per_block, f) and
- * run the vote; `normalise` (scores writable) divides each row by its sum first. */
+static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    if (parse_logits(args, &call, &z, 1) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
+    if (!has_dot()) {
+        PyErr_SetString(PyExc_RuntimeError, "logits_dot needs a CPU with AVX-512 VNNI");
+        return finish(&call, 0);
+    }
+    if (prepare(&call, DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4)) < 0) {
+        return finish(&call, 0);
+    }
+#if defined(SKD_X86)
+    Py_BEGIN_ALLOW_THREADS
+    logits_dot(call.args[0].view.buf, z.n_members, z.n_neurons, z.n_classes, z.stride,
+               call.args[1].view.buf, z.n_samples, call.args[2].view.buf, call.args[3].view.buf,
+               call.scratch, call.args[4].view.buf);
+    Py_END_ALLOW_THREADS
+#endif
+    return finish(&call, 1);
+}
+
+/* Parse (scores, n_members, n_queries, n_places, r, block) and add the
+ * members' votes into block; `normalise` (scores writable) divides each row
+ * by its sum first. */
 static PyObject *run_vote(PyObject *args, int normalise)
 {
     Call call = {.n_args = 2};
-    Py_buffer *scores = &call.args[0].view, *f = &call.args[1].view;
-    Py_ssize_t n_members, n_queries, n_places, r, members_per_block;
-    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnnw*" : "y*nnnnnw*", scores, &n_members,
-                          &n_queries, &n_places, &r, &members_per_block, f)) {
+    Py_buffer *scores = &call.args[0].view, *block = &call.args[1].view;
+    Py_ssize_t n_members, n_queries, n_places, r;
+    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*" : "y*nnnnw*", scores, &n_members,
+                          &n_queries, &n_places, &r, block)) {
         return NULL;
     }
     expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
-    expect(&call, 1, "f", n_queries * n_places, sizeof(float));
-    if (n_places < 1 || r < 0 || members_per_block < 1) {
-        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0, members_per_block >= 1");
+    expect(&call, 1, "block", n_queries * n_places, sizeof(float));
+    if (n_places < 1 || r < 0) {
+        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0");
         return finish(&call, 0);
     }
     /* a window wider than the route is the whole route; the clamp also keeps
@@ -811,28 +1075,28 @@ static PyObject *run_vote(PyObject *args, int normalise)
     if (r > n_places) {
         r = n_places;
     }
-    if (prepare(&call, n_places * (Py_ssize_t)sizeof(float)) < 0) {
+    if (prepare(&call, 0) < 0) {
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
     /* without normalise the scores are only read */
-    range_vote(scores->buf, n_members, n_queries, n_places, r, members_per_block, normalise,
-               call.scratch, f->buf);
+    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise, block->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
 
-static PyObject *py_range_vote(PyObject *self, PyObject *args)
+static PyObject *py_vote_members(PyObject *self, PyObject *args)
 {
     return run_vote(args, 0);
 }
 
-static PyObject *py_normalise_vote(PyObject *self, PyObject *args)
+static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
 {
     return run_vote(args, 1);
 }
 
-static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+/* Parse (A, n_rows, n) and run `op` on the rows of A, in place. */
+static PyObject *run_rows(PyObject *args, void (*op)(float *, Py_ssize_t, Py_ssize_t))
 {
     Call call = {.n_args = 1};
     Py_buffer *A = &call.args[0].view;
@@ -849,7 +1113,40 @@ static PyObject *py_shift_rows(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    shift_rows(A->buf, n_rows, n);
+    op(A->buf, n_rows, n);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+{
+    return run_rows(args, shift_rows);
+}
+
+static PyObject *py_normalise_rows(PyObject *self, PyObject *args)
+{
+    return run_rows(args, normalise_rows);
+}
+
+static PyObject *py_top_k(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 2};
+    Py_buffer *F = &call.args[0].view, *O = &call.args[1].view;
+    Py_ssize_t n_rows, n, k;
+    if (!PyArg_ParseTuple(args, "y*nnnw*", F, &n_rows, &n, &k, O)) {
+        return NULL;
+    }
+    expect(&call, 0, "F", n_rows * n, sizeof(float));
+    expect(&call, 1, "O", n_rows * n, 1);
+    if (k < 1 || k >= n || n > UINT32_MAX) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= k < n < 2**32, got k=%zd, n=%zd", k, n);
+        return finish(&call, 0);
+    }
+    if (prepare(&call, n * (Py_ssize_t)sizeof(uint32_t)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    top_k(F->buf, n_rows, n, k, call.scratch, O->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -983,13 +1280,24 @@ static PyMethodDef methods[] = {
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
-    {"range_vote", py_range_vote, METH_VARARGS,
-     "range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f): the vote."},
-    {"normalise_vote", py_normalise_vote, METH_VARARGS,
-     "normalise_vote(E, n_members, n_queries, n_places, r, members_per_block, f): each row"
-     " of E divided by its sum in place, then the vote."},
+    {"logits_dot", py_logits_dot, METH_VARARGS,
+     "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
+     " (n_members, ceil(n_neurons / 4), stride, 4)."},
+    {"vote_members", py_vote_members, METH_VARARGS,
+     "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
+     " windowed scores into block."},
+    {"normalise_vote_members", py_normalise_vote_members, METH_VARARGS,
+     "normalise_vote_members(E, n_members, n_queries, n_places, r, block): each row of E"
+     " divided by its sum in place, then vote_members."},
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
+    {"top_k", py_top_k, METH_VARARGS,
+     "top_k(F, n_rows, n, k, O): O[row] = the k largest of F[row], the lowest indices first"
+     " among ties at the k-th."},
+    {"normalise_rows", py_normalise_rows, METH_VARARGS,
+     "normalise_rows(A, n_rows, n): each row divided by its sum (numpy's pairwise order),"
+     " in place."},
     {"pairwise_sum", py_pairwise_sum, METH_VARARGS,
      "pairwise_sum(a, n): the float32 sum of a, in numpy's pairwise order (for the tests)."},
     {"floyd_indices", py_floyd_indices, METH_VARARGS,
@@ -1015,6 +1323,7 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
                       PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {
         Py_DECREF(m);

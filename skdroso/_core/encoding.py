@@ -103,7 +103,7 @@ def fly_projection_indices(n_features, n_neurons, sampling_ratio, seeds):
     return indices[0] if scalar else indices
 
 
-def project(X, projection):
+def project(X, projection, neurons=None):
     """Activations ``F = X @ H``, checked for overflow.
 
     Parameters
@@ -112,6 +112,9 @@ def project(X, projection):
         Pixel rows.
     projection : skdroso._core.kernels.Projection
         The (stacked) projection ``H``.
+    neurons : tuple of int, default=None
+        ``(lo, hi)``: the activations of neurons ``lo`` to ``hi - 1`` only;
+        ``None`` is every neuron.
 
     Returns
     -------
@@ -122,7 +125,7 @@ def project(X, projection):
     ValueError
         If a sum overflows float32 (pixels near ``3e38 / c``).
     """
-    F = projection(X)
+    F = projection(X, neurons)
     check_activations(F, X)
     return F
 
@@ -177,20 +180,7 @@ def binarize_top(F, k):
     >>> binarize_top(np.array([[1.0, 1.0, 1.0, 1.0]]), 2).astype(int)
     array([[1, 1, 0, 0]])
     """
-    n_neurons = F.shape[1]
-    if k >= n_neurons:
-        return np.ones(F.shape, dtype=bool)
-    # the k-th largest value is the (n - k)-th smallest
-    threshold = np.partition(F, n_neurons - k, axis=1)[:, n_neurons - k, None]
-    above = F > threshold
-    at = F == threshold
-    missing = k - above.sum(axis=1, keepdims=True)
-    tied = (at.sum(axis=1, keepdims=True) > missing).ravel()
-    if tied.any():
-        # more values equal the threshold than places left: lowest indices first
-        rank = np.cumsum(at[tied], axis=1, dtype=np.int32)
-        at[tied] &= rank <= missing[tied]
-    return above | at
+    return kernels.top_k(F, k)
 
 
 def fly_encode(X, projection, k):
