@@ -1,6 +1,9 @@
 """The compiled kernels give the bits of the numpy and scipy path, and check their input."""
 
+import multiprocessing
 import os
+import sys
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -12,14 +15,23 @@ from skdroso._core import kernels
 from skdroso._core.encoding import fly_projection_indices, n_connections, project
 from skdroso._core.kernels import (
     _MEMBER_BLOCK,
+    GROUP_BITS,
     Int8Layers,
     Projection,
+    _binary_product_compiled,
+    adam_update,
     available,
+    binary_product,
     floyd_indices,
+    pack_codes,
     range_vote,
+    softmax_rows,
     softmax_vote,
     splitmix64,
+    streamed_softmax_vote,
+    top_k,
 )
+from skdroso._core.softmax import softmax
 from skdroso._core.stack import FlyStack
 
 needs_kernels = pytest.mark.skipif(
@@ -110,6 +122,61 @@ def test_lane_projection_is_the_sparse_product(n_samples):
 
 
 @needs_kernels
+@pytest.mark.parametrize("n_neurons", [5, 8, 24, 31, 32, 40, 57, 72])
+def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
+    # one frame: groups of LANES neurons four at a time (AVX2 gathers) and
+    # the ragged rest (the portable loop); any part (lo, hi) of the neurons
+    rng = np.random.default_rng(n_neurons)
+    parts = fly_projection_indices(300, n_neurons, 0.2, [7, 8])
+    X = rng.random((3, 300), dtype=np.float32)
+    projection = Projection(list(parts), 300)
+    reference = numpy_reference(Projection, list(parts), 300)
+    total = 2 * n_neurons
+    for n_samples in (1, 3):
+        F = project(X[:n_samples], projection)
+        np.testing.assert_array_equal(F, project(X[:n_samples], reference))
+        for lo, hi in [(0, total), (1, total - 1), (n_neurons, total), (3, 4)]:
+            np.testing.assert_array_equal(project(X[:n_samples], projection, (lo, hi)),
+                                          F[:, lo:hi])
+            np.testing.assert_array_equal(project(X[:n_samples], reference, (lo, hi)),
+                                          F[:, lo:hi])
+    with pytest.raises(ValueError, match=r"neurons must be \(lo, hi\)"):
+        projection(X, (4, total + 1))
+
+
+@needs_kernels
+@settings(max_examples=80, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 6), st.integers(2, 300)),
+    values=st.sampled_from(["normal", "ties", "equal", "signed zeros", "huge"]),
+    k_fraction=st.floats(0.0, 1.0),
+)
+def test_compiled_top_k_is_the_reference_and_the_rule(seed, shape, values, k_fraction):
+    rng = np.random.default_rng(seed)
+    n_rows, n = shape
+    k = min(n, 1 + int(k_fraction * n))
+    if values == "normal":
+        F = rng.standard_normal(shape)
+    elif values == "ties":
+        F = rng.integers(0, 3, shape).astype(float)  # many values equal the k-th
+    elif values == "equal":
+        F = np.full(shape, rng.standard_normal())  # keys that share every bit
+    elif values == "signed zeros":
+        F = rng.choice([-0.0, 0.0, 1.0, -1.0], shape)  # -0 and +0 tie
+    else:
+        F = rng.choice([np.inf, -np.inf, 3e38, -3e38, 1.0], shape)
+    F = F.astype(np.float32)
+    O = top_k(F, k)
+    assert O.dtype == bool and O.shape == shape
+    np.testing.assert_array_equal(O, numpy_reference(top_k, F, k))
+    # the rule itself: the first k of a stable sort by decreasing value
+    for row, o in zip(F, O):
+        order = sorted(range(n), key=lambda j: -float(row[j]))
+        assert set(np.flatnonzero(o)) == set(order[:k])
+
+
+@needs_kernels
 def test_lane_projection_memory_is_two_bytes_per_connection():
     parts = fly_projection_indices(2048, 192, 0.1, list(range(64)))
     lanes = Projection(list(parts), 2048)
@@ -158,16 +225,33 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
     assert sums[0, 0, 0] == 127 * n_active
 
 
+@contextmanager
+def logits_kernel(name):
+    """Int8Layers' compiled logits from the row sums or the dot products, whatever the batch."""
+    from skdroso._core import _ckernels
+
+    if name == "dot" and not _ckernels.DOT:
+        pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernel never runs here")
+    saved = kernels._DOT_MIN_ROWS
+    kernels._DOT_MIN_ROWS = 0 if name == "dot" else 2**62
+    try:
+        yield
+    finally:
+        kernels._DOT_MIN_ROWS = saved
+
+
 @needs_kernels
+@pytest.mark.parametrize("kernel", ["rows", "dot"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
-    # members, neurons, classes (blocks of 256, 128, 64 and ragged ends), samples
+    # members, neurons (quads and ragged ends), classes (blocks of 256, 128,
+    # 64, vectors of 16 and ragged ends), samples (blocks of 8 and ragged ends)
     shape=st.tuples(st.integers(1, 4), st.integers(1, 50), st.integers(1, 700),
-                    st.integers(0, 6)),
+                    st.integers(0, 19)),
     density=st.floats(0.0, 1.0),
 )
-def test_int8_layers_match_plain_loops(seed, shape, density):
+def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
     # the slow reference: the formula, one sample, member and class at a time,
     # with codes of any number of ones (the numpy path's per-member gathers)
     n_members, n_neurons, n_classes, n_samples = shape
@@ -176,7 +260,8 @@ def test_int8_layers_match_plain_loops(seed, shape, density):
     codes = rng.random((n_samples, n_members, n_neurons)) < density
     scale = rng.uniform(1e-4, 1, n_members).astype(np.float32)
     bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
-    fast = Int8Layers(weights, scale, bias)(codes)
+    with logits_kernel(kernel):
+        fast = Int8Layers(weights, scale, bias)(codes)
     assert fast.shape == (n_members, n_samples, n_classes) and fast.dtype == np.float32
     expected = np.empty_like(fast)
     for m in range(n_members):
@@ -188,6 +273,28 @@ def test_int8_layers_match_plain_loops(seed, shape, density):
     np.testing.assert_array_equal(fast, expected)
     reference = numpy_reference(Int8Layers, weights, scale, bias)
     np.testing.assert_array_equal(reference(codes), expected)
+
+
+@needs_kernels
+@pytest.mark.parametrize("kernel", ["rows", "dot"])
+def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
+    # a thread's or a fused part's members: the same bits as all members' logits
+    rng = np.random.default_rng(1)
+    weights = rng.integers(-127, 128, (6, 23, 90), dtype=np.int8)
+    scale = rng.uniform(1e-3, 1, 6).astype(np.float32)
+    bias = rng.standard_normal((6, 90)).astype(np.float32)
+    codes = rng.random((11, 6, 23)) < 0.4
+    with logits_kernel(kernel):
+        layers = Int8Layers(weights, scale, bias)
+        every = layers(codes)
+        for lo, hi in [(0, 1), (2, 5), (5, 6), (0, 6)]:
+            np.testing.assert_array_equal(layers(codes[:, lo:hi], (lo, hi)), every[lo:hi])
+        with pytest.raises(ValueError, match=r"members must be \(lo, hi\)"):
+            layers(codes[:, :0], (3, 3))
+        with pytest.raises(ValueError, match=r"codes of shape \(n_samples, 2, 23\)"):
+            layers(codes, (1, 3))
+    reference = numpy_reference(Int8Layers, weights, scale, bias)
+    np.testing.assert_array_equal(reference(codes[:, 2:5], (2, 5)), every[2:5])
 
 
 @needs_kernels
@@ -238,10 +345,27 @@ def test_raw_kernels_check_buffer_lengths():
         _ckernels.floyd_indices(mix, np.zeros(1, np.uint64), 1, 2, 4, 2, np.zeros(4, np.int32))
     with pytest.raises(TypeError):
         _ckernels.project_one(X, 2, 10, lanes, 3, 1, F.tobytes())  # read-only output
+    if _ckernels.DOT:
+        with pytest.raises(ValueError, match="W has 128 bytes, expected 512"):
+            _ckernels.logits_dot(np.zeros(128, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
+                                 one, zero, zero)
+        with pytest.raises(ValueError, match="stride a multiple of 64"):
+            _ckernels.logits_dot(np.zeros(12, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1,
+                                 one, zero, zero)
+    else:
+        with pytest.raises(RuntimeError, match="AVX-512 VNNI"):
+            _ckernels.logits_dot(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
+                                 one, zero, zero)
+    with pytest.raises(ValueError, match="O has 5 bytes, expected 6"):
+        _ckernels.top_k(np.zeros(6, np.float32), 2, 3, 1, np.zeros(5, np.uint8))
+    with pytest.raises(ValueError, match="need 1 <= k < n"):
+        _ckernels.top_k(np.zeros(6, np.float32), 2, 3, 3, np.zeros(6, np.uint8))
     with pytest.raises(ValueError, match="scores has"):
-        _ckernels.range_vote(np.zeros(5, np.float32), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
-    with pytest.raises(ValueError, match="members_per_block >= 1"):
-        _ckernels.range_vote(np.zeros(6, np.float32), 1, 1, 6, 1, 0, np.zeros(6, np.float32))
+        _ckernels.vote_members(np.zeros(5, np.float32), 1, 1, 6, 1, np.zeros(6, np.float32))
+    with pytest.raises(ValueError, match="block has"):
+        _ckernels.vote_members(np.zeros(6, np.float32), 1, 1, 6, 1, np.zeros(5, np.float32))
+    with pytest.raises(ValueError, match="r >= 0"):
+        _ckernels.vote_members(np.zeros(6, np.float32), 1, 1, 6, -1, np.zeros(6, np.float32))
 
 
 @needs_kernels
@@ -307,6 +431,13 @@ def test_compiled_pairwise_sum_is_numpys(n, seed, scale):
         assert np.float32(_ckernels.pairwise_sum(row, n)) == total
 
 
+def _random_logits(rng, shape, ties=False):
+    if ties:
+        # equal logits: equal maxima, and the first opens the window on both paths
+        return rng.integers(-2, 3, shape).astype(np.float32)
+    return (rng.standard_normal(shape) * 10.0 ** rng.integers(-2, 3)).astype(np.float32)
+
+
 @needs_kernels
 @settings(max_examples=60, deadline=None)
 @given(
@@ -316,12 +447,7 @@ def test_compiled_pairwise_sum_is_numpys(n, seed, scale):
     ties=st.booleans(),
 )
 def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
-    rng = np.random.default_rng(seed)
-    if ties:
-        # equal logits: equal maxima, and the first opens the window on both paths
-        logits = rng.integers(-2, 3, shape).astype(np.float32)
-    else:
-        logits = (rng.standard_normal(shape) * 10.0 ** rng.integers(-2, 3)).astype(np.float32)
+    logits = _random_logits(np.random.default_rng(seed), shape, ties)
     scores = logits.copy()
     f = softmax_vote(scores, r)
     expected_scores = logits.copy()
@@ -332,12 +458,57 @@ def test_compiled_softmax_vote_is_softmax_then_vote(seed, shape, r, ties):
 
 
 @needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 5), st.integers(1, 4), st.integers(1, 300)),
+    ties=st.booleans(),
+)
+def test_compiled_softmax_rows_is_the_softmax(seed, shape, ties):
+    logits = _random_logits(np.random.default_rng(seed), shape, ties)
+    scores = softmax_rows(logits.copy())
+    assert scores.dtype == np.float32 and scores.shape == shape
+    expected = softmax(logits.reshape(-1, shape[-1])).reshape(shape)
+    np.testing.assert_array_equal(scores, expected)
+    np.testing.assert_array_equal(numpy_reference(softmax_rows, logits.copy()), expected)
+
+
+@needs_kernels
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    shape=st.tuples(st.integers(1, 20), st.integers(1, 4), st.integers(1, 60)),
+    r=st.integers(0, 70),
+    part_bytes=st.sampled_from([1, 500, 10**9]),
+    ties=st.booleans(),
+)
+def test_streamed_softmax_vote_is_softmax_then_vote(seed, shape, r, part_bytes, ties):
+    # the logits handed over a part of members at a time (one member, a few,
+    # all): the bits of the softmax of all of them, then the vote
+    logits = _random_logits(np.random.default_rng(seed), shape, ties)
+    asked = []
+
+    def member_logits(lo, hi):
+        asked.append((lo, hi))
+        return logits[lo:hi].copy()
+
+    saved, kernels._PART_BYTES = kernels._PART_BYTES, part_bytes
+    try:
+        f = streamed_softmax_vote(member_logits, shape, r)
+    finally:
+        kernels._PART_BYTES = saved
+    np.testing.assert_array_equal(f, numpy_reference(softmax_vote, logits.copy(), r))
+    # every member once, in order
+    assert [m for lo, hi in asked for m in range(lo, hi)] == list(range(shape[0]))
+
+
+@needs_kernels
 def test_compiled_softmax_vote_needs_writable_scores():
     from skdroso._core import _ckernels
 
     scores = np.zeros(6, np.float32)
     with pytest.raises(TypeError):
-        _ckernels.normalise_vote(scores.tobytes(), 1, 1, 6, 1, 8, np.zeros(6, np.float32))
+        _ckernels.normalise_vote_members(scores.tobytes(), 1, 1, 6, 1, np.zeros(6, np.float32))
     with pytest.raises(ValueError, match="A has 24 bytes, expected 28"):
         _ckernels.shift_rows(scores, 1, 7)
 
@@ -366,7 +537,7 @@ def test_numpy_backend_is_scoped_and_checked():
         with kernels.backend("auto"):
             assert kernels.compiled() == available()
     assert kernels.compiled() == before
-    with pytest.raises(ValueError, match="'auto' or 'numpy'"):
+    with pytest.raises(ValueError, match="'auto', 'numpy' or 'blas'"):
         with kernels.backend("cuda"):
             pass
 
@@ -429,3 +600,334 @@ def test_estimators_predict_the_same_with_and_without_kernels(estimator, monkeyp
     estimator._reset_derived_state()
     assert not estimator._stack().compiled  # and the pixels are drawn by numpy
     np.testing.assert_array_equal(estimator.predict_proba(X_query), fast)
+
+
+# ---- the trainer's products on binary codes, and its Adam step ----
+
+
+def _bits(a):
+    return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
+
+
+def _subset_sum_loops(B, D, bias):
+    """binary_product by its definition, in plain loops of float32 additions."""
+    n_rows, n_bits = B.shape
+    n_out = D.shape[1]
+    n_groups = -(-n_bits // GROUP_BITS)
+    out = np.zeros((n_rows, n_out), dtype=np.float32)
+    for c in range(n_out):
+        tables = []
+        for g in range(n_groups):
+            T = [np.float32(0.0)] * (1 << GROUP_BITS)
+            for t in range(GROUP_BITS):
+                k = g * GROUP_BITS + t
+                w = D[k, c] if k < n_bits else np.float32(0.0)
+                for v in range(1 << t, 2 << t):
+                    T[v] = np.float32(T[v - (1 << t)] + w)
+            tables.append(T)
+        for i in range(n_rows):
+            acc = np.float32(0.0)
+            for g in range(n_groups):
+                bits = B[i, g * GROUP_BITS : (g + 1) * GROUP_BITS]
+                acc = np.float32(acc + tables[g][int(sum(int(x) << t for t, x in enumerate(bits)))])
+            out[i, c] = acc if bias is None else np.float32(acc + bias[c])
+    return out
+
+
+def _binary_case(rng, n_rows, n_bits, n_out, kind):
+    if kind == "random":
+        B = rng.random((n_rows, n_bits)) < 0.5
+    elif kind == "zeros":
+        B = np.zeros((n_rows, n_bits), dtype=bool)
+    elif kind == "ones":
+        B = np.ones((n_rows, n_bits), dtype=bool)
+    else:  # tied: few distinct rows and values
+        B = rng.random((2, n_bits))[rng.integers(0, 2, n_rows)] < 0.5
+    if kind == "tied":
+        D = rng.integers(-2, 3, (n_bits, n_out)).astype(np.float32) / 4
+    else:
+        D = rng.standard_normal((n_bits, n_out)).astype(np.float32)
+    return B, D
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_rows=st.integers(1, 70),  # blocks of 4 rows
+    n_bits=st.integers(1, 300),  # groups of 4 bits, chunks of 32 groups
+    n_out=st.integers(1, 40),  # vectors of 16 columns
+    kind=st.sampled_from(["random", "zeros", "ones", "tied"]),
+    with_bias=st.booleans(),
+)
+def test_binary_product_gives_the_references_bits(seed, n_rows, n_bits, n_out, kind, with_bias):
+    rng = np.random.default_rng(seed)
+    B, D = _binary_case(rng, n_rows, n_bits, n_out, kind)
+    bias = rng.standard_normal(n_out).astype(np.float32) if with_bias else None
+    packed = pack_codes(B)
+    fast = binary_product(packed, n_bits, D, bias)
+    portable = _binary_product_compiled(packed, n_bits, D, bias, None, None, portable=True)
+    reference = numpy_reference(binary_product, packed, n_bits, D, bias)
+    assert fast.shape == (n_rows, n_out) and fast.dtype == np.float32
+    np.testing.assert_array_equal(_bits(fast), _bits(reference))
+    np.testing.assert_array_equal(_bits(portable), _bits(reference))
+    exact = B.astype(np.float64) @ D + (0 if bias is None else bias)
+    np.testing.assert_allclose(fast, exact, rtol=1e-5, atol=1e-4)
+    # continuing partial sums (the trainer's blocks of rows), -0 included
+    partial = rng.standard_normal((n_rows, n_out)).astype(np.float32)
+    partial[:, 0] = -0.0
+    results = [
+        binary_product(packed, n_bits, D, bias, out=partial.copy()),
+        _binary_product_compiled(packed, n_bits, D, bias, partial.copy(), None, portable=True),
+        numpy_reference(lambda: binary_product(packed, n_bits, D, bias, out=partial.copy())),
+    ]
+    for result in results[:2]:
+        np.testing.assert_array_equal(_bits(result), _bits(results[2]))
+    np.testing.assert_allclose(results[0], exact + partial, rtol=1e-5, atol=1e-4)
+    # rows of D weighted while the tables are built: the bits of weighting first
+    scale = rng.uniform(-2, 2, n_bits).astype(np.float32)
+    weighted = numpy_reference(binary_product, packed, n_bits, D * scale[:, None], bias)
+    for result in (
+        binary_product(packed, n_bits, D, bias, row_scale=scale),
+        _binary_product_compiled(packed, n_bits, D, bias, None, scale, portable=True),
+        numpy_reference(lambda: binary_product(packed, n_bits, D, bias, row_scale=scale)),
+    ):
+        np.testing.assert_array_equal(_bits(result), _bits(weighted))
+
+
+@pytest.mark.parametrize(
+    "n_rows, n_bits, n_out, kind",
+    [(1, 1, 1, "random"), (5, 13, 17, "random"), (9, 130, 3, "tied"), (3, 8, 16, "ones"),
+     (6, 7, 2, "zeros")],
+)
+def test_binary_product_follows_its_definition(n_rows, n_bits, n_out, kind):
+    # plain loops over the formulas (tables by the highest bit, groups in
+    # order): every backend makes exactly these float32 additions
+    rng = np.random.default_rng(n_rows * 1000 + n_bits)
+    B, D = _binary_case(rng, n_rows, n_bits, n_out, kind)
+    bias = rng.standard_normal(n_out).astype(np.float32)
+    expected = _bits(_subset_sum_loops(B, D, bias))
+    packed = pack_codes(B)
+    np.testing.assert_array_equal(_bits(binary_product(packed, n_bits, D, bias)), expected)
+    np.testing.assert_array_equal(
+        _bits(numpy_reference(binary_product, packed, n_bits, D, bias)), expected
+    )
+
+
+def test_binary_product_of_integers_is_exact():
+    # integer-valued rows: every partial sum is an exact float32 integer
+    rng = np.random.default_rng(3)
+    B = rng.random((33, 192)) < 0.5
+    D = rng.integers(-100, 100, (192, 50)).astype(np.float32)
+    exact = (B.astype(np.int64) @ D.astype(np.int64)).astype(np.float32)
+    np.testing.assert_array_equal(binary_product(pack_codes(B), 192, D), exact)
+    np.testing.assert_array_equal(numpy_reference(binary_product, pack_codes(B), 192, D), exact)
+
+
+def test_binary_product_and_pack_codes_check_their_input():
+    with pytest.raises(ValueError, match="binary codes"):
+        pack_codes(np.array([[0.0, 0.5]]))
+    with pytest.raises(ValueError, match=r"shape \(n_rows, n_bits >= 1\)"):
+        pack_codes(np.zeros(3))
+    packed = pack_codes(np.ones((2, 9), dtype=bool))
+    with pytest.raises(ValueError, match=r"for 17 bits must be uint8 of shape \(n_rows, 3\)"):
+        binary_product(packed, 17, np.zeros((17, 2)))
+    with pytest.raises(ValueError, match=r"D must have shape \(9, n_out\)"):
+        binary_product(packed, 9, np.zeros((8, 2)))
+    with pytest.raises(ValueError, match="uint8"):
+        binary_product(packed.astype(np.int16), 9, np.zeros((9, 2)))
+    with pytest.raises(ValueError, match=r"out must be C-contiguous float32 of shape \(2, 2\)"):
+        binary_product(packed, 9, np.zeros((9, 2)), out=np.zeros((2, 2)))
+
+
+@needs_kernels
+def test_raw_binary_product_checks_buffer_lengths():
+    from skdroso._core import _ckernels
+
+    B, D, none = np.zeros(2, np.uint8), np.zeros((9, 3), np.float32), np.zeros(0, np.float32)
+    out = np.zeros((2, 3), np.float32)
+    with pytest.raises(ValueError, match="B has 2 bytes, expected 4"):
+        _ckernels.binary_product(B, 2, 9, D, none, False, 3, none, False, False, False, out)
+    with pytest.raises(ValueError, match="out has"):
+        _ckernels.binary_product(B, 1, 9, D, none, False, 3, none, False, False, False,
+                                 out[0, :2])
+    with pytest.raises(ValueError, match="bias has"):
+        _ckernels.binary_product(B, 1, 9, D, none, False, 3, none, True, False, False, out[0])
+    with pytest.raises(ValueError, match="row_scale has"):
+        _ckernels.binary_product(B, 1, 9, D, none, True, 3, none, False, False, False, out[0])
+    with pytest.raises(ValueError, match="n_bits >= 1"):
+        _ckernels.binary_product(B, 1, 0, D[:0], none, False, 3, none, False, False, False,
+                                 out[0])
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), size=st.integers(1, 3000), t=st.integers(1, 500))
+def test_adam_update_gives_numpys_bits(seed, size, t):
+    rng = np.random.default_rng(seed)
+    arrays = [rng.standard_normal(size).astype(np.float32) * s for s in (1.0, 0.01, 0.01)]
+    arrays.append((rng.random(size) * 1e-4).astype(np.float32))  # v >= 0
+    step = 0.01 * np.sqrt(1.0 - 0.999**t) / (1.0 - 0.9**t)  # a numpy float64, as _Adam's
+    fast, reference = [a.copy() for a in arrays], [a.copy() for a in arrays]
+    adam_update(*fast, beta1=0.9, beta2=0.999, step=step, eps=1e-8)
+    numpy_reference(lambda: adam_update(*reference, beta1=0.9, beta2=0.999, step=step, eps=1e-8))
+    for a, b in zip(fast, reference):
+        np.testing.assert_array_equal(_bits(a), _bits(b))
+    assert not np.array_equal(fast[0], arrays[0])
+
+
+def test_adam_update_checks_its_arrays():
+    p = np.zeros(3, np.float32)
+    with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
+        adam_update(p, np.zeros(3), p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
+    with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
+        adam_update(p, p[:2], p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
+
+
+_SCHEDULES = {
+    "exact full batch": dict(),
+    "exact in blocks": dict(),  # blocks of 16 rows, below
+    "estimated steps": dict(softmax_rows=16),
+    "mini-batches": dict(batch_size=7),
+    "alpha": dict(alpha=0.01),
+}
+
+
+def _fitted_weights(estimator, X, y, sample_weight=None):
+    estimator.fit(X, y, sample_weight=sample_weight)
+    return estimator.weights_.copy(), estimator.intercept_.copy()
+
+
+@pytest.mark.parametrize("schedule", list(_SCHEDULES))
+@pytest.mark.parametrize("estimator", [DrosoNetClassifier, FlyNetClassifier])
+def test_fits_are_bit_reproducible_across_backends(estimator, schedule, monkeypatch):
+    # every schedule runs the same products: fitting twice, and with the
+    # numpy references, gives identical weights (not merely close ones)
+    if schedule == "exact in blocks":
+        monkeypatch.setattr("skdroso._core.training._BLOCK_ROWS", 16)
+    rng = np.random.default_rng(1)
+    X = rng.random((50, 90), dtype=np.float32)
+    y = np.arange(50) % 40
+    weights = rng.uniform(0.2, 3.0, 50) if schedule == "alpha" else None
+    params = dict(n_neurons=37, max_iter=4, random_state=0, **_SCHEDULES[schedule])
+    first = _fitted_weights(estimator(**params), X, y, weights)
+    again = _fitted_weights(estimator(**params), X, y, weights)
+    with kernels.backend("numpy"):
+        reference = _fitted_weights(estimator(**params), X, y, weights)
+    for a, b, c in zip(first, again, reference):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(_bits(a), _bits(c))
+    with kernels.backend("blas"):
+        blas = _fitted_weights(estimator(**params), X, y, weights)
+    # BLAS adds in another order: other last bits, the same fit
+    assert not all(np.array_equal(a, b) for a, b in zip(first, blas))
+    np.testing.assert_allclose(first[1], blas[1], atol=1e-3)
+
+
+def test_growing_is_bit_reproducible_across_backends():
+    rng = np.random.default_rng(2)
+    X = rng.random((30, 80), dtype=np.float32)
+
+    def grown():
+        model = DrosoNetClassifier(max_iter=3, random_state=0).fit(X[:20], np.arange(20))
+        return model.partial_fit(X[20:], np.arange(20, 30))
+
+    fast = grown()
+    with kernels.backend("numpy"):
+        reference = grown()
+    np.testing.assert_array_equal(fast.weights_, reference.weights_)
+    np.testing.assert_array_equal(_bits(fast.intercept_), _bits(reference.intercept_))
+
+
+def test_ensemble_fit_is_the_same_on_one_and_two_threads():
+    rng = np.random.default_rng(4)
+    X = rng.random((40, 100), dtype=np.float32)
+    y = np.arange(40)
+    fits = [
+        VotingDrosoEnsemble(
+            DrosoNetClassifier(n_neurons=24, max_iter=3), n_estimators=4, n_jobs=n_jobs,
+            random_state=0,
+        ).fit(X, y)
+        for n_jobs in (1, 2)
+    ]
+    for one, two in zip(*(f.estimators_ for f in fits)):
+        np.testing.assert_array_equal(one.weights_, two.weights_)
+        np.testing.assert_array_equal(_bits(one.intercept_), _bits(two.intercept_))
+
+def _split_stack(rng, n_members=5):
+    fast, _ = _stack(rng, n_members, 200, 36, 0.2, 40, 9)
+    return fast
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_rows", [1, 2, 7])
+def test_stack_vote_on_two_threads_gives_the_bits_of_one(n_rows, monkeypatch):
+    # one frame: members split between two threads; more rows: rows split
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(n_rows)
+    stack = _split_stack(rng)
+    X = rng.random((n_rows, 200), dtype=np.float32)
+    expected = stack.vote(X, 3)
+    np.testing.assert_array_equal(stack.vote(X, 3, n_threads=2), expected)
+    np.testing.assert_array_equal(stack.vote(X, 3, n_threads=8), expected)
+    np.testing.assert_array_equal(expected, range_vote(stack.proba(X), 3))
+
+
+@needs_kernels
+def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(0)
+    X = rng.random((30, 120), dtype=np.float32)
+    ensemble = VotingDrosoEnsemble(
+        DrosoNetClassifier(n_neurons=24, max_iter=3), n_estimators=6, random_state=0
+    ).fit(X, np.arange(30))
+    expected = ensemble.predict_proba(X[:1])
+    handed = []
+    real = ensemble._stack()._member_proba
+    monkeypatch.setattr(ensemble._stack(), "_member_proba",
+                        lambda *args: handed.append(args[1]) or real(*args))
+    np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
+    assert handed == []  # n_jobs=None: one core
+    ensemble.set_params(n_jobs=2)
+    np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
+    assert sorted(handed) == [(0, 3), (3, 6)]
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_rows", [1, 5])
+def test_a_helper_without_a_core_leaves_its_half_to_the_caller(n_rows, monkeypatch):
+    # the helper never starts (a loaded machine): the caller does both halves
+    from concurrent.futures import Future
+
+    class Busy:
+        def submit(self, function, *args):
+            return Future()  # pending for ever, so cancel() succeeds
+
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    monkeypatch.setattr("skdroso._core.stack._worker", Busy)
+    rng = np.random.default_rng(n_rows)
+    stack = _split_stack(rng)
+    X = rng.random((n_rows, 200), dtype=np.float32)
+    np.testing.assert_array_equal(stack.vote(X, 3, n_threads=2), stack.vote(X, 3))
+
+
+def _vote_in_child(stack, X, expected, queue):
+    queue.put(bool((stack.vote(X, 3, n_threads=2) == expected).all()))
+
+
+@needs_kernels
+@pytest.mark.skipif(sys.platform != "linux", reason="fork is the default start only on Linux")
+@pytest.mark.filterwarnings("ignore:This process .* is multi-threaded")  # Python 3.12+
+def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
+    # the parent's helper thread does not exist in a child: it must start its own
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(0)
+    stack = _split_stack(rng)
+    X = rng.random((1, 200), dtype=np.float32)
+    expected = stack.vote(X, 3, n_threads=2)  # the parent's thread started
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_vote_in_child, args=(stack, X, expected, queue))
+    child.start()
+    child.join(60)
+    assert child.exitcode == 0, "the child hung or failed"
+    assert queue.get(timeout=5)

@@ -17,7 +17,7 @@
  *   numpy does: (float)sum * scale, rounded, + bias, rounded. setup.py
  *   compiles with -ffp-contract=off so that no compiler fuses the two into an
  *   FMA (one rounding instead of two).
- * - range_vote sums the members' scores inside their windows in the order of
+ * - vote_members sums the members' scores inside their windows in the order of
  *   skdroso._core.kernels._range_vote_numpy: members in blocks, each block summed member by
  *   member from its first, each block's sum then added to the total.
  * - floyd_indices draws the projection's pixel indices with the integer
@@ -58,27 +58,92 @@
 #define SKD_CLONES_512
 #endif
 
-/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
+/* Groups of LANES neurons whose sums the frame-by-frame projection runs side
+ * by side: one group's LANES sums form one chain of dependent additions, and
+ * the loads of several groups' pixels overlap (measured on this project's
+ * benchmark model, 64 x 192 neurons of 205 pixels: the portable loop 0.75 ms
+ * a frame for one group at a time, 0.55 for two; AVX2 gathers of two groups
+ * 0.45, four 0.41, eight 0.41; docs/results.rst). */
+#define GROUPS 4
+
+/* f[g * LANES + l] = sum_j x[lanes[g, j, l]] for the groups [g0, g1), GROUPS
+ * at a time where they fill the block: portable C that the compiler
+ * vectorises where it can. */
 SKD_CLONES
+static void project_groups(const float *restrict x, const uint16_t *restrict lanes, Py_ssize_t c,
+                           Py_ssize_t g0, Py_ssize_t g1, float *restrict f)
+{
+    for (Py_ssize_t g = g0; g < g1; g += GROUPS) {
+        int n = g1 - g < GROUPS ? (int)(g1 - g) : GROUPS;
+        float acc[GROUPS][LANES] = {{0.0f}};
+        for (Py_ssize_t j = 0; j < c; j++) {
+            for (int u = 0; u < n; u++) {
+                const uint16_t *ix = lanes + ((g + u) * c + j) * LANES;
+                for (int l = 0; l < LANES; l++) {
+                    acc[u][l] += x[ix[l]];
+                }
+            }
+        }
+        for (int u = 0; u < n; u++) {
+            for (int l = 0; l < LANES; l++) {
+                f[(g + u) * LANES + l] = acc[u][l];
+            }
+        }
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+/* x86-64 loops written with intrinsics, each behind a run-time check of the
+ * CPU and beside the portable loop that runs elsewhere */
+#define SKD_X86 1
+/* project_groups for whole blocks of GROUPS groups with AVX2 gathers: the
+ * compiler does not interleave the groups' gathers by itself. The same
+ * additions in the same order (one IEEE single addition a pixel). */
+__attribute__((target("avx2")))
+static Py_ssize_t project_groups_avx2(const float *x, const uint16_t *lanes, Py_ssize_t c,
+                                      Py_ssize_t n_groups, float *f)
+{
+    Py_ssize_t g = 0;
+    for (; g + GROUPS <= n_groups; g += GROUPS) {
+        const uint16_t *ix = lanes + g * c * LANES;
+        __m256 acc[GROUPS];
+        for (int u = 0; u < GROUPS; u++) {
+            acc[u] = _mm256_setzero_ps();
+        }
+        for (Py_ssize_t j = 0; j < c; j++) {
+            for (int u = 0; u < GROUPS; u++) {
+                __m128i pixels = _mm_loadu_si128((const __m128i *)(ix + (u * c + j) * LANES));
+                __m256 values = _mm256_i32gather_ps(x, _mm256_cvtepu16_epi32(pixels), 4);
+                acc[u] = _mm256_add_ps(acc[u], values);
+            }
+        }
+        for (int u = 0; u < GROUPS; u++) {
+            _mm256_storeu_ps(f + (g + u) * LANES, acc[u]);
+        }
+    }
+    return g; /* the groups done */
+}
+#endif
+
+/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
 static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_t n_features,
                         const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
                         float *restrict F)
 {
+#if defined(SKD_X86)
+    int gathers = __builtin_cpu_supports("avx2");
+#endif
     for (Py_ssize_t s = 0; s < n_samples; s++) {
         const float *x = X + s * n_features;
         float *f = F + s * n_groups * LANES;
-        for (Py_ssize_t g = 0; g < n_groups; g++) {
-            const uint16_t *ix = lanes + g * c * LANES;
-            float acc[LANES] = {0.0f};
-            for (Py_ssize_t j = 0; j < c; j++) {
-                for (int l = 0; l < LANES; l++) {
-                    acc[l] += x[ix[j * LANES + l]];
-                }
-            }
-            for (int l = 0; l < LANES; l++) {
-                f[g * LANES + l] = acc[l];
-            }
+        Py_ssize_t done = 0;
+#if defined(SKD_X86)
+        if (gathers) {
+            done = project_groups_avx2(x, lanes, c, n_groups, f);
         }
+#endif
+        project_groups(x, lanes, c, done, n_groups, f);
     }
 }
 
@@ -213,6 +278,93 @@ DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
 DEFINE_LOGITS(logits16, wide16, narrow16, WIDE)
 DEFINE_LOGITS(logits32, wide32, narrow32, WIDE / 2)
 
+/* Samples and vectors of 16 classes whose int32 sums the dot-product kernel
+ * keeps in registers (16 of 32 AVX-512 registers); measured for 64 members of
+ * 192 neurons and 1000 classes, 128 samples: 8 x 2 0.083 ms a sample, 4 x 4
+ * 0.11, 16 x 1 0.096, the row sums of `logits` 0.175 (docs/results.rst). */
+#define DOT_SAMPLES 8
+#define DOT_VECTORS 2
+
+#if defined(SKD_X86)
+/* The logits of `logits` from dot products (AVX-512 VNNI): W packed as
+ * Wp[m, j / 4, k, j % 4] (n4 = ceil(n_neurons / 4) quads of neurons, rows of
+ * `stride` classes, a multiple of 16 * DOT_VECTORS), the codes as 0/1 bytes;
+ * vpdpbusd adds code * weight over four neurons into int32 sums, all neurons
+ * (the zeros of a code add nothing), DOT_SAMPLES samples at a time, whose
+ * codes are first copied into `quads` (DOT_SAMPLES * n4 * 4 bytes), zero-padded.
+ * The sums are exact integers, as the row sums'; the scaling is theirs
+ * (one rounded multiplication, then one rounded addition). */
+__attribute__((target("avx512f,avx512bw,avx512vnni")))
+static void logits_dot(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                       Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                       Py_ssize_t n_samples, const float *scale, const float *bias,
+                       uint8_t *quads, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        __m512 sc = _mm512_set1_ps(scale[m]);
+        for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += DOT_SAMPLES) {
+            int n_rows = n_samples - s0 < DOT_SAMPLES ? (int)(n_samples - s0) : DOT_SAMPLES;
+            memset(quads, 0, (size_t)(DOT_SAMPLES * n4 * 4));
+            for (int q = 0; q < n_rows; q++) {
+                memcpy(quads + q * n4 * 4, codes + ((s0 + q) * n_members + m) * n_neurons,
+                       (size_t)n_neurons);
+            }
+            for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += 16 * DOT_VECTORS) {
+                __m512i acc[DOT_SAMPLES][DOT_VECTORS];
+                for (int q = 0; q < DOT_SAMPLES; q++) {
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        acc[q][t] = _mm512_setzero_si512();
+                    }
+                }
+                for (Py_ssize_t j4 = 0; j4 < n4; j4++) {
+                    const int8_t *w = Wm + (j4 * stride + k0) * 4;
+                    __m512i b[DOT_VECTORS];
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        b[t] = _mm512_loadu_si512((const void *)(w + 64 * t));
+                    }
+                    for (int q = 0; q < DOT_SAMPLES; q++) {
+                        int32_t four;
+                        memcpy(&four, quads + (q * n4 + j4) * 4, sizeof four);
+                        __m512i a = _mm512_set1_epi32(four);
+                        for (int t = 0; t < DOT_VECTORS; t++) {
+                            acc[q][t] = _mm512_dpbusd_epi32(acc[q][t], a, b[t]);
+                        }
+                    }
+                }
+                for (int q = 0; q < n_rows; q++) {
+                    float *o = out + (m * n_samples + s0 + q) * n_classes;
+                    for (int t = 0; t < DOT_VECTORS; t++) {
+                        Py_ssize_t k = k0 + 16 * t;
+                        if (k >= n_classes) {
+                            break;
+                        }
+                        int n = n_classes - k < 16 ? (int)(n_classes - k) : 16;
+                        __mmask16 keep = (__mmask16)((1u << n) - 1u);
+                        __m512 scaled = _mm512_mul_ps(_mm512_cvtepi32_ps(acc[q][t]), sc);
+                        __m512 shifted = _mm512_add_ps(scaled, _mm512_maskz_loadu_ps(keep, bm + k));
+                        _mm512_mask_storeu_ps(o + k, keep, shifted);
+                    }
+                }
+            }
+        }
+    }
+}
+#endif
+
+/* Whether logits_dot runs on this CPU. */
+static int has_dot(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+           __builtin_cpu_supports("avx512vnni");
+#else
+    return 0;
+#endif
+}
+
 /* numpy's pairwise summation of float32 (pairwise_sum in numpy's
  * numpy/_core/src/umath/loops_utils.h.src, which np.add.reduce runs on a
  * contiguous row): the same additions in the same order, so the same bits;
@@ -288,6 +440,65 @@ SKD_INLINE Py_ssize_t row_argmax(const float *a, Py_ssize_t n)
     return i;
 }
 
+/* An unsigned key of a float that sorts as the float does, with -0 and +0 one
+ * key (they compare equal, as in numpy's partition). */
+SKD_INLINE uint32_t float_key(float v)
+{
+    uint32_t u;
+    memcpy(&u, &v, sizeof u);
+    u = u == 0x80000000u ? 0u : u;
+    return u ^ ((0u - (u >> 31)) | 0x80000000u);
+}
+
+/* O[row, :] = the k largest of F[row, :] (n values, 1 <= k < n), the lowest
+ * indices first among values equal to the k-th largest: the rule of
+ * skdroso._core.encoding.binarize_top. The k-th largest key is found a bit at
+ * a time, from the highest bit in which the keys differ: the largest t with
+ * at least k keys >= t, each step one branch-free count that the compiler
+ * vectorises (a quickselect's unpredictable branches made it slower than
+ * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
+ * this 0.034 with every bit). `keys` holds n uint32 of scratch. */
+SKD_CLONES
+static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
+                  uint8_t *O)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        const float *f = F + row * n;
+        uint8_t *o = O + row * n;
+        uint32_t differ = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            keys[j] = float_key(f[j]);
+            differ |= keys[j] ^ keys[0];
+        }
+        /* the bits every key shares are the threshold's: search below them */
+        int bit = 31;
+        while (bit >= 0 && !(differ >> bit)) {
+            bit--;
+        }
+        uint32_t threshold = bit < 0 ? keys[0] : bit == 31 ? 0 : keys[0] & ~((2u << bit) - 1u);
+        for (; bit >= 0; bit--) {
+            uint32_t candidate = threshold | (1u << bit);
+            uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
+            for (Py_ssize_t j = 0; j < n; j++) {
+                count += (uint32_t)(keys[j] >= candidate);
+            }
+            threshold = (Py_ssize_t)count >= k ? candidate : threshold;
+        }
+        Py_ssize_t above = 0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            o[j] = (uint8_t)(keys[j] > threshold);
+            above += keys[j] > threshold;
+        }
+        Py_ssize_t missing = k - above;
+        for (Py_ssize_t j = 0; j < n && missing > 0; j++) {
+            if (keys[j] == threshold) {
+                o[j] = 1;
+                missing--;
+            }
+        }
+    }
+}
+
 /* A[row, :] -= max(A[row, :]) for every row of n values (a NaN is the maximum,
  * as numpy's max): the first step of softmax.py's softmax. */
 SKD_CLONES
@@ -302,44 +513,49 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
-/* f[q, :] = sum over blocks of (sum over members d of the block of s[d, q, :]
- * inside [best_d - r, best_d + r]); best_d = first argmax of s[d, q, :], as numpy's
- * (a NaN counts as the maximum). `block` holds n_places floats of scratch.
- * With `normalise`, each row s[d, q, :] first becomes s / sum(s) in place
- * (numpy's pairwise sum, then one division per value): the last step of
- * softmax.py's softmax, on the row while it is in cache. */
-SKD_CLONES
-static void range_vote(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
-                       Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t members_per_block,
-                       int normalise, float *block, float *f)
+/* a[0..n) /= sum(a) in numpy's pairwise order: softmax.py's last step. */
+SKD_INLINE void normalise_row(float *a, Py_ssize_t n)
 {
-    for (Py_ssize_t q = 0; q < n_queries; q++) {
-        float *fq = f + q * n_places;
-        for (Py_ssize_t i = 0; i < n_places; i++) {
-            fq[i] = 0.0f;
-        }
-        for (Py_ssize_t lo = 0; lo < n_members; lo += members_per_block) {
-            Py_ssize_t hi = lo + members_per_block < n_members ? lo + members_per_block : n_members;
-            for (Py_ssize_t i = 0; i < n_places; i++) {
-                block[i] = 0.0f;
+    float total = pairwise_sum(a, n);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        a[i] /= total;
+    }
+}
+
+/* Every row of E (n_rows of n values) divided by its sum, in place. */
+SKD_CLONES
+static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        normalise_row(E + row * n, n);
+    }
+}
+
+/* block[q, :] += s[d, q, :] inside [best_d - r, best_d + r] for every member d
+ * of `scores` (n_members x n_queries x n_places), member after member; best_d
+ * = first argmax of s[d, q, :], as numpy's (a NaN counts as the maximum).
+ * The caller zeroes `block` at the start of a block of members and adds it
+ * to the total at its end, so that the float additions are those of
+ * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
+ * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
+ * sum, then one division per value): the last step of softmax.py's softmax,
+ * on the row while it is in cache. */
+SKD_CLONES
+static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
+                         Py_ssize_t n_places, Py_ssize_t r, int normalise, float *block)
+{
+    for (Py_ssize_t d = 0; d < n_members; d++) {
+        for (Py_ssize_t q = 0; q < n_queries; q++) {
+            float *sd = scores + (d * n_queries + q) * n_places;
+            float *bq = block + q * n_places;
+            if (normalise) {
+                normalise_row(sd, n_places);
             }
-            for (Py_ssize_t d = lo; d < hi; d++) {
-                float *sd = scores + (d * n_queries + q) * n_places;
-                if (normalise) {
-                    float total = pairwise_sum(sd, n_places);
-                    for (Py_ssize_t i = 0; i < n_places; i++) {
-                        sd[i] /= total;
-                    }
-                }
-                Py_ssize_t best = row_argmax(sd, n_places);
-                Py_ssize_t first = best - r > 0 ? best - r : 0;
-                Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
-                for (Py_ssize_t i = first; i <= last; i++) {
-                    block[i] += sd[i];
-                }
-            }
-            for (Py_ssize_t i = 0; i < n_places; i++) {
-                fq[i] += block[i];
+            Py_ssize_t best = row_argmax(sd, n_places);
+            Py_ssize_t first = best - r > 0 ? best - r : 0;
+            Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
+            for (Py_ssize_t i = first; i <= last; i++) {
+                bq[i] += sd[i];
             }
         }
     }
@@ -411,6 +627,223 @@ static void floyd_indices(const SplitMix64 *k, const uint64_t *seeds, Py_ssize_t
         }
     }
 }
+
+/* ---- Training products on binary codes (the method of the Four Russians) ----
+ *
+ * out[i, c] = sum over k < n_bits of B[i, k] * D[k, c] (+ bias[c]) for a binary
+ * B packed 8 bits a byte (bit t of byte q is column 8 q + t, as numpy's
+ * packbits(bitorder="little")), without multiplications. The trainer's
+ * logits are B = the codes, D = W; its gradient B = the codes transposed,
+ * D = the gradient with respect to the logits (skdroso/_core/kernels.py,
+ * binary_product).
+ *
+ * The columns of B are read in groups of 4 (group g: the low nibble of byte
+ * g / 2 for g even, the high one for g odd). For each group g, the 16 subset
+ * sums of the rows D[4 g .. 4 g + 3] are built by the highest bit: T_g[0] = 0,
+ * T_g[v] = T_g[v - 2^t] + D[4 g + t] for 2^t <= v < 2^(t+1) (missing rows
+ * count as 0); then out[i] = (0 + T_0[nibble_0(i)] + T_1[nibble_1(i)] + ...)
+ * + bias, the groups in order (with `accumulate`, from 0 + out instead of 0).
+ * These float32 additions, in this order, are the
+ * whole arithmetic, elementwise in the columns c: the AVX-512 loop (16
+ * columns a vector), the portable loop and the numpy reference
+ * (_binary_product_numpy) give the same bits, on every machine and for any
+ * number of threads. The columns are taken LANES16 at a time and the groups
+ * GROUP_CHUNK at a time, so that a chunk's tables (32 KB) stay in L1 while
+ * every row looks them up; a row's partial sum is kept in `out` between
+ * chunks. */
+
+#define GROUP_BITS 4
+#define GROUP_VALUES (1 << GROUP_BITS)
+#define LANES16 16
+#define GROUP_CHUNK 32
+/* rows whose sums the AVX-512 loop advances side by side */
+#define ROW_WAYS 4
+
+/* The lookups of rows i = ROW_WAYS q + s (s < ROW_WAYS) in group g:
+ * offsets[(q * n_groups + g) * ROW_WAYS + s] = the byte offset of the table row
+ * ((g % GROUP_CHUNK) * GROUP_VALUES + nibble g of row i) * LANES16 floats
+ * (0 for the rows past n_rows of the last block). */
+#define TABLE_ROW_BYTES ((uint32_t)(LANES16 * sizeof(float)))
+
+static void nibble_offsets(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bytes,
+                           Py_ssize_t n_groups, uint32_t *offsets)
+{
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    for (Py_ssize_t q = 0; q < n_blocks; q++) {
+        for (Py_ssize_t g = 0; g < n_groups; g++) {
+            for (Py_ssize_t s = 0; s < ROW_WAYS; s++) {
+                Py_ssize_t i = q * ROW_WAYS + s;
+                uint32_t nibble = i < n_rows ? (B[i * n_bytes + g / 2] >> (4 * (g % 2))) & 15 : 0;
+                offsets[(q * n_groups + g) * ROW_WAYS + s] =
+                    ((uint32_t)(g % GROUP_CHUNK) * GROUP_VALUES + nibble) * TABLE_ROW_BYTES;
+            }
+        }
+    }
+}
+
+/* the portable loop: one column at a time (tables of one float an entry) */
+static void binary_product_portable(const uint32_t *offsets, Py_ssize_t n_rows,
+                                    Py_ssize_t n_groups, const float *D, const float *row_scale,
+                                    Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
+                                    int accumulate, float *tables, float *out)
+{
+    for (Py_ssize_t c = 0; c < n_out; c++) {
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += GROUP_CHUNK) {
+            Py_ssize_t g1 = g0 + GROUP_CHUNK < n_groups ? g0 + GROUP_CHUNK : n_groups;
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                float *T = tables + (g - g0) * GROUP_VALUES;
+                T[0] = 0.0f;
+                for (int t = 0; t < GROUP_BITS; t++) {
+                    Py_ssize_t k = g * GROUP_BITS + t;
+                    float w = k >= n_bits ? 0.0f
+                              : row_scale == NULL ? D[k * n_out + c]
+                                                  : D[k * n_out + c] * row_scale[k];
+                    for (int v = 1 << t; v < 2 << t; v++) {
+                        T[v] = T[v - (1 << t)] + w;
+                    }
+                }
+            }
+            for (Py_ssize_t i = 0; i < n_rows; i++) {
+                const uint32_t *o = offsets + (i / ROW_WAYS) * n_groups * ROW_WAYS + i % ROW_WAYS;
+                float acc = g0 > 0 ? out[i * n_out + c]
+                                   : accumulate ? 0.0f + out[i * n_out + c] : 0.0f;
+                for (Py_ssize_t g = g0; g < g1; g++) {
+                    acc += tables[o[g * ROW_WAYS] / TABLE_ROW_BYTES];
+                }
+                out[i * n_out + c] = g1 == n_groups && bias != NULL ? acc + bias[c] : acc;
+            }
+        }
+    }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__) && (defined(__linux__) || defined(__APPLE__))
+#include <immintrin.h>
+#define SKD_AVX512_PRODUCT 1
+
+/* the same additions, 16 columns a vector (masked at the last columns),
+ * ROW_WAYS rows side by side */
+__attribute__((target("avx512f")))
+static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
+                                  Py_ssize_t n_groups, const float *D, const float *row_scale,
+                                  Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
+                                  int accumulate, float *tables, float *out)
+{
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    const char *base = (const char *)tables;
+    for (Py_ssize_t c0 = 0; c0 < n_out; c0 += LANES16) {
+        Py_ssize_t left = n_out - c0;
+        __mmask16 lanes = left >= LANES16 ? (__mmask16)0xFFFF : (__mmask16)((1u << left) - 1);
+        __m512 b = bias == NULL ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(lanes, bias + c0);
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += GROUP_CHUNK) {
+            Py_ssize_t g1 = g0 + GROUP_CHUNK < n_groups ? g0 + GROUP_CHUNK : n_groups;
+            int first = g0 == 0, last = g1 == n_groups;
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                float *T = tables + (g - g0) * GROUP_VALUES * LANES16;
+                _mm512_storeu_ps(T, _mm512_setzero_ps());
+                for (int t = 0; t < GROUP_BITS; t++) {
+                    Py_ssize_t k = g * GROUP_BITS + t;
+                    __m512 w = k < n_bits ? _mm512_maskz_loadu_ps(lanes, D + k * n_out + c0)
+                                          : _mm512_setzero_ps();
+                    if (row_scale != NULL && k < n_bits) {
+                        w = _mm512_mul_ps(w, _mm512_set1_ps(row_scale[k]));
+                    }
+                    for (int v = 1 << t; v < 2 << t; v++) {
+                        __m512 from = _mm512_loadu_ps(T + (v - (1 << t)) * LANES16);
+                        _mm512_storeu_ps(T + v * LANES16, _mm512_add_ps(from, w));
+                    }
+                }
+            }
+            for (Py_ssize_t q = 0; q < n_blocks; q++) {
+                Py_ssize_t rows = n_rows - q * ROW_WAYS < ROW_WAYS ? n_rows - q * ROW_WAYS
+                                                                   : ROW_WAYS;
+                float *z = out + q * ROW_WAYS * n_out + c0;
+                __m512 acc[ROW_WAYS];
+                for (int s = 0; s < ROW_WAYS; s++) {
+                    acc[s] = (first && !accumulate) || s >= rows
+                                 ? _mm512_setzero_ps()
+                                 : _mm512_maskz_loadu_ps(lanes, z + s * n_out);
+                    if (first && accumulate) {
+                        acc[s] = _mm512_add_ps(_mm512_setzero_ps(), acc[s]);
+                    }
+                }
+                const uint32_t *o = offsets + (q * n_groups + g0) * ROW_WAYS;
+                for (Py_ssize_t g = g0; g < g1; g++) {
+                    for (int s = 0; s < ROW_WAYS; s++) {
+                        acc[s] = _mm512_add_ps(acc[s], _mm512_loadu_ps(base + o[s]));
+                    }
+                    o += ROW_WAYS;
+                }
+                for (int s = 0; s < rows; s++) {
+                    __m512 sum = last && bias != NULL ? _mm512_add_ps(acc[s], b) : acc[s];
+                    _mm512_mask_storeu_ps(z + s * n_out, lanes, sum);
+                }
+            }
+        }
+    }
+}
+#endif
+
+/* whether binary_product runs its AVX-512 loop on this machine */
+static int binary_product_avx512_used(void)
+{
+#ifdef SKD_AVX512_PRODUCT
+    return __builtin_cpu_supports("avx512f") != 0;
+#else
+    return 0;
+#endif
+}
+
+/* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias,
+ * or with `accumulate` the sums continue from 0 + out (the partial sums of an
+ * earlier call: a product over blocks of the bits); with `row_scale` (n_bits
+ * floats, or NULL) row k of D is D[k] * row_scale[k], rounded to float32,
+ * multiplied as the tables are built;
+ * `offsets` (see nibble_offsets) and `tables` (GROUP_CHUNK * GROUP_VALUES *
+ * LANES16 floats) are scratch */
+static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
+                           const float *D, const float *row_scale, Py_ssize_t n_out,
+                           const float *bias, int accumulate, int portable, uint32_t *offsets,
+                           float *tables, float *out)
+{
+    Py_ssize_t n_bytes = (n_bits + 7) / 8, n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
+    nibble_offsets(B, n_rows, n_bytes, n_groups, offsets);
+#ifdef SKD_AVX512_PRODUCT
+    if (!portable && binary_product_avx512_used()) {
+        binary_product_avx512(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+                              accumulate, tables, out);
+        return;
+    }
+#endif
+    binary_product_portable(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+                            accumulate, tables, out);
+}
+
+/* One Adam step of n float32 parameters in place, numpy's operations in
+ * numpy's order and types (skdroso/_core/kernels.py, _adam_update_numpy):
+ * in float32, m = m * beta1, m = m + c1 * g, v = v * beta2, v = v + c2 * (g * g)
+ * and d = sqrt(v) + eps; then, as numpy does with the float64 step, in
+ * float64: p = (float)(p - step * m / d). Every operation is correctly
+ * rounded in both (no FMA: -ffp-contract=off). One pass instead of numpy's
+ * ten over the parameters (setup.py compiles with -fno-math-errno, so that
+ * sqrtf is one instruction and the loop vectorises). */
+SKD_CLONES_512
+static void adam_update(float *restrict p, const float *restrict g, float *restrict m,
+                        float *restrict v, Py_ssize_t n, float beta1, float c1, float beta2,
+                        float c2, double step, float eps)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        float mi = m[i] * beta1;
+        mi = mi + c1 * g[i];
+        float vi = v[i] * beta2;
+        vi = vi + c2 * (g[i] * g[i]);
+        m[i] = mi;
+        v[i] = vi;
+        float d = sqrtf(vi) + eps;
+        p[i] = (float)((double)p[i] - step * (double)mi / (double)d);
+    }
+}
+
+/* ---- end of the training products ---- */
 
 /* The buffers of one kernel call: each argument's view, the items of which
  * size it must hold, and its name for the error message. */
@@ -525,26 +958,49 @@ static PyObject *py_project_many(PyObject *self, PyObject *args)
     return run_projection(args, 1);
 }
 
+/* The sizes of a logits call. */
+typedef struct {
+    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
+} LogitsShape;
+
+/* Parse (W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+ * bias, out) into call->args and z, and check them; W has rows of `stride`
+ * classes for every neuron, or (quads) for every neuron of ceil(n_neurons / 4)
+ * quads, 4 bytes a class. 0, or -1 with the exception set (call to finish). */
+static int parse_logits(PyObject *args, Call *call, LogitsShape *z, int quads)
+{
+    Arg *a = call->args;
+    call->n_args = 0;
+    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", &a[0].view, &z->n_members, &z->n_neurons,
+                          &z->n_classes, &z->stride, &a[1].view, &z->n_samples, &a[2].view,
+                          &a[3].view, &a[4].view)) {
+        return -1;
+    }
+    call->n_args = 5;
+    Py_ssize_t rows = quads ? 4 * ((z->n_neurons + 3) / 4) : z->n_neurons;
+    expect(call, 0, "W", z->n_members * rows * z->stride, 1);
+    expect(call, 1, "codes", z->n_samples * z->n_members * z->n_neurons, 1);
+    expect(call, 2, "scale", z->n_members, sizeof(float));
+    expect(call, 3, "bias", z->n_members * z->n_classes, sizeof(float));
+    expect(call, 4, "out", z->n_members * z->n_samples * z->n_classes, sizeof(float));
+    if (z->n_classes < 1 || z->stride < z->n_classes || z->stride % NARROW != 0) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
+                     " got n_classes=%zd, stride=%zd", NARROW, z->n_classes, z->stride);
+        return -1;
+    }
+    return 0;
+}
+
 static PyObject *py_logits(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 5};
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    if (parse_logits(args, &call, &z, 0) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
     Py_buffer *W = &call.args[0].view, *codes = &call.args[1].view, *scale = &call.args[2].view,
               *bias = &call.args[3].view, *out = &call.args[4].view;
-    Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
-    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", W, &n_members, &n_neurons, &n_classes,
-                          &stride, codes, &n_samples, scale, bias, out)) {
-        return NULL;
-    }
-    expect(&call, 0, "W", n_members * n_neurons * stride, 1);
-    expect(&call, 1, "codes", n_samples * n_members * n_neurons, 1);
-    expect(&call, 2, "scale", n_members, sizeof(float));
-    expect(&call, 3, "bias", n_members * n_classes, sizeof(float));
-    expect(&call, 4, "out", n_members * n_samples * n_classes, sizeof(float));
-    if (n_classes < 1 || stride < n_classes || stride % NARROW != 0) {
-        PyErr_Format(PyExc_ValueError, "need 1 <= n_classes <= stride, stride a multiple of %d,"
-                     " got n_classes=%zd, stride=%zd", NARROW, n_classes, stride);
-        return finish(&call, 0);
-    }
+    Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
     Py_ssize_t n_rows = n_samples * n_neurons;
     if (prepare(&call, (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t)) < 0) {
         return finish(&call, 0);
@@ -562,31 +1018,56 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
         most = n > most ? n : most;
     }
     if (most <= INT16_MAX / 127) {
-        logits16(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+        logits16(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     } else {
-        logits32(W->buf, n_members, n_neurons, n_classes, stride, c, n_samples, scale->buf,
+        logits32(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     }
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
 
-/* Parse (scores, n_members, n_queries, n_places, r, members_per_block, f) and
- * run the vote; `normalise` (scores writable) divides each row by its sum first. */
+static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    if (parse_logits(args, &call, &z, 1) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
+    if (!has_dot()) {
+        PyErr_SetString(PyExc_RuntimeError, "logits_dot needs a CPU with AVX-512 VNNI");
+        return finish(&call, 0);
+    }
+    if (prepare(&call, DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4)) < 0) {
+        return finish(&call, 0);
+    }
+#if defined(SKD_X86)
+    Py_BEGIN_ALLOW_THREADS
+    logits_dot(call.args[0].view.buf, z.n_members, z.n_neurons, z.n_classes, z.stride,
+               call.args[1].view.buf, z.n_samples, call.args[2].view.buf, call.args[3].view.buf,
+               call.scratch, call.args[4].view.buf);
+    Py_END_ALLOW_THREADS
+#endif
+    return finish(&call, 1);
+}
+
+/* Parse (scores, n_members, n_queries, n_places, r, block) and add the
+ * members' votes into block; `normalise` (scores writable) divides each row
+ * by its sum first. */
 static PyObject *run_vote(PyObject *args, int normalise)
 {
     Call call = {.n_args = 2};
-    Py_buffer *scores = &call.args[0].view, *f = &call.args[1].view;
-    Py_ssize_t n_members, n_queries, n_places, r, members_per_block;
-    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnnw*" : "y*nnnnnw*", scores, &n_members,
-                          &n_queries, &n_places, &r, &members_per_block, f)) {
+    Py_buffer *scores = &call.args[0].view, *block = &call.args[1].view;
+    Py_ssize_t n_members, n_queries, n_places, r;
+    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*" : "y*nnnnw*", scores, &n_members,
+                          &n_queries, &n_places, &r, block)) {
         return NULL;
     }
     expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
-    expect(&call, 1, "f", n_queries * n_places, sizeof(float));
-    if (n_places < 1 || r < 0 || members_per_block < 1) {
-        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0, members_per_block >= 1");
+    expect(&call, 1, "block", n_queries * n_places, sizeof(float));
+    if (n_places < 1 || r < 0) {
+        PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0");
         return finish(&call, 0);
     }
     /* a window wider than the route is the whole route; the clamp also keeps
@@ -594,28 +1075,28 @@ static PyObject *run_vote(PyObject *args, int normalise)
     if (r > n_places) {
         r = n_places;
     }
-    if (prepare(&call, n_places * (Py_ssize_t)sizeof(float)) < 0) {
+    if (prepare(&call, 0) < 0) {
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
     /* without normalise the scores are only read */
-    range_vote(scores->buf, n_members, n_queries, n_places, r, members_per_block, normalise,
-               call.scratch, f->buf);
+    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise, block->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
 
-static PyObject *py_range_vote(PyObject *self, PyObject *args)
+static PyObject *py_vote_members(PyObject *self, PyObject *args)
 {
     return run_vote(args, 0);
 }
 
-static PyObject *py_normalise_vote(PyObject *self, PyObject *args)
+static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
 {
     return run_vote(args, 1);
 }
 
-static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+/* Parse (A, n_rows, n) and run `op` on the rows of A, in place. */
+static PyObject *run_rows(PyObject *args, void (*op)(float *, Py_ssize_t, Py_ssize_t))
 {
     Call call = {.n_args = 1};
     Py_buffer *A = &call.args[0].view;
@@ -632,7 +1113,40 @@ static PyObject *py_shift_rows(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    shift_rows(A->buf, n_rows, n);
+    op(A->buf, n_rows, n);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+static PyObject *py_shift_rows(PyObject *self, PyObject *args)
+{
+    return run_rows(args, shift_rows);
+}
+
+static PyObject *py_normalise_rows(PyObject *self, PyObject *args)
+{
+    return run_rows(args, normalise_rows);
+}
+
+static PyObject *py_top_k(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 2};
+    Py_buffer *F = &call.args[0].view, *O = &call.args[1].view;
+    Py_ssize_t n_rows, n, k;
+    if (!PyArg_ParseTuple(args, "y*nnnw*", F, &n_rows, &n, &k, O)) {
+        return NULL;
+    }
+    expect(&call, 0, "F", n_rows * n, sizeof(float));
+    expect(&call, 1, "O", n_rows * n, 1);
+    if (k < 1 || k >= n || n > UINT32_MAX) {
+        PyErr_Format(PyExc_ValueError, "need 1 <= k < n < 2**32, got k=%zd, n=%zd", k, n);
+        return finish(&call, 0);
+    }
+    if (prepare(&call, n * (Py_ssize_t)sizeof(uint32_t)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    top_k(F->buf, n_rows, n, k, call.scratch, O->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -687,6 +1201,76 @@ static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* ---- wrappers of the training products ---- */
+
+/* Parse (B, n_rows, n_bits, D, row_scale, has_scale, n_out, bias, has_bias,
+ * accumulate, portable, out) and run binary_product; `portable` forces the
+ * portable loop (for the tests). */
+static PyObject *py_binary_product(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 5};
+    Py_buffer *B = &call.args[0].view, *D = &call.args[1].view, *scale = &call.args[2].view,
+              *bias = &call.args[3].view, *out = &call.args[4].view;
+    Py_ssize_t n_rows, n_bits, n_out;
+    int portable, has_bias, has_scale, accumulate;
+    if (!PyArg_ParseTuple(args, "y*nny*y*pny*pppw*", B, &n_rows, &n_bits, D, scale, &has_scale,
+                          &n_out, bias, &has_bias, &accumulate, &portable, out)) {
+        return NULL;
+    }
+    expect(&call, 0, "B", n_rows * ((n_bits + 7) / 8), 1);
+    expect(&call, 1, "D", n_bits * n_out, sizeof(float));
+    expect(&call, 2, "row_scale", has_scale ? n_bits : 0, sizeof(float));
+    expect(&call, 3, "bias", has_bias ? n_out : 0, sizeof(float));
+    expect(&call, 4, "out", n_rows * n_out, sizeof(float));
+    if (n_rows < 0 || n_bits < 1 || n_out < 0) {
+        PyErr_SetString(PyExc_ValueError, "need n_rows >= 0, n_bits >= 1 and n_out >= 0");
+        return finish(&call, 0);
+    }
+    Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    Py_ssize_t offset_bytes = n_blocks * ROW_WAYS * n_groups * (Py_ssize_t)sizeof(uint32_t);
+    Py_ssize_t table_bytes = GROUP_CHUNK * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
+    if (prepare(&call, offset_bytes + table_bytes) < 0) {
+        return finish(&call, 0);
+    }
+    uint32_t *offsets = call.scratch;
+    float *tables = (float *)((char *)call.scratch + offset_bytes);
+    Py_BEGIN_ALLOW_THREADS
+    binary_product(B->buf, n_rows, n_bits, D->buf, has_scale ? scale->buf : NULL, n_out,
+                   has_bias ? bias->buf : NULL, accumulate, portable, offsets, tables,
+                   out->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* Parse (p, g, m, v, n, beta1, c1, beta2, c2, step, eps) and run adam_update. */
+static PyObject *py_adam_update(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 4};
+    Py_buffer *p = &call.args[0].view, *g = &call.args[1].view, *m = &call.args[2].view,
+              *v = &call.args[3].view;
+    Py_ssize_t n;
+    float beta1, c1, beta2, c2, eps;
+    double step;
+    if (!PyArg_ParseTuple(args, "w*y*w*w*nffffdf", p, g, m, v, &n, &beta1, &c1, &beta2, &c2,
+                          &step, &eps)) {
+        return NULL;
+    }
+    expect(&call, 0, "p", n, sizeof(float));
+    expect(&call, 1, "g", n, sizeof(float));
+    expect(&call, 2, "m", n, sizeof(float));
+    expect(&call, 3, "v", n, sizeof(float));
+    if (prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    adam_update(p->buf, g->buf, m->buf, v->buf, n, beta1, c1, beta2, c2, step, eps);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* ---- end of the wrappers of the training products ---- */
+
 static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
@@ -696,18 +1280,35 @@ static PyMethodDef methods[] = {
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
-    {"range_vote", py_range_vote, METH_VARARGS,
-     "range_vote(scores, n_members, n_queries, n_places, r, members_per_block, f): the vote."},
-    {"normalise_vote", py_normalise_vote, METH_VARARGS,
-     "normalise_vote(E, n_members, n_queries, n_places, r, members_per_block, f): each row"
-     " of E divided by its sum in place, then the vote."},
+    {"logits_dot", py_logits_dot, METH_VARARGS,
+     "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
+     " (n_members, ceil(n_neurons / 4), stride, 4)."},
+    {"vote_members", py_vote_members, METH_VARARGS,
+     "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
+     " windowed scores into block."},
+    {"normalise_vote_members", py_normalise_vote_members, METH_VARARGS,
+     "normalise_vote_members(E, n_members, n_queries, n_places, r, block): each row of E"
+     " divided by its sum in place, then vote_members."},
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
+    {"top_k", py_top_k, METH_VARARGS,
+     "top_k(F, n_rows, n, k, O): O[row] = the k largest of F[row], the lowest indices first"
+     " among ties at the k-th."},
+    {"normalise_rows", py_normalise_rows, METH_VARARGS,
+     "normalise_rows(A, n_rows, n): each row divided by its sum (numpy's pairwise order),"
+     " in place."},
     {"pairwise_sum", py_pairwise_sum, METH_VARARGS,
      "pairwise_sum(a, n): the float32 sum of a, in numpy's pairwise order (for the tests)."},
     {"floyd_indices", py_floyd_indices, METH_VARARGS,
      "floyd_indices(splitmix64, seeds, n_seeds, n_neurons, n_features, c, out): projection"
      " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},
+    {"binary_product", py_binary_product, METH_VARARGS,
+     "binary_product(B, n_rows, n_bits, D, row_scale, has_scale, n_out, bias, has_bias,"
+     " accumulate, portable, out): out = B @ (D * row_scale[:, None]) (+ bias; + out with"
+     " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
+    {"adam_update", py_adam_update, METH_VARARGS,
+     "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
     {NULL, NULL, 0, NULL},
 };
 
@@ -721,7 +1322,10 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     PyObject *m = PyModule_Create(&module);
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
-                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0)) {
+                      PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
+                      PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
+                      PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

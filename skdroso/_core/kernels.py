@@ -10,10 +10,20 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
 - :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
-- :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``;
-- :func:`range_vote`: ``_range_vote_numpy``; ``range_vote``;
-- :func:`softmax_vote`: the softmax, then :func:`range_vote`; ``shift_rows``,
-  numpy's ``exp``, ``normalise_vote``.
+- :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
+  (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
+  AVX-512 VNNI, ``logits_dot`` (int8 dot products);
+- :func:`top_k`: ``_top_k_numpy``; ``top_k``;
+- :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
+- :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
+  numpy's ``exp``, ``normalise_rows``;
+- :func:`softmax_vote`, :func:`streamed_softmax_vote`: the softmax, then
+  :func:`range_vote`; ``shift_rows``, numpy's ``exp``, ``normalise_vote_members``;
+- :func:`binary_product` (the trainer's two products on binary codes, packed
+  by :func:`pack_codes`): ``_binary_product_numpy``; ``binary_product``
+  (an AVX-512 loop where the processor has it, a portable loop elsewhere);
+- :func:`adam_update` (the trainer's optimizer step): ``_adam_update_numpy``;
+  ``adam_update``.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
@@ -22,13 +32,19 @@ close values:
 - a neuron's activation is the float32 sum of its pixels in the order of its
   indices, starting from 0, in both (scipy's ``csr_matvec`` over weights of
   exactly 1 performs the same additions);
-- logits are sums of int8 weights, exact in any order, then one float32
+- a code's ones are the same: the k largest activations, the lowest index
+  first on ties, the compiled path comparing integer keys of the floats;
+- logits are sums of int8 weights, exact in any order (the selected rows'
+  sums and the dot products over every neuron alike), then one float32
   multiplication and one addition, each rounded (the extension is compiled
   with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
 - the fused softmax and vote subtracts the same maxima, runs numpy's own
   ``exp``, and sums each row in numpy's pairwise order before dividing;
-- the pixels are drawn with the same integer arithmetic.
+- the pixels are drawn with the same integer arithmetic;
+- the training products add the same subset sums in the same order (their
+  definition, :func:`binary_product`), whichever loop runs; Adam makes
+  numpy's float32 and float64 operations in numpy's order.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs,
 running the references under :func:`backend` ``("numpy")``.
@@ -68,10 +84,33 @@ _ONE_MAX_ROWS = 8
 # member). Without the kernels, numpy's gathered row sums beat BLAS up to
 # _GATHER_MAX_ROWS images.
 _GATHER_MAX_ROWS = 4
+# Integer logits of this many codes and more: int8 dot products (AVX-512
+# VNNI, where the CPU has it) over every neuron, instead of the sums of the
+# rows a code selects. They read every row, twice the row sums' bytes, and
+# win from 4 codes: 64 members of 192 neurons, 1000 classes, ms a code, row
+# sums / dot products: 1 code 0.33 / 0.58, 2 codes 0.25 / 0.33, 4 codes
+# 0.19 / 0.17, 8 codes 0.17 / 0.13, 128 codes 0.18 / 0.09 (Int8Layers alone,
+# best of repeats, load 2.3 on 2 cores).
+_DOT_MIN_ROWS = 4
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
 _MEMBER_BLOCK = 8
+# Fused softmax and vote: bytes of logits computed, normalised and voted at a
+# time (a part of members), so that they, the block of the vote and the total
+# stay in the 2 MB L2 cache of a core. For 64 members x 128 queries x 1000
+# places no time difference was measurable (0.41 to 0.45 ms a query for
+# parts of 128 KB to all 32 MB: exp and the divisions bound it); the parts
+# keep 0.5 MB of logits a chunk instead of 32 MB.
+_PART_BYTES = 512 * 1024
+# One frame on two threads (FlyStack.vote with n_threads=2, each thread half
+# the members): from this many pixel connections in the stack. The hand-off
+# to the helper thread and back costs 0.02 to 0.05 ms; at 2**18 connections
+# (a tenth of the 64 x 192 neurons of 205 pixels of the benchmark) a frame's
+# projection and logits take about 0.1 ms, half of which the split saves.
+# The benchmark model at load 1.5: 1.07 ms a frame on two threads, 1.27 on
+# one (best of 200; docs/results.rst, "Prediction stages").
+_SPLIT_MIN_CONNECTIONS = 2**18
 # Floyd's sampling: rows per block, so a block's membership table stays in cache.
 _FLOYD_BLOCK_ROWS = 1024
 
@@ -109,16 +148,20 @@ def available():
 
 @contextmanager
 def backend(name):
-    """Run the kernels of ``name`` inside the block: ``"auto"`` or ``"numpy"``.
+    """Run the kernels of ``name`` inside the block: ``"auto"``, ``"numpy"`` or ``"blas"``.
 
     ``"numpy"`` forces the references (the tests compare the compiled path
-    with them; benchmarks time both). The choice is read when a
-    :class:`Projection` is built and at every call of the other operations;
-    it is process-wide, a tool for tests and benchmarks, not for serving.
+    with them; benchmarks time both). ``"blas"`` is ``"auto"`` except for the
+    trainer: :func:`binary_product` runs as a BLAS product of the unpacked
+    codes and :func:`adam_update` as numpy, the training arithmetic before
+    the subset-sum products (other bits: for benchmarks only). The choice is
+    read when a :class:`Projection` is built and at every call of the other
+    operations; it is process-wide, a tool for tests and benchmarks, not for
+    serving.
 
     Parameters
     ----------
-    name : {"auto", "numpy"}
+    name : {"auto", "numpy", "blas"}
 
     Examples
     --------
@@ -128,8 +171,8 @@ def backend(name):
     False
     """
     global _backend
-    if name not in ("auto", "numpy"):
-        raise ValueError(f"backend must be 'auto' or 'numpy', got {name!r}.")
+    if name not in ("auto", "numpy", "blas"):
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'blas', got {name!r}.")
     previous, _backend = _backend, name
     try:
         yield
@@ -144,7 +187,7 @@ def compiled():
     -------
     compiled : bool
     """
-    return _ckernels is not None and _backend == "auto"
+    return _ckernels is not None and _backend != "numpy"
 
 
 def splitmix64(z):
@@ -251,6 +294,8 @@ class Projection:
         Whether the compiled kernels run this projection.
     n_neurons : int
         Neurons of all projections together.
+    n_connections : int
+        Pixel connections of all neurons together.
     nbytes : int
         Bytes of the layout.
     """
@@ -273,17 +318,30 @@ class Projection:
         else:
             self._layout = _csr_projection(indices_list, self.n_features)
             self.n_neurons = self._layout.shape[0]
+        self.n_connections = sum(ix.size for ix in indices_list)
 
-    def __call__(self, X):
-        """Activations of float32 rows ``X``, shape (n_samples, n_neurons), float32."""
+    def __call__(self, X, neurons=None):
+        """Activations of float32 rows ``X``, shape (n_samples, n_neurons), float32.
+
+        ``neurons=(lo, hi)`` computes the neurons ``lo`` to ``hi - 1`` only
+        (the same bits as those columns of all the activations): the part of
+        a thread that shares one frame's members with another.
+        """
+        lo, hi = (0, self.n_neurons) if neurons is None else neurons
+        if not 0 <= lo < hi <= self.n_neurons:
+            raise ValueError(f"neurons must be (lo, hi) with 0 <= lo < hi <= {self.n_neurons},"
+                             f" got {neurons!r}.")
         if not self.compiled:
             # HT @ X.T sums each neuron's pixels in index order for every sample
             # alike, so single images and batches give bit-identical activations
-            return np.asarray(self._layout @ np.ascontiguousarray(X.T, dtype=np.float32)).T
+            HT = self._layout if neurons is None else self._layout[lo:hi]
+            return np.asarray(HT @ np.ascontiguousarray(X.T, dtype=np.float32)).T
         X = np.ascontiguousarray(X, dtype=np.float32)
         n_samples = len(X)
-        F = np.empty((n_samples, self.n_groups * LANES), dtype=np.float32)
-        shape = (n_samples, self.n_features, self._layout, self.c, self.n_groups, F)
+        # the groups of LANES neurons that hold [lo, hi)
+        g0, g1 = lo // LANES, -(-hi // LANES)
+        F = np.empty((n_samples, (g1 - g0) * LANES), dtype=np.float32)
+        shape = (n_samples, self.n_features, self._layout[g0:g1], self.c, g1 - g0, F)
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
         else:
@@ -292,7 +350,7 @@ class Projection:
             XT = np.zeros((self.n_features, stride), dtype=np.float32)
             XT[:, :n_samples] = X.T
             _ckernels.project_many(XT, *shape)
-        return F[:, : self.n_neurons]
+        return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
     @property
     def nbytes(self):
@@ -349,43 +407,73 @@ class Int8Layers:
             self._padded = np.zeros((n_members, n_neurons, stride), dtype=np.int8)
             self._padded[..., :n_classes] = weights
             weights = self._padded[..., :n_classes]
+        self._packed = None
         self.weights = weights
         self.scale = np.ascontiguousarray(scale, dtype=np.float32).reshape(n_members)
         self.bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(n_members, n_classes)
 
-    def __call__(self, codes):
+    def __call__(self, codes, members=None):
         """Logits of binary codes, shape (n_members, n_samples, n_classes), float32.
 
         Parameters
         ----------
         codes : ndarray of shape (n_samples, n_members, n_neurons), bool
             Any number of ones per code (up to 258 the sums run in int16,
-            ``258 * 127 < 2**15``, above in int32).
+            ``258 * 127 < 2**15``, above in int32); with ``members``, the
+            codes of those members, shape (n_samples, hi - lo, n_neurons).
+        members : tuple of int, default=None
+            ``(lo, hi)``: the logits of members ``lo`` to ``hi - 1`` only, of
+            shape (hi - lo, n_samples, n_classes), the same bits as those rows
+            of all the members' logits; ``None`` is every member.
         """
         n_members, n_neurons, n_classes = self.weights.shape
-        if codes.dtype != bool or codes.ndim != 3 or codes.shape[1:] != (n_members, n_neurons):
+        lo, hi = (0, n_members) if members is None else members
+        if not 0 <= lo < hi <= n_members:
+            raise ValueError(f"members must be (lo, hi) with 0 <= lo < hi <= {n_members},"
+                             f" got {members!r}.")
+        if codes.dtype != bool or codes.ndim != 3 or codes.shape[1:] != (hi - lo, n_neurons):
             raise ValueError(
-                f"Int8Layers needs boolean codes of shape (n_samples, {n_members}, {n_neurons}),"
+                f"Int8Layers needs boolean codes of shape (n_samples, {hi - lo}, {n_neurons}),"
                 f" got {codes.dtype} {codes.shape}."
             )
+        part = slice(lo, hi)
+        scale, bias = self.scale[part], self.bias[part]
         n_samples = codes.shape[0]
         if not self.compiled:
-            acc = _code_sums_numpy(self.weights, codes)
-            acc *= self.scale[:, None, None]
-            acc += self.bias[:, None, :]
+            acc = _code_sums_numpy(self.weights[part], codes)
+            acc *= scale[:, None, None]
+            acc += bias[:, None, :]
             return acc
-        out = np.empty((n_members, n_samples, n_classes), dtype=np.float32)
-        _ckernels.logits(
-            self._padded, n_members, n_neurons, n_classes, self._padded.shape[2],
-            np.ascontiguousarray(codes).view(np.uint8), n_samples, self.scale, self.bias, out,
-        )
+        out = np.empty((hi - lo, n_samples, n_classes), dtype=np.float32)
+        stride = self._padded.shape[2]
+        codes = np.ascontiguousarray(codes).view(np.uint8)
+        if _ckernels.DOT and n_samples >= _DOT_MIN_ROWS:
+            _ckernels.logits_dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
+                                 codes, n_samples, scale, bias, out)
+        else:
+            _ckernels.logits(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes,
+                             n_samples, scale, bias, out)
         return out
+
+    def _quads(self):
+        # the layout of the dot-product kernel, built on its first use:
+        # (n_members, ceil(n_neurons / 4), stride, 4), the neurons padded with zeros
+        if self._packed is None:
+            n_members, n_neurons, stride = self._padded.shape
+            n4 = -(-n_neurons // 4)
+            rows = np.zeros((n_members, 4 * n4, stride), dtype=np.int8)
+            rows[:, :n_neurons] = self._padded
+            self._packed = np.ascontiguousarray(
+                rows.reshape(n_members, n4, 4, stride).transpose(0, 1, 3, 2)
+            )
+        return self._packed
 
     @property
     def nbytes(self):
-        """Bytes of the layout (weights, scale and bias)."""
+        """Bytes of the layouts (weights, scale and bias)."""
         weights = self._padded if self.compiled else self.weights
-        return weights.nbytes + self.scale.nbytes + self.bias.nbytes
+        packed = 0 if self._packed is None else self._packed.nbytes
+        return weights.nbytes + packed + self.scale.nbytes + self.bias.nbytes
 
 
 def _code_sums_numpy(weights, codes):
@@ -413,6 +501,51 @@ def _code_sums_numpy(weights, codes):
             for m in range(n_members):
                 acc[m, i] = weights[m][O[m, i]].sum(axis=0, dtype=sum_dtype)
     return acc
+
+
+def top_k(F, k):
+    """The ``k`` largest values of each row of ``F`` as ones, the lowest index first on ties.
+
+    The binarisation of :func:`skdroso._core.encoding.binarize_top` (see
+    there); compiled for C-contiguous float32 activations, by quickselect on
+    integer keys of the floats (``-0`` and ``+0`` one key, as numpy compares
+    them), numpy's partition otherwise.
+
+    Parameters
+    ----------
+    F : ndarray of shape (n_samples, n_neurons)
+        Finite activations.
+    k : int
+        Ones per row, ``1 <= k <= n_neurons``.
+
+    Returns
+    -------
+    O : ndarray of shape (n_samples, n_neurons), bool
+    """
+    n_rows, n = F.shape
+    if k >= n:
+        return np.ones(F.shape, dtype=bool)
+    if not (compiled() and F.dtype == np.float32 and F.flags.c_contiguous):
+        return _top_k_numpy(F, k)
+    O = np.empty(F.shape, dtype=bool)
+    _ckernels.top_k(F, n_rows, n, k, O.view(np.uint8))
+    return O
+
+
+def _top_k_numpy(F, k):
+    # the reference of top_k
+    n_neurons = F.shape[1]
+    # the k-th largest value is the (n - k)-th smallest
+    threshold = np.partition(F, n_neurons - k, axis=1)[:, n_neurons - k, None]
+    above = F > threshold
+    at = F == threshold
+    missing = k - above.sum(axis=1, keepdims=True)
+    tied = (at.sum(axis=1, keepdims=True) > missing).ravel()
+    if tied.any():
+        # more values equal the threshold than places left: lowest indices first
+        rank = np.cumsum(at[tied], axis=1, dtype=np.int32)
+        at[tied] &= rank <= missing[tied]
+    return above | at
 
 
 def range_vote(scores, r):
@@ -453,10 +586,7 @@ def range_vote(scores, r):
     if not (compiled() and scores.dtype == np.float32 and n_places > 0):
         return _range_vote_numpy(scores, r, unbounded)
     scores = np.ascontiguousarray(scores)
-    block = max(1, n_members) if unbounded else _MEMBER_BLOCK
-    f = np.empty((n_queries, n_places), dtype=np.float32)
-    _ckernels.range_vote(scores, n_members, n_queries, n_places, r, block, f)
-    return f
+    return _compiled_vote(lambda lo, hi: scores[lo:hi], scores.shape, r, normalise=False)
 
 
 def softmax_vote(logits, r):
@@ -493,12 +623,112 @@ def softmax_vote(logits, r):
     ):
         scores = softmax(logits.reshape(-1, n_places), copy=False)
         return range_vote(scores.reshape(logits.shape), r)
-    r = min(r, n_places)
-    block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
-    _ckernels.shift_rows(logits, n_members * n_queries, n_places)
+    return _compiled_vote(lambda lo, hi: logits[lo:hi], logits.shape, r, normalise=True)
+
+
+def softmax_rows(logits):
+    """The softmax of every row of ``logits``, in place: :func:`~skdroso._core.softmax.softmax`.
+
+    The same bits as ``softmax(logits, copy=False)``: the same maxima
+    subtracted, numpy's ``exp``, each row divided by its sum in numpy's
+    pairwise order.
+
+    Parameters
+    ----------
+    logits : ndarray of shape (..., n_classes)
+        Overwritten with the scores (the compiled path needs float32
+        C-contiguous logits; others take the reference).
+
+    Returns
+    -------
+    scores : ndarray of the shape of ``logits``
+        ``logits`` itself where it was overwritten.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import softmax_rows
+    >>> softmax_rows(np.log(np.array([[1, 3]], dtype=np.float32)))
+    array([[0.25, 0.75]], dtype=float32)
+    """
+    n = logits.shape[-1]
+    if not (compiled() and logits.dtype == np.float32 and logits.flags.c_contiguous and n > 0):
+        return softmax(logits.reshape(-1, n), copy=False).reshape(logits.shape)
+    n_rows = logits.size // n
+    _ckernels.shift_rows(logits, n_rows, n)
     np.exp(logits, out=logits)
-    f = np.empty((n_queries, n_places), dtype=np.float32)
-    _ckernels.normalise_vote(logits, n_members, n_queries, n_places, r, block, f)
+    _ckernels.normalise_rows(logits, n_rows, n)
+    return logits
+
+
+def streamed_softmax_vote(member_logits, shape, r):
+    """:func:`softmax_vote` of logits computed a few members at a time.
+
+    ``member_logits(lo, hi)`` gives the logits of members ``lo`` to ``hi - 1``;
+    compiled, each part is normalised and voted while it is in cache (about
+    ``_PART_BYTES`` a part), so that the logits of a large batch are
+    never all in memory at once. The same bits as :func:`softmax_vote` of all
+    the logits.
+
+    Parameters
+    ----------
+    member_logits : callable
+        ``member_logits(lo, hi)``: float32 logits of shape
+        ``(hi - lo, n_queries, n_places)``, C-contiguous, which the call may
+        overwrite.
+    shape : tuple of int
+        ``(n_members, n_queries, n_places)``.
+    r : int
+        Window half-width in places, at least 0.
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places), float32
+        The vote score of each query, as :func:`softmax_vote` returns it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import softmax_vote, streamed_softmax_vote
+    >>> logits = np.random.default_rng(0).random((3, 2, 5), dtype=np.float32)
+    >>> f = streamed_softmax_vote(lambda lo, hi: logits[lo:hi].copy(), logits.shape, 1)
+    >>> bool((f == softmax_vote(logits.copy(), 1)).all())
+    True
+    """
+    n_members, n_queries, n_places = shape
+    if not (compiled() and n_places > 0):
+        return softmax_vote(member_logits(0, n_members), r)
+    return _compiled_vote(member_logits, shape, r, normalise=True)
+
+
+def _compiled_vote(member_scores, shape, r, normalise):
+    # range_vote (of softmax scores, with normalise: member_scores gives
+    # logits) of the members' scores, fetched a part of members at a time:
+    # each block of members summed into `block`, then added to f, as the
+    # reference does; a part may hold several blocks (one frame: all members)
+    n_members, n_queries, n_places = shape
+    r = min(r, n_places)
+    members_per_block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
+    part = max(1, _PART_BYTES // max(1, 4 * n_queries * n_places))
+    f = np.zeros((n_queries, n_places), dtype=np.float32)
+    block = np.empty_like(f)
+    for a in range(0, n_members, part):
+        b = min(a + part, n_members)
+        scores = member_scores(a, b)
+        if normalise:
+            _ckernels.shift_rows(scores, (b - a) * n_queries, n_places)
+            np.exp(scores, out=scores)
+        vote = _ckernels.normalise_vote_members if normalise else _ckernels.vote_members
+        lo = a
+        while lo < b:
+            # the members of this part in lo's block
+            hi = min(b, (lo // members_per_block + 1) * members_per_block)
+            if lo % members_per_block == 0:
+                block.fill(0)
+            vote(scores[lo - a : hi - a], hi - lo, n_queries, n_places, r, block)
+            if hi % members_per_block == 0 or hi == n_members:
+                f += block
+            lo = hi
     return f
 
 
@@ -522,3 +752,259 @@ def _range_vote_numpy(scores, r, unbounded):
         np.multiply(scores[block], inside[:m], out=kept[:m])
         f += kept[:m].sum(axis=0)
     return f
+
+
+# ---- training products on binary codes (the method of the Four Russians) ----
+
+#: Columns of a binary matrix read together by :func:`binary_product`: each
+#: group's 16 subset sums are one table.
+GROUP_BITS = 4
+_GROUP_VALUES = 1 << GROUP_BITS
+# columns per tile of the numpy reference (memory only: the sums are
+# elementwise in the columns, so the tiling changes no bit)
+_REFERENCE_TILE = 1024
+
+
+def pack_codes(O):
+    """Binary codes packed 8 a byte, the operand of :func:`binary_product`.
+
+    Bit ``t`` of byte ``q`` is column ``8 q + t`` (numpy's ``packbits`` with
+    ``bitorder="little"``); a last byte of fewer columns is padded with zeros.
+
+    Parameters
+    ----------
+    O : array-like of shape (n_rows, n_bits)
+        Binary codes: bool, or numbers that are all 0 or 1.
+
+    Returns
+    -------
+    packed : ndarray of shape (n_rows, ceil(n_bits / 8)), uint8
+
+    Raises
+    ------
+    ValueError
+        If ``O`` is not two-dimensional, has no column, or holds a value other
+        than 0 and 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import pack_codes
+    >>> pack_codes(np.array([[1, 0, 1, 0, 0, 0, 0, 0, 1]]))
+    array([[5, 1]], dtype=uint8)
+    """
+    O = np.asarray(O)
+    if O.ndim != 2 or O.shape[1] == 0:
+        raise ValueError(f"Codes must have shape (n_rows, n_bits >= 1), got {O.shape}.")
+    if O.dtype != bool:
+        binary = (O == 0) | (O == 1)
+        if not binary.all():
+            raise ValueError(
+                "The training products need binary codes (every value 0 or 1); got"
+                f" {O[~binary].flat[0]!r}. Binarise the codes first."
+            )
+        O = O != 0
+    return np.packbits(O, axis=1, bitorder="little")
+
+
+def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
+    """``B @ D (+ bias)`` for a binary ``B`` packed by :func:`pack_codes`, without multiplications.
+
+    The columns of ``B`` are read in groups of :data:`GROUP_BITS` (4). For
+    each group ``g``, the 16 sums of the subsets of the rows ``D[4g:4g + 4]``
+    are built by the highest bit (``T[0] = 0``, ``T[v] = T[v - 2^t] +
+    D[4g + t]`` for ``2^t <= v < 2^(t+1)``), and row ``i`` of the result adds
+    one table row per group, the groups in order, starting from 0 (from
+    ``0 + out`` when ``out`` is given), then ``bias``: 48 row additions instead
+    of 192 multiply-adds for 192 columns.
+    Compiled (AVX-512 where the processor has it, a portable loop elsewhere)
+    and numpy make these float32 additions in this order: the same bits on
+    every machine and for any number of threads.
+
+    The trainer's two products: the logits ``O @ W + b`` are
+    ``binary_product(pack_codes(O), n_neurons, W, b)``, the gradient
+    ``O.T @ G`` is ``binary_product(pack_codes(O.T), n_samples, G)``.
+
+    Parameters
+    ----------
+    packed : ndarray of shape (n_rows, ceil(n_bits / 8)), uint8
+        ``B``, packed by :func:`pack_codes`.
+    n_bits : int
+        Columns of ``B``.
+    D : ndarray of shape (n_bits, n_out)
+        Dense rows, float32.
+    bias : ndarray of shape (n_out,) or None, default=None
+        Added to each row of the result.
+    out : ndarray of shape (n_rows, n_out), float32, C-contiguous, or None, default=None
+        Partial sums to continue, updated in place (the trainer adds the
+        gradients of its blocks of rows into one array).
+    row_scale : ndarray of shape (n_bits,) or None, default=None
+        Each row of ``D`` multiplied by its factor first (``D *
+        row_scale[:, None]`` in float32), while the tables are built: the
+        trainer's row weights, without a pass over ``D``.
+
+    Returns
+    -------
+    out : ndarray of shape (n_rows, n_out), float32
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import binary_product, pack_codes
+    >>> B = np.array([[1, 0, 1], [0, 1, 1]])
+    >>> D = np.arange(6, dtype=np.float32).reshape(3, 2)
+    >>> binary_product(pack_codes(B), 3, D, bias=np.array([0.5, 0.0]))
+    array([[4.5, 6. ],
+           [6.5, 8. ]], dtype=float32)
+    """
+    D = np.ascontiguousarray(D, dtype=np.float32)
+    n_bits = int(n_bits)
+    n_bytes = -(-n_bits // 8)
+    if packed.dtype != np.uint8 or packed.ndim != 2 or packed.shape[1] != n_bytes:
+        raise ValueError(
+            f"Codes packed by pack_codes for {n_bits} bits must be uint8 of shape"
+            f" (n_rows, {n_bytes}), got {packed.dtype} {packed.shape}."
+        )
+    if D.ndim != 2 or D.shape[0] != n_bits:
+        raise ValueError(f"D must have shape ({n_bits}, n_out), got {D.shape}.")
+    if bias is not None:
+        bias = np.ascontiguousarray(bias, dtype=np.float32).reshape(D.shape[1])
+    if row_scale is not None:
+        row_scale = np.ascontiguousarray(row_scale, dtype=np.float32).reshape(n_bits)
+    if out is not None and not (
+        out.dtype == np.float32 and out.flags.c_contiguous
+        and out.shape == (len(packed), D.shape[1])
+    ):
+        raise ValueError(
+            f"out must be C-contiguous float32 of shape {(len(packed), D.shape[1])},"
+            f" got {out.dtype} {out.shape}."
+        )
+    if _backend == "blas":
+        if row_scale is not None:
+            D = D * row_scale[:, None]
+        product = _unpacked(packed, n_bits) @ D
+        product = product if bias is None else product + bias
+        if out is None:
+            return product
+        out += product
+        return out
+    if not compiled():
+        if row_scale is not None:
+            D = D * row_scale[:, None]
+        return _binary_product_numpy(packed, n_bits, D, bias, out)
+    return _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable=False)
+
+
+def _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable):
+    # portable=True runs the portable C loop where the AVX-512 one would (tests)
+    accumulate = out is not None
+    if out is None:
+        out = np.empty((len(packed), D.shape[1]), dtype=np.float32)
+    none = np.empty(0, dtype=np.float32)
+    _ckernels.binary_product(
+        np.ascontiguousarray(packed), len(packed), n_bits, D,
+        none if row_scale is None else row_scale, row_scale is not None, D.shape[1],
+        none if bias is None else bias, bias is not None, accumulate, portable, out,
+    )
+    return out
+
+
+def _binary_product_numpy(packed, n_bits, D, bias, partial=None):
+    # the reference of binary_product: scipy's CSR product of the one-hot
+    # nibbles (one 1 per group, the groups in order) with the stacked tables
+    # adds a row's table rows group by group, starting from 0; a partial sum
+    # to continue is a first column of its own per row (an identity block
+    # before the tables), so that it is added first
+    n_rows, n_out = len(packed), D.shape[1]
+    n_groups = -(-n_bits // GROUP_BITS)
+    lead = 0 if partial is None else 1
+    nibbles = np.stack([packed & 15, packed >> 4], axis=2).reshape(n_rows, -1)[:, :n_groups]
+    columns = nibbles + np.arange(n_groups) * _GROUP_VALUES + lead * n_rows
+    if partial is not None:
+        columns = np.concatenate([np.arange(n_rows)[:, None], columns], axis=1)
+    columns = columns.ravel()
+    width = n_groups + lead
+    onehot = sp.csr_matrix(
+        (np.ones(len(columns), dtype=np.float32), columns,
+         np.arange(0, len(columns) + 1, width)),
+        shape=(n_rows, lead * n_rows + n_groups * _GROUP_VALUES),
+    )
+    rows = np.zeros((n_groups * GROUP_BITS, n_out), dtype=np.float32)
+    rows[:n_bits] = D
+    rows = rows.reshape(n_groups, GROUP_BITS, n_out)
+    out = np.empty((n_rows, n_out), dtype=np.float32) if partial is None else partial
+    # classes a tile, so that the tables are n_groups * 16 * _REFERENCE_TILE floats
+    for lo in range(0, n_out, _REFERENCE_TILE):
+        tile = slice(lo, lo + _REFERENCE_TILE)
+        tables = np.empty((n_groups, _GROUP_VALUES, len(range(n_out)[tile])), dtype=np.float32)
+        tables[:, 0] = 0.0
+        for t in range(GROUP_BITS):
+            h = 1 << t
+            np.add(tables[:, :h], rows[:, t, None, tile], out=tables[:, h : 2 * h])
+        stacked = tables.reshape(n_groups * _GROUP_VALUES, -1)
+        if partial is not None:
+            stacked = np.concatenate([partial[:, tile], stacked])
+        out[:, tile] = onehot @ stacked
+    if bias is not None:
+        out += bias
+    return out
+
+
+def _unpacked(packed, n_bits):
+    # the binary matrix as float32 0/1 again, for the BLAS products of backend("blas")
+    bits = np.unpackbits(packed, axis=1, count=n_bits, bitorder="little")
+    return bits.astype(np.float32)
+
+
+def adam_update(param, grad, m, v, *, beta1, beta2, step, eps):
+    """One Adam step of float32 ``param`` in place, with its moments ``m`` and ``v``.
+
+    ``m = beta1 m + (1 - beta1) g``, ``v = beta2 v + (1 - beta2) g^2``,
+    ``param -= step * m / (sqrt(v) + eps)``: numpy's operations in numpy's
+    order and types (the moments and ``sqrt(v) + eps`` in float32, the update
+    in float64 since ``step`` is one), so compiled and numpy give the same
+    bits; compiled, one pass over the arrays instead of ten.
+
+    Parameters
+    ----------
+    param, grad, m, v : ndarray, float32, C-contiguous, of one shape
+        ``param``, ``m`` and ``v`` are updated in place.
+    beta1, beta2 : float
+        Decay of the moments.
+    step : float
+        The step size, bias corrections included.
+    eps : float
+        Added to ``sqrt(v)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import adam_update
+    >>> p, m, v = np.ones(2, np.float32), np.zeros(2, np.float32), np.zeros(2, np.float32)
+    >>> adam_update(p, np.array([1.0, -1.0], np.float32), m, v,
+    ...             beta1=0.9, beta2=0.999, step=0.1, eps=1e-8)
+    >>> p.round(3)
+    array([0.684, 1.316], dtype=float32)
+    """
+    arrays = (param, grad, m, v)
+    if not all(
+        a.dtype == np.float32 and a.flags.c_contiguous and a.shape == param.shape for a in arrays
+    ):
+        raise ValueError("adam_update needs C-contiguous float32 arrays of one shape.")
+    if not compiled() or _backend == "blas":
+        _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps)
+        return
+    _ckernels.adam_update(
+        param, grad, m, v, param.size, beta1, 1.0 - beta1, beta2, 1.0 - beta2, step, eps
+    )
+
+
+def _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps):
+    # the reference of adam_update: Python floats meet float32 arrays as
+    # float32; the float64 step makes the update float64, cast back into param
+    step = np.float64(step)
+    m *= beta1
+    m += (1.0 - beta1) * grad
+    v *= beta2
+    v += (1.0 - beta2) * (grad * grad)
+    param -= step * m / (np.sqrt(v) + eps)

@@ -7,18 +7,22 @@ mini-batches. Everything random (initial weights, the order of samples, the
 rows and classes drawn above ``softmax_rows`` samples) comes from the
 ``RandomState`` passed in, whose stream numpy keeps stable across versions.
 
-Training runs BLAS on one thread: the products are small (a few hundred
-neurons), so threads gain little, while with several threads a busy machine
-slowed fits by more than ten times, and float sums could differ with the
-number of threads. One thread makes a fit bit-reproducible on any machine;
-ensembles get their parallelism from training members side by side.
+The two products of a step, the logits ``O @ W + b`` and the gradient
+``O.T @ G``, multiply nothing: the codes are binary, and
+:func:`~skdroso._core.kernels.binary_product` adds subset sums of 4 neurons'
+(or 4 samples') rows, in one fixed order, so that a fit gives the same bits
+on every machine and for any number of threads, compiled or not. Every
+schedule reaches them through :class:`_Codes`. The trainer still holds BLAS
+to one thread for whatever else of a fit calls it: with several, a busy
+machine slowed fits by more than ten times; ensembles get their parallelism
+from training members side by side.
 
 Cost: a mini-batch epoch touches every (sample, class, neuron) triple once,
-``n_samples * n_classes * n_neurons`` multiply-adds for the forward pass and as
-many for the gradient, whatever the batch size: quadratic in the number of
-places when each place is one image. A full-batch step is exact (the same
-quadratic cost) up to ``softmax_rows`` samples and costs about
-``(softmax_rows + 256) * n_classes * n_neurons`` above: linear (see
+``n_samples * n_classes * n_neurons / 4`` table additions for the forward
+pass and as many for the gradient, whatever the batch size: quadratic in the
+number of places when each place is one image. A full-batch step is exact
+(the same quadratic cost) up to ``softmax_rows`` samples and costs about
+``(softmax_rows + 256) * n_classes * n_neurons / 4`` above: linear (see
 :func:`train_softmax_layer` and ``docs/scaling.rst``).
 
 The schedules are closures ``steps(W, b)``: the trainer calls one once per
@@ -34,12 +38,67 @@ import scipy.sparse as sp
 from scipy.special import logsumexp
 
 from .blas import one_blas_thread
-from .softmax import softmax
+from .kernels import adam_update, binary_product, pack_codes
 
-# rows of the softmax probabilities held at once by a full-batch step
+# rows of the softmax probabilities held at once by a full-batch step; the
+# blocks' gradients add into one array (kernels.binary_product's partial
+# sums), so the block size is part of the arithmetic, fixed here. Blocks of
+# 256 rows, whose logits, softmax and gradient stay in L2 at 1000 places,
+# measured no faster than one block of 1000 (0.344 against 0.338 s of CPU
+# for a member's fit, medians of 5)
 _BLOCK_ROWS = 1024
 # classes drawn to estimate each row's softmax normaliser above softmax_rows rows
 _NORMALISER_CLASSES = 256
+
+
+class _Codes:
+    """Binary codes and the trainer's two products on them.
+
+    ``logits(W, b)`` is ``O @ W + b`` and ``gradient(G)`` is ``O.T @ G``
+    with ``G.sum(axis=0)`` (the intercepts' gradient, as a row of ones under
+    ``O.T``), both by :func:`~skdroso._core.kernels.binary_product` (sums of subset
+    sums, no multiplication: the same bits on every machine and thread count).
+    Every schedule takes its rows with ``codes[rows]``, so that all of them
+    run the same two products. ``values`` is the float32 0/1 array, for the
+    sparse target part and the own logits.
+    """
+
+    def __init__(self, values):
+        self.values = values
+        self._packed = self._packed_T = None
+
+    def __len__(self):
+        return len(self.values)
+
+    def __getitem__(self, rows):
+        return _Codes(self.values[rows])
+
+    def logits(self, W, b):
+        if self._packed is None:
+            self._packed = pack_codes(self.values)
+        return binary_product(self._packed, self.values.shape[1], W, b)
+
+    def gradient(self, G, out=None, row_weight=None):
+        """``[O.T @ G'; G'.sum(axis=0)]``, ``G' = G * row_weight[:, None]``, added to ``out``."""
+        # a row of ones under the transposed codes: the same product sums G's
+        # columns, the intercepts' gradient
+        if self._packed_T is None:
+            ones = np.ones((1, len(self.values)), dtype=np.float32)
+            self._packed_T = pack_codes(np.concatenate([self.values.T, ones]))
+        return binary_product(
+            self._packed_T, len(self.values), G, out=out, row_scale=row_weight
+        )
+
+
+def _as_codes(O):
+    """``O`` as :class:`_Codes` (binary codes checked and packed once)."""
+    if isinstance(O, _Codes):
+        return O
+    # C order whatever the codes' layout (the numpy projection returns them
+    # transposed): einsum's sums of the own logits depend on it
+    O = np.ascontiguousarray(O, dtype=np.float32)
+    pack_codes(O)  # refuses codes that are not binary, before any work
+    return _Codes(O)
 
 
 def _init_layer(n_neurons, n_classes, rng):
@@ -67,11 +126,10 @@ class _Adam:
         correction2 = 1.0 - self.beta2**self.t
         step = self.learning_rate * np.sqrt(correction2) / correction1
         for p, g, m, v in zip(self.params, grads, self.m, self.v):
-            m *= self.beta1
-            m += (1.0 - self.beta1) * g
-            v *= self.beta2
-            v += (1.0 - self.beta2) * (g * g)
-            p -= step * m / (np.sqrt(v) + self.eps)
+            adam_update(
+                p, np.ascontiguousarray(g, dtype=np.float32), m, v,
+                beta1=self.beta1, beta2=self.beta2, step=step, eps=self.eps,
+            )
 
 
 def unit_mean_weights(sample_weight):
@@ -127,14 +185,15 @@ def train_softmax_layer(
         ``W`` the steps of one pass average to the exact part.
 
       A step then costs about ``(softmax_rows + 256) * n_classes *
-      n_neurons`` multiply-adds: linear, not quadratic, in the number of
-      places, and ``softmax_rows * n_classes`` floats of memory.
+      n_neurons / 4`` table additions: linear, not quadratic, in the number
+      of places, and ``softmax_rows * n_classes`` floats of memory.
     - ``batch_size=k``: shuffled mini-batches of ``k`` samples per step.
 
     Parameters
     ----------
     O : ndarray of shape (n_samples, n_neurons)
-        Binary codes (bool or float).
+        Binary codes (bool, or numbers that are all 0 or 1: others are
+        refused with a ValueError).
     y_index : ndarray of shape (n_samples,), dtype int
         Class index of each sample, in ``[0, n_classes)``.
     n_classes : int
@@ -173,8 +232,8 @@ def train_softmax_layer(
         L2 penalty is not included). NaN or infinite when the training
         diverged: the caller refuses such a fit.
     """
-    O = np.asarray(O, dtype=np.float32)
-    n_samples, n_neurons = O.shape
+    O = _as_codes(O)
+    n_samples, n_neurons = O.values.shape
     if sample_weight is None:
         sample_weight = np.ones(n_samples, dtype=np.float32)
     sample_weight = unit_mean_weights(sample_weight)
@@ -201,43 +260,62 @@ def train_softmax_layer(
     return W, b, loss_curve
 
 
-def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None):
-    """Gradient of ``scale * sum_i w_i * CE_i`` without its target part, and the loss."""
-    if fixed is None:
-        proba = softmax(O_rows @ W + b, copy=False)
-        own = proba[np.arange(len(y_rows)), y_rows]
-    else:
-        proba, own = _softmax_with_fixed(O_rows @ W + b, y_rows, fixed)
-    loss = scale * float(-(w_rows * np.log(own + 1e-12)).sum())
-    proba *= (scale * w_rows)[:, None]
-    return O_rows.T @ proba, proba.sum(axis=0), loss
+def _softmax_part(O_rows, y_rows, w_rows, W, b, scale, fixed=None, out=None):
+    """Gradient of ``scale * sum_i w_i * CE_i`` without its target part, and the loss.
 
-
-def _softmax_with_fixed(logits, y_rows, fixed):
-    """Softmax of ``logits`` beside a frozen mass ``exp(fixed)`` per row, in place.
-
-    Returns the probabilities of the trained columns and each row's
-    probability of its own class (of the frozen mass where ``y_rows == -1``).
+    The gradient is ``(n_neurons + 1, n_classes)``, the intercepts' in its last
+    row (see :meth:`_Codes.gradient`), added to ``out`` where given. The
+    softmax normalisation of each row is folded into its weight, so the
+    ``(n_rows, n_classes)`` array is swept as few times as possible; with a
+    frozen mass ``fixed`` (see :func:`train_softmax_layer`) it joins each row's
+    normaliser, and rows of frozen classes (``y == -1``) take their own
+    probability from it.
     """
-    peak = np.maximum(logits.max(axis=1), fixed)
-    logits -= peak[:, None]
-    np.exp(logits, out=logits)
-    rest = np.exp(fixed - peak)
-    total = logits.sum(axis=1) + rest
-    logits /= total[:, None]
-    own = np.where(y_rows >= 0, logits[np.arange(len(y_rows)), y_rows], rest / total)
-    return logits, own
+    expd, total, rest = _shifted_exp(O_rows, W, b, fixed)
+    own_column = expd[np.arange(len(y_rows)), y_rows]
+    own = own_column if fixed is None else np.where(y_rows >= 0, own_column, rest)
+    own = own / total
+    loss = scale * float(-(w_rows * np.log(own + 1e-12)).sum())
+    row_weight = ((scale * w_rows) / total).astype(np.float32)
+    return O_rows.gradient(expd, out, row_weight), loss
+
+
+def _shifted_exp(O_rows, W, b, fixed=None):
+    """``exp(O W + b - peak)`` of each row, its row sums, and ``exp(fixed - peak)``.
+
+    ``peak`` is each row's largest logit (or its frozen log-mass ``fixed``,
+    where larger), so nothing overflows; ``total`` includes the frozen mass
+    ``rest`` (None without one).
+    """
+    expd = O_rows.logits(W, b)
+    peak = expd.max(axis=1)
+    if fixed is not None:
+        peak = np.maximum(peak, fixed)
+    expd -= peak[:, None]
+    np.exp(expd, out=expd)
+    total = expd.sum(axis=1)
+    rest = None
+    if fixed is not None:
+        rest = np.exp(fixed - peak)
+        total += rest
+    return expd, total, rest
 
 
 def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, fixed=None):
+    O = _as_codes(O)
     n_samples = len(O)
-    target_W, target_b = _target_part(O, y_index, sample_weight / n_samples, n_classes)
+    target_W, target_b = _target_part(O.values, y_index, sample_weight / n_samples, n_classes)
     n_blocks = -(-n_samples // softmax_rows)
     pending = []  # blocks of the current pass over the samples, one per step
 
+    # the blocks of rows of an exact step, their codes packed once for every step
+    blocks = [O] if n_samples <= _BLOCK_ROWS else [
+        O[lo : lo + _BLOCK_ROWS] for lo in range(0, n_samples, _BLOCK_ROWS)
+    ]
+
     def exact_steps(W, b):
         grad_W, grad_b, loss = _blocked_softmax_part(
-            O, y_index, sample_weight, np.arange(n_samples), W, b, 1.0 / n_samples, fixed
+            blocks, y_index, sample_weight, W, b, 1.0 / n_samples, fixed
         )
         yield grad_W - target_W, grad_b - target_b, loss
 
@@ -252,7 +330,9 @@ def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, f
             None if fixed is None else fixed[rows],
         )
         own[rows] = own_rows  # exact where the block knows it
-        own_W, own_b = _target_part(O, y_index, own * sample_weight / n_samples, n_classes)
+        own_W, own_b = _target_part(
+            O.values, y_index, own * sample_weight / n_samples, n_classes
+        )
         cross_W += own_W
         cross_W -= target_W
         yield cross_W, cross_b + own_b - target_b, loss
@@ -271,28 +351,19 @@ def _cross_part(O_rows, y_rows, w_rows, W, b, fixed=None):
     row's normaliser, and rows of frozen classes (``y == -1``) have no own
     column to leave out.
     """
-    expd = O_rows @ W
-    expd += b
-    peak = expd.max(axis=1)
-    if fixed is not None:
-        peak = np.maximum(peak, fixed)
-    expd -= peak[:, None]
-    np.exp(expd, out=expd)
+    expd, total, rest = _shifted_exp(O_rows, W, b, fixed)
     r = np.arange(len(y_rows))
-    total = expd.sum(axis=1)
     if fixed is None:
         own = expd[r, y_rows] / total
         expd[r, y_rows] = 0.0
     else:
-        rest = np.exp(fixed - peak)
-        total += rest
         own = np.where(y_rows >= 0, expd[r, y_rows], rest) / total
         known = y_rows >= 0
         expd[r[known], y_rows[known]] = 0.0
     loss = float(-(w_rows * np.log(own + 1e-12)).sum()) / len(y_rows)
     row_weight = (w_rows / (len(y_rows) * total)).astype(np.float32)
-    grad_W = (O_rows * row_weight[:, None]).T @ expd
-    return grad_W, row_weight @ expd, own.astype(np.float32), loss
+    grad = O_rows.gradient(expd, row_weight=row_weight)
+    return grad[:-1], grad[-1], own.astype(np.float32), loss
 
 
 def _own_class_proba(O, y_index, W, b, rng, fixed=None):
@@ -338,7 +409,7 @@ def log_normaliser(O, y_index, W, b, rng):
     >>> np.exp(log_normaliser(O, np.array([0, 1]), W, b, np.random.RandomState(0)))
     array([6., 6.])
     """
-    own_logit, others = _own_and_other_logits(O, y_index, W, b, rng)
+    own_logit, others = _own_and_other_logits(_as_codes(O), y_index, W, b, rng)
     return np.logaddexp(own_logit, others)
 
 
@@ -417,8 +488,8 @@ def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     drawn = np.sort(rng.permutation(n_classes)[:_NORMALISER_CLASSES])
     known = y_index >= 0
     y_known = y_index if fixed is None else np.where(known, y_index, 0)
-    own_logit = np.einsum("ij,ji->i", O, W[:, y_known]) + b[y_known]
-    logits = O @ W[:, drawn] + b[drawn]
+    own_logit = np.einsum("ij,ji->i", O.values, W[:, y_known]) + b[y_known]
+    logits = O.logits(W[:, drawn], b[drawn])
     is_own = y_index[:, None] == drawn
     logits[is_own] = -np.inf
     n_others = len(drawn) - is_own.sum(axis=1)
@@ -432,31 +503,27 @@ def _own_and_other_logits(O, y_index, W, b, rng, fixed=None):
     return own_logit, others
 
 
-def _blocked_softmax_part(O, y_index, sample_weight, rows, W, b, scale, fixed=None):
-    """:func:`_softmax_part` of ``rows``, at most ``_BLOCK_ROWS`` rows at a time.
+def _blocked_softmax_part(blocks, y_index, sample_weight, W, b, scale, fixed=None):
+    """:func:`_softmax_part` of all rows, taken in ``blocks`` of consecutive rows.
 
     The probabilities of a block are ``(block, n_classes)``, never
     ``(n_samples, n_classes)``, so an exact gradient over many places needs no
-    quadratic temporary.
+    quadratic temporary; the blocks' gradients add into one array.
     """
-    if len(rows) <= _BLOCK_ROWS:
-        rows = slice(None) if len(rows) == len(O) else rows
-        return _softmax_part(
-            O[rows], y_index[rows], sample_weight[rows], W, b, scale,
-            None if fixed is None else fixed[rows],
+    grad, loss, lo = None, 0.0, 0
+    for block in blocks:
+        rows = slice(lo, lo + len(block))
+        lo += len(block)
+        grad, part = _softmax_part(
+            block, y_index[rows], sample_weight[rows], W, b, scale,
+            None if fixed is None else fixed[rows], out=grad,
         )
-    grad_W, grad_b, loss = 0.0, 0.0, 0.0
-    for lo in range(0, len(rows), _BLOCK_ROWS):
-        block = rows[lo : lo + _BLOCK_ROWS]
-        part = _softmax_part(
-            O[block], y_index[block], sample_weight[block], W, b, scale,
-            None if fixed is None else fixed[block],
-        )
-        grad_W, grad_b, loss = grad_W + part[0], grad_b + part[1], loss + part[2]
-    return grad_W, grad_b, loss
+        loss += part
+    return grad[:-1], grad[-1], loss
 
 
 def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
+    O = _as_codes(O)
     n_samples = len(O)
     batch = min(batch_size, n_samples)
 
@@ -466,10 +533,11 @@ def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
             idx = order[start : start + batch]
             yb, wb = y_index[idx], sample_weight[idx]
             scale = 1.0 / len(idx)
-            grad_W, grad_b, loss = _softmax_part(
+            grad, loss = _softmax_part(
                 O[idx], yb, wb, W, b, scale, None if fixed is None else fixed[idx]
             )
-            target_W, target_b = _target_part(O[idx], yb, scale * wb, W.shape[1])
+            grad_W, grad_b = grad[:-1], grad[-1]
+            target_W, target_b = _target_part(O.values[idx], yb, scale * wb, W.shape[1])
             yield grad_W - target_W, grad_b - target_b, loss * len(idx) / n_samples
 
     return steps
