@@ -68,7 +68,7 @@ from joblib import Memory
 from _common import evaluate, header, load_dataset, markdown_table, mean_std_rows
 from skdroso import RegionDrosoEnsemble, VotingDrosoEnsemble
 from skdroso._region import region_boxes
-from skdroso._bench import model_size, ms_per_frame
+from skdroso._bench import model_size
 from skdroso.datasets import make_traversals
 from skdroso.datasets._synthetic import CONDITION_PRESETS
 from skdroso.preprocessing import ImagePreprocessor
