@@ -63,15 +63,17 @@ class _Codes:
     sparse target part and the own logits.
     """
 
-    def __init__(self, values):
+    def __init__(self, values, packed=None):
         self.values = values
-        self._packed = self._packed_T = None
+        self._packed = packed  # pack_codes(values), packed rows are rows of it
+        self._packed_T = None
 
     def __len__(self):
         return len(self.values)
 
     def __getitem__(self, rows):
-        return _Codes(self.values[rows])
+        packed = None if self._packed is None else self._packed[rows]
+        return _Codes(self.values[rows], packed)
 
     def logits(self, W, b):
         if self._packed is None:
@@ -97,8 +99,9 @@ def _as_codes(O):
     # C order whatever the codes' layout (the numpy projection returns them
     # transposed): einsum's sums of the own logits depend on it
     O = np.ascontiguousarray(O, dtype=np.float32)
-    pack_codes(O)  # refuses codes that are not binary, before any work
-    return _Codes(O)
+    # packed once: refuses codes that are not binary before any work, and
+    # every block of rows takes its packed rows from it
+    return _Codes(O, pack_codes(O))
 
 
 def _init_layer(n_neurons, n_classes, rng):
