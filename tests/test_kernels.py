@@ -931,3 +931,130 @@ def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
     child.join(60)
     assert child.exitcode == 0, "the child hung or failed"
     assert queue.get(timeout=5)
+
+
+# ---- the multi-candidate vote ----
+
+
+def _candidate_scores(rng, shape, ties):
+    if ties:
+        # equal scores: the candidates must be the lowest of the tied places
+        return rng.integers(0, 3, shape).astype(np.float32) / 4
+    return rng.dirichlet(np.ones(shape[2]), shape[:2]).astype(np.float32)
+
+
+def _assert_same_bits(fast, reference):
+    assert fast.dtype == reference.dtype == np.float32
+    np.testing.assert_array_equal(fast, reference)
+    assert fast.tobytes() == reference.tobytes()  # the signs of zeros too
+
+
+@needs_kernels
+@settings(max_examples=120, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_members=st.integers(1, 20),
+    n_queries=st.integers(0, 4),
+    n_places=st.integers(1, 40),
+    r=st.one_of(st.integers(0, 45), st.just(10**6)),
+    n_candidates=st.integers(1, 45),
+    ties=st.booleans(),
+)
+def test_compiled_candidate_vote_is_the_reference(
+    seed, n_members, n_queries, n_places, r, n_candidates, ties
+):
+    rng = np.random.default_rng(seed)
+    scores = _candidate_scores(rng, (n_members, n_queries, n_places), ties)
+    f = kernels.candidate_vote(scores, r, n_candidates)
+    _assert_same_bits(f, numpy_reference(kernels.candidate_vote, scores, r, n_candidates))
+
+
+def _plain_candidate_vote(scores, r, n_candidates):
+    # the formula with plain loops, float64: coverage of each place times its score
+    n_members, n_queries, n_places = scores.shape
+    f = np.zeros((n_queries, n_places))
+    for d in range(n_members):
+        for q in range(n_queries):
+            s = [float(v) for v in scores[d, q]]
+            order = sorted(range(n_places), key=lambda i: (-s[i], i))[:n_candidates]
+            for j, p in enumerate(order):
+                for i in range(max(0, p - r), min(n_places - 1, p + r) + 1):
+                    f[q, i] += s[i] / (j + 1)
+    return f
+
+
+@needs_kernels
+@pytest.mark.parametrize("r", [0, 1, 7, 298, 299, 10**6])
+@pytest.mark.parametrize("n_candidates", [2, 3, 10, 300, 301])
+def test_compiled_candidate_vote_blocks_members_like_the_reference(r, n_candidates):
+    # float sums depend on their order: 20 members span three blocks of 8, the
+    # scores span 16 orders of magnitude; candidates at both ends of the
+    # route open windows clipped to it; 300 or more candidates are all places
+    rng = np.random.default_rng(r + n_candidates)
+    scale = 10.0 ** rng.integers(-8, 8, (20, 1, 1))
+    scores = (rng.random((20, 3, 300)) * scale).astype(np.float32)
+    scores[:5, :, 0] = 20.0  # first candidates at the first place
+    scores[5:10, :, -1] = 20.0  # and at the last
+    scores[10:12, :, -2:] = 19.0  # tied second and third candidates at the end
+    assert 20 > 2 * _MEMBER_BLOCK
+    f = kernels.candidate_vote(scores, r, n_candidates)
+    _assert_same_bits(f, numpy_reference(kernels.candidate_vote, scores, r, n_candidates))
+    if n_candidates <= 10:  # the plain loops over every place of 300 windows take seconds
+        np.testing.assert_allclose(f, _plain_candidate_vote(scores, r, n_candidates), rtol=1e-5)
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_places", [2, 3, 9])
+def test_compiled_candidate_vote_of_few_places_is_the_reference(n_places):
+    # short rows: the reference's sums over members must still be member by member
+    rng = np.random.default_rng(n_places)
+    scale = 10.0 ** rng.integers(-6, 6, (17, 1, 1))
+    scores = (rng.random((17, 2, n_places)) * scale).astype(np.float32)
+    for r, n in [(0, 2), (1, 2), (0, n_places), (10**6, n_places)]:
+        f = kernels.candidate_vote(scores, r, n)
+        _assert_same_bits(f, numpy_reference(kernels.candidate_vote, scores, r, n))
+        np.testing.assert_allclose(f, _plain_candidate_vote(scores, r, n), rtol=1e-5)
+
+
+@needs_kernels
+def test_compiled_candidate_vote_of_non_finite_scores_is_the_reference():
+    # not softmax scores, but the same answer: a NaN is every argmax's first
+    # choice, -inf ties with the masked places, 0 * NaN is NaN
+    rng = np.random.default_rng(0)
+    scores = rng.random((10, 2, 12), dtype=np.float32)
+    scores[1, 0, 3] = scores[2, 1, [4, 9]] = np.nan
+    scores[3, 0, :] = -np.inf
+    scores[4, 1, 5:] = -np.inf
+    for r, n in [(0, 3), (2, 3), (1, 12)]:
+        f = kernels.candidate_vote(scores, r, n)
+        np.testing.assert_array_equal(f, numpy_reference(kernels.candidate_vote, scores, r, n))
+
+
+def test_candidate_vote_of_one_candidate_is_the_range_vote():
+    rng = np.random.default_rng(1)
+    scores = _candidate_scores(rng, (11, 3, 30), ties=False)
+    for r in (0, 4, 10**6):
+        np.testing.assert_array_equal(kernels.candidate_vote(scores, r, 1), range_vote(scores, r))
+    one_place = _candidate_scores(rng, (11, 3, 1), ties=False)
+    np.testing.assert_array_equal(kernels.candidate_vote(one_place, 0, 5),
+                                  range_vote(one_place, 0))
+
+
+@needs_kernels
+def test_raw_candidate_vote_checks_its_input():
+    from skdroso._core import _ckernels
+
+    scores, weights, f = np.zeros(12, np.float32), np.ones(1, np.float32), np.zeros(6, np.float32)
+    _ckernels.candidate_votes(scores, 2, 1, 6, 1, 2, weights, 8, f)
+    with pytest.raises(ValueError, match="scores has 48 bytes, expected 72"):
+        _ckernels.candidate_votes(scores, 3, 1, 6, 1, 2, weights, 8, f)
+    with pytest.raises(ValueError, match="weights has 4 bytes, expected 8"):
+        _ckernels.candidate_votes(scores, 2, 1, 6, 1, 3, weights, 8, f)
+    with pytest.raises(ValueError, match="f has"):
+        _ckernels.candidate_votes(scores, 2, 1, 6, 1, 2, weights, 8, f[:5])
+    for r, n, block in [(-1, 2, 8), (1, 1, 8), (1, 7, 8), (1, 2, 0)]:
+        with pytest.raises(ValueError, match="2 <= n_candidates <= n_places"):
+            _ckernels.candidate_votes(scores, 2, 1, 6, r, n, np.ones(max(n - 1, 0), np.float32),
+                                      block, f)
+    with pytest.raises(TypeError):
+        _ckernels.candidate_votes(scores, 2, 1, 6, 1, 2, weights, 8, f.tobytes())  # read-only f

@@ -1271,6 +1271,126 @@ static PyObject *py_adam_update(PyObject *self, PyObject *args)
 
 /* ---- end of the wrappers of the training products ---- */
 
+/* ---- the multi-candidate vote (skdroso._core.kernels.candidate_vote) ---- */
+
+/* f[q, :] += the candidates after the first of every member of `scores`
+ * (n_members x n_queries x n_places), in the order of
+ * skdroso._core.kernels._candidate_votes_numpy: for each block of
+ * member_block members, each member's j-th best place (j = 2..n_candidates,
+ * lowest index on ties: numpy's argmax of the row with the earlier
+ * candidates set to -inf, NaN first as numpy's) opens the window [place - r,
+ * place + r] clipped to the route; a place's coverage adds weights[j - 2]
+ * for each window holding it, in the order j, from 0.0f; the block's sum
+ * starts as the first member's coverage * score and adds the others' member
+ * after member; then f += the block's sum. Every place is visited (a
+ * coverage of 0 times a NaN score is NaN, as in numpy). `block` holds
+ * n_queries * n_places floats of scratch, `rest` and `coverage` n_places
+ * each. */
+/* row_argmax of a[0..n) (the first maximum, or the first NaN) in two passes
+ * that the compiler vectorises: the maximum, then the lowest index holding
+ * it (a min-reduction of indices, without row_argmax's early exit, whose
+ * scalar scan cost as much as the rest of the vote). */
+SKD_INLINE Py_ssize_t first_argmax(const float *a, Py_ssize_t n)
+{
+    if (n > INT32_MAX) {
+        return row_argmax(a, n);
+    }
+    float peak = row_max(a, n);
+    int32_t first = (int32_t)n, m = (int32_t)n;
+    if (peak != peak) {
+        for (int32_t i = 0; i < m; i++) {
+            int32_t at = a[i] != a[i] ? i : m;
+            first = at < first ? at : first;
+        }
+    } else {
+        for (int32_t i = 0; i < m; i++) {
+            int32_t at = a[i] == peak ? i : m; /* -0 == +0: the first of either */
+            first = at < first ? at : first;
+        }
+    }
+    return first;
+}
+
+SKD_CLONES
+static void candidate_votes(const float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
+                            Py_ssize_t n_places, Py_ssize_t r, Py_ssize_t n_candidates,
+                            const float *weights, Py_ssize_t member_block, float *f,
+                            float *block, float *rest, float *coverage)
+{
+    for (Py_ssize_t lo = 0; lo < n_members; lo += member_block) {
+        Py_ssize_t hi = n_members - lo > member_block ? lo + member_block : n_members;
+        for (Py_ssize_t d = lo; d < hi; d++) {
+            for (Py_ssize_t q = 0; q < n_queries; q++) {
+                const float *s = scores + (d * n_queries + q) * n_places;
+                float *b = block + q * n_places;
+                memcpy(rest, s, (size_t)n_places * sizeof(float));
+                memset(coverage, 0, (size_t)n_places * sizeof(float));
+                Py_ssize_t place = first_argmax(rest, n_places);
+                for (Py_ssize_t j = 1; j < n_candidates; j++) {
+                    rest[place] = -INFINITY;
+                    place = first_argmax(rest, n_places);
+                    Py_ssize_t first = place - r > 0 ? place - r : 0;
+                    Py_ssize_t last = place + r < n_places - 1 ? place + r : n_places - 1;
+                    float w = weights[j - 1];
+                    for (Py_ssize_t i = first; i <= last; i++) {
+                        coverage[i] += w;
+                    }
+                }
+                if (d == lo) {
+                    for (Py_ssize_t i = 0; i < n_places; i++) {
+                        b[i] = coverage[i] * s[i];
+                    }
+                } else {
+                    for (Py_ssize_t i = 0; i < n_places; i++) {
+                        b[i] += coverage[i] * s[i];
+                    }
+                }
+            }
+        }
+        for (Py_ssize_t i = 0; i < n_queries * n_places; i++) {
+            f[i] += block[i];
+        }
+    }
+}
+
+/* Parse (scores, n_members, n_queries, n_places, r, n_candidates, weights,
+ * member_block, f) and add the candidates' votes into f. */
+static PyObject *py_candidate_votes(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 3};
+    Py_buffer *scores = &call.args[0].view, *weights = &call.args[1].view, *f = &call.args[2].view;
+    Py_ssize_t n_members, n_queries, n_places, r, n_candidates, member_block;
+    if (!PyArg_ParseTuple(args, "y*nnnnny*nw*", scores, &n_members, &n_queries, &n_places, &r,
+                          &n_candidates, weights, &member_block, f)) {
+        return NULL;
+    }
+    expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
+    expect(&call, 1, "weights", n_candidates - 1, sizeof(float));
+    expect(&call, 2, "f", n_queries * n_places, sizeof(float));
+    if (n_places < 1 || r < 0 || n_candidates < 2 || n_candidates > n_places ||
+        member_block < 1) {
+        PyErr_SetString(PyExc_ValueError,
+                        "need n_places >= 1, r >= 0, 2 <= n_candidates <= n_places,"
+                        " member_block >= 1");
+        return finish(&call, 0);
+    }
+    if (r > n_places) { /* the whole route; place + r cannot overflow */
+        r = n_places;
+    }
+    Py_ssize_t n_block = n_queries * n_places;
+    if (prepare(&call, (n_block + 2 * n_places) * (Py_ssize_t)sizeof(float)) < 0) {
+        return finish(&call, 0);
+    }
+    float *block = call.scratch;
+    Py_BEGIN_ALLOW_THREADS
+    candidate_votes(scores->buf, n_members, n_queries, n_places, r, n_candidates, weights->buf,
+                    member_block, f->buf, block, block + n_block, block + n_block + n_places);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* ---- end of the multi-candidate vote ---- */
+
 static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
@@ -1309,6 +1429,10 @@ static PyMethodDef methods[] = {
      " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
     {"adam_update", py_adam_update, METH_VARARGS,
      "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
+    {"candidate_votes", py_candidate_votes, METH_VARARGS,
+     "candidate_votes(scores, n_members, n_queries, n_places, r, n_candidates, weights,"
+     " member_block, f): adds every member's candidates after the first, each with its window"
+     " and weight, into f (the multi-candidate vote less the range vote)."},
     {NULL, NULL, 0, NULL},
 };
 

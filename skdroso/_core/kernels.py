@@ -19,6 +19,8 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   numpy's ``exp``, ``normalise_rows``;
 - :func:`softmax_vote`, :func:`streamed_softmax_vote`: the softmax, then
   :func:`range_vote`; ``shift_rows``, numpy's ``exp``, ``normalise_vote_members``;
+- :func:`candidate_vote` (each member's ``n`` best places, each with its
+  window): :func:`range_vote`, then ``_candidate_votes_numpy``; ``candidate_votes``;
 - :func:`binary_product` (the trainer's two products on binary codes, packed
   by :func:`pack_codes`): ``_binary_product_numpy``; ``binary_product``
   (an AVX-512 loop where the processor has it, a portable loop elsewhere);
@@ -752,6 +754,167 @@ def _range_vote_numpy(scores, r, unbounded):
         np.multiply(scores[block], inside[:m], out=kept[:m])
         f += kept[:m].sum(axis=0)
     return f
+
+
+# ---- the multi-candidate vote (each member's n best places, each with its window) ----
+
+
+def candidate_weights(n_candidates):
+    """Weights ``w_j = 1 / j`` of a member's ``j``-th best place, ``j = 1..n``.
+
+    Parameters
+    ----------
+    n_candidates : int
+        Number of places each member votes for.
+
+    Returns
+    -------
+    w : ndarray of shape (n_candidates,), float64
+
+    Examples
+    --------
+    >>> from skdroso._core.kernels import candidate_weights
+    >>> candidate_weights(3).tolist()
+    [1.0, 0.5, 0.3333333333333333]
+    """
+    return 1.0 / np.arange(1, n_candidates + 1)
+
+
+def top_candidates(scores, n_candidates):
+    """Each member's ``n_candidates`` best places, best first, lowest index on ties.
+
+    Parameters
+    ----------
+    scores : ndarray of shape (n_members, n_queries, n_places)
+    n_candidates : int
+        At most ``n_places``.
+
+    Returns
+    -------
+    places : ndarray of shape (n_members, n_queries, n_candidates), intp
+        ``places[..., 0]`` is ``argmax`` of the scores.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import top_candidates
+    >>> top_candidates(np.array([[[0.2, 0.5, 0.2, 0.1]]]), 3).tolist()
+    [[[1, 0, 2]]]
+    """
+    best = np.argmax(scores, axis=2)[..., None]
+    if n_candidates == 1:
+        return best
+    # n passes of argmax, each best place masked out for the next: argmax takes
+    # the first of tied places, so ties go to the lower place (no full sort)
+    places = np.empty(scores.shape[:2] + (n_candidates,), dtype=np.intp)
+    places[..., :1] = best
+    rest = scores.copy()  # scores are probabilities: -inf lies below every one
+    for j in range(1, n_candidates):
+        np.put_along_axis(rest, places[..., j - 1 : j], -np.inf, axis=2)
+        places[..., j : j + 1] = np.argmax(rest, axis=2)[..., None]
+    return places
+
+
+def candidate_vote(scores, r, n_candidates=1):
+    """The range vote generalised to each member's ``n_candidates`` best places.
+
+    Member ``d``'s ``j``-th best place ``p^d_j`` (``j = 1..n``, lowest index
+    on ties) opens its own window ``W^d_j = [p^d_j - r, p^d_j + r]`` (clipped
+    to the route) with weight ``w_j = 1 / j``::
+
+        c^d_i = sum_j w_j [i in W^d_j]      (coverage of place i)
+        v^d_i = c^d_i s^d_i,                f = sum_d v^d
+
+    that is, ``f`` is the weighted sum of ``n`` range votes, the ``j``-th
+    centred on every member's ``j``-th best place. With ``n = 1`` it is the
+    paper's vote, computed by :func:`range_vote` (the same bits). Properties:
+    ``f`` is at least the paper's vote and at most ``(w_1 + ... + w_n)`` times
+    the unbounded soft vote, place by place; a place near several of a
+    member's candidates collects that member's score once per window, so
+    agreement between a member's candidates counts.
+
+    The arithmetic, in this order (its definition: the numpy reference and
+    the compiled loop ``candidate_votes`` make these float operations):
+    ``f`` starts as :func:`range_vote` (the first candidates, ``w_1 = 1``);
+    then, a block of ``_MEMBER_BLOCK`` members at a time, each member's
+    coverage by its other candidates adds ``w_2, w_3, ...`` in that order
+    from 0, is multiplied by its scores, the block's products are summed
+    member after member from the first, and the block's sum is added to
+    ``f``. A query's ``f`` never depends on the rest of the batch.
+
+    Parameters
+    ----------
+    scores : ndarray of shape (n_members, n_queries, n_places)
+        Softmax scores ``s^d``.
+    r : int
+        Window half-width in places, at least 0.
+    n_candidates : int, default=1
+        Places each member votes for; more than ``n_places`` means all.
+
+    Returns
+    -------
+    f : ndarray of shape (n_queries, n_places), in the dtype of ``scores``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import candidate_vote
+    >>> scores = np.array([[[0.1, 0.6, 0.2, 0.1]],
+    ...                    [[0.0, 0.1, 0.1, 0.8]]])
+    >>> candidate_vote(scores, r=0, n_candidates=1)
+    array([[0. , 0.6, 0. , 0.8]])
+    >>> candidate_vote(scores, r=0, n_candidates=2)
+    array([[0.  , 0.65, 0.1 , 0.8 ]])
+    """
+    n_members, n_queries, n_places = scores.shape
+    n_candidates = min(int(n_candidates), n_places)
+    f = range_vote(scores, r)
+    if n_candidates <= 1 or n_places == 0 or n_members == 0:
+        return f
+    r = min(r, n_places)  # a wider window changes nothing; place + r cannot overflow
+    weights = candidate_weights(n_candidates)[1:].astype(scores.dtype)
+    if not (compiled() and scores.dtype == np.float32):
+        return _candidate_votes_numpy(scores, r, weights, f)
+    _ckernels.candidate_votes(np.ascontiguousarray(scores), n_members, n_queries, n_places, r,
+                              n_candidates, weights, _MEMBER_BLOCK, f)
+    return f
+
+
+def _candidate_votes_numpy(scores, r, weights, f):
+    # the reference of the compiled candidate_votes: f += the other candidates'
+    # weighted windows, a block of members at a time. The temporaries (the
+    # scores masked for the next argmax, the coverage and its masks) are
+    # (block, n_queries, n_places), never copies of all the scores
+    # (skdroso._core.vote.candidate_vote_bytes counts them)
+    n_places = scores.shape[2]
+    for lo in range(0, len(scores), _MEMBER_BLOCK):
+        block = scores[lo : lo + _MEMBER_BLOCK]
+        places = top_candidates(block, len(weights) + 1)[..., 1:]
+        lower = np.maximum(places - r, 0)
+        upper = np.minimum(places + r, n_places - 1) + 1
+        coverage = _coverage(lower, upper, weights, n_places)
+        coverage *= block
+        f += np.add.reduce(coverage, axis=0)
+        del places, lower, upper, coverage  # freed before the next block's
+    return f
+
+
+def _coverage(lower, upper, weights, n_places):
+    """``c_i = sum_j w_j [lower_j <= i < upper_j]``, the weights added in order ``j``."""
+    place = np.arange(n_places)
+    shape = lower.shape[:2] + (n_places,)
+    coverage = np.zeros(shape, dtype=weights.dtype)
+    inside = np.empty(shape, dtype=bool)
+    above = np.empty(shape, dtype=bool)
+    for j in range(lower.shape[2]):
+        np.less(place, upper[..., j, None], out=inside)
+        np.greater_equal(place, lower[..., j, None], out=above)
+        inside &= above
+        np.add(coverage, weights[j], out=coverage, where=inside)
+    return coverage
+
+
+# ---- end of the multi-candidate vote ----
 
 
 # ---- training products on binary codes (the method of the Four Russians) ----
