@@ -24,7 +24,7 @@ from sklearn.utils.validation import _num_features
 from ._classifier import _BaseFlyClassifier
 from ._core.encoding import fly_projection_indices
 from ._ensemble import VotingDrosoEnsemble, _seeded_member
-from ._core.stack import FlyStack
+from ._core.stack import FlyStack, FlyStacks
 from ._core.vote import candidate_vote, candidate_vote_bytes, standardised_sum
 from ._utils.docstrings import fill_doc
 from ._utils.images import parallax_share
@@ -555,7 +555,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         )
 
     def _stack(self):
-        """The members' stacked inference (a :class:`_StackedGroups`), or None.
+        """The members' stacked inference (a :class:`~skdroso._core.stack.FlyStacks`), or None.
 
         Members with the same code size, connections and region size share
         one :class:`~skdroso._core.stack.FlyStack`, their projections mapped
@@ -586,12 +586,13 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
                 [members[k] for k in ks], indices, n_features=self.n_features_in_
             )
             stacks.append((np.array(ks), stack))
-        return _StackedGroups(stacks, len(members))
+        return FlyStacks(stacks, len(members))
 
-    def _region_scores(self, X):
+    def _region_scores(self, X, n_threads=1):
         """Every member's scores on its region of ``X``, (n_members, n_samples, n_classes)."""
-        if self._stack() is not None:
-            return super()._member_scores(X)
+        stacks = self._stack()
+        if stacks is not None:
+            return stacks.proba(X, n_threads)
         columns = self._member_columns()
         return np.stack(
             [
@@ -600,22 +601,28 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
             ]
         ).astype(np.float32, copy=False)
 
-    def _member_scores(self, X):
+    def _member_scores(self, X, n_threads=1):
         """Scores of every member at every query shift, shift by shift.
 
         Shape ``(n_shifts * n_members, n_samples, n_classes)``: row
         ``t * n_members + k`` is member ``k`` reading its region of the query
-        moved by ``query_shifts[t]`` pixels.
+        moved by ``query_shifts[t]`` pixels. ``n_threads``: as
+        :meth:`~skdroso._core.stack.FlyStacks.proba` (the same bits).
         """
         parts = [
-            self._region_scores(X if shift == 0 else X[:, shifted_view_columns(self.image_shape_, shift, self.shift_horizon)])
+            self._region_scores(
+                X if shift == 0
+                else X[:, shifted_view_columns(self.image_shape_, shift, self.shift_horizon)],
+                n_threads,
+            )
             for shift in self.query_shifts
         ]
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def _vote_rows(self, X, n_threads=1):
-        # one thread: the regions' members are scored stack by stack
-        scores = self._member_scores(X)
+        # the members' scores on up to two threads (FlyStacks.proba), then the
+        # compiled multi-candidate vote of each region
+        scores = self._member_scores(X, n_threads)
         r, n = self.vote_range_, self.n_candidates
         if self.region_norm is None:
             return candidate_vote(scores, r, n)
@@ -637,35 +644,3 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         if self.region_norm is None:
             return super()._vote_scale() * len(self.query_shifts)
         return float(len(self.regions_))  # decision_function: the mean standardised vote
-
-
-class _StackedGroups:
-    """Several :class:`~skdroso._core.stack.FlyStack` answering for all members, in order.
-
-    Parameters
-    ----------
-    groups : list of (ndarray of int, FlyStack)
-        The members of each stack (indices into the ensemble's members) and
-        the stack.
-    n_members : int
-        Members in all; every one is in exactly one group.
-    """
-
-    def __init__(self, groups, n_members):
-        self.groups = groups
-        self.n_members = n_members
-
-    @property
-    def compiled(self):
-        """Whether every group runs the compiled kernels."""
-        return all(stack.compiled for _, stack in self.groups)
-
-    def proba(self, X):
-        """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
-        if len(self.groups) == 1:
-            return self.groups[0][1].proba(X)
-        n_classes = self.groups[0][1].n_classes
-        scores = np.empty((self.n_members, len(X), n_classes), np.float32)
-        for members, stack in self.groups:
-            scores[members] = stack.proba(X)
-        return scores

@@ -424,3 +424,75 @@ def test_chunks_sized_by_what_the_vote_holds_give_the_same_votes(ensemble, route
     with config_context(working_memory=0.02):
         assert len(chunk_slices(len(query), row_bytes)) > 2
         np.testing.assert_array_equal(model.decision_function(query), expected)
+
+
+def _member_parts(model, monkeypatch):
+    """Record the (lo, hi) members each group's stack scores (monkeypatched)."""
+    parts = []
+    for _, stack in model._stack().groups:
+        real = stack._member_proba
+        monkeypatch.setattr(stack, "_member_proba",
+                            lambda X, members, real=real: parts.append(members) or real(X, members))
+    return parts
+
+
+@pytest.mark.parametrize("shifts", [(0,), (-2, 0, 3)])
+@pytest.mark.parametrize("region_norm", ["zscore", None])
+def test_two_threads_give_the_bits_of_one(ensemble, route, shifts, region_norm, monkeypatch):
+    # a large model shares one frame's members between two threads, half of
+    # every group's members each; more rows split the rows: the same bits
+    X, y, query = route
+    model = clone(ensemble).set_params(query_shifts=shifts, region_norm=region_norm).fit(X, y)
+    expected = model.decision_function(query[:5])
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    parts = _member_parts(model, monkeypatch)
+    model.set_params(n_jobs=2)
+    for i in range(2):
+        np.testing.assert_array_equal(model.decision_function(query[i : i + 1]), expected[i : i + 1])
+    sizes = [len(ks) for ks, _ in model._stack().groups]
+    halves = sorted(p for n in sizes for p in [(0, n // 2), (n // 2, n)] if p[0] < p[1])
+    assert sorted(parts) == sorted(halves * 2 * len(shifts))  # two frames
+    parts.clear()
+    np.testing.assert_array_equal(model.decision_function(query[:5]), expected)
+    assert sorted(parts) == sorted([(0, n) for n in sizes] * 2 * len(shifts))  # rows split
+    parts.clear()
+    model.set_params(n_jobs=None)
+    np.testing.assert_array_equal(model.decision_function(query[:1]), expected[:1])
+    assert sorted(parts) == sorted([(0, n) for n in sizes] * len(shifts))  # one thread
+
+
+def test_a_small_model_scores_a_frame_on_one_thread(ensemble, route, monkeypatch):
+    # below kernels._SPLIT_MIN_CONNECTIONS the hand-off would cost more than it saves
+    _, _, query = route
+    from skdroso._core.kernels import _SPLIT_MIN_CONNECTIONS
+
+    assert ensemble._stack().n_connections < _SPLIT_MIN_CONNECTIONS
+    parts = _member_parts(ensemble, monkeypatch)
+    model = ensemble.set_params(n_jobs=2)
+    try:
+        model.predict(query[:1])
+    finally:
+        ensemble.set_params(n_jobs=None)
+    assert sorted(parts) == sorted((0, len(ks)) for ks, _ in ensemble._stack().groups)
+
+
+def test_a_helper_without_a_core_leaves_its_half_to_the_caller(ensemble, route, monkeypatch):
+    from concurrent.futures import Future
+
+    class Busy:
+        def submit(self, function, *args):
+            return Future()  # pending for ever, so cancel() succeeds
+
+    _, _, query = route
+    expected = ensemble.decision_function(query[:3])
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    monkeypatch.setattr("skdroso._core.stack._worker", Busy)
+    stack = ensemble._stack()
+    for rows in (slice(0, 1), slice(0, 3)):
+        np.testing.assert_array_equal(stack.proba(query[rows], n_threads=2),
+                                      stack.proba(query[rows]))
+    ensemble.set_params(n_jobs=2)
+    try:
+        np.testing.assert_array_equal(ensemble.decision_function(query[:3]), expected)
+    finally:
+        ensemble.set_params(n_jobs=None)

@@ -261,3 +261,85 @@ class FlyStack:
         logits = self.logits(X)
         softmax(logits.reshape(-1, self.n_classes), copy=False)
         return logits
+
+
+class FlyStacks:
+    """Several :class:`FlyStack` answering for all members of an ensemble, in order.
+
+    An ensemble whose members do not share one code layout (a region
+    ensemble's members of regions of different sizes) keeps one stack per
+    layout; together they give every member's scores, as one stack does.
+
+    Parameters
+    ----------
+    groups : list of (ndarray of int, FlyStack)
+        The members of each stack (indices into the ensemble's members, in
+        the stack's order) and the stack.
+    n_members : int
+        Members in all; every one is in exactly one group.
+
+    Attributes
+    ----------
+    n_connections : int
+        Pixel connections of all the stacks' projections together.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso import DrosoNetClassifier
+    >>> from skdroso._core.stack import FlyStack, FlyStacks
+    >>> rng = np.random.RandomState(0)
+    >>> X, y = rng.rand(6, 20).astype(np.float32), np.arange(6)
+    >>> a = DrosoNetClassifier(n_neurons=16, random_state=0).fit(X, y)
+    >>> b = DrosoNetClassifier(n_neurons=32, random_state=1).fit(X, y)
+    >>> stacks = FlyStacks([(np.array([1]), FlyStack.from_classifiers([b])),
+    ...                     (np.array([0]), FlyStack.from_classifiers([a]))], 2)
+    >>> scores = stacks.proba(X[:2])
+    >>> scores.shape, bool(np.allclose(scores[0], a.predict_proba(X[:2])))
+    ((2, 2, 6), True)
+    """
+
+    def __init__(self, groups, n_members):
+        self.groups = groups
+        self.n_members = n_members
+        self.n_classes = groups[0][1].n_classes
+        self.n_connections = sum(stack._projection.n_connections for _, stack in groups)
+
+    @property
+    def compiled(self):
+        """Whether every group runs the compiled kernels."""
+        return all(stack.compiled for _, stack in self.groups)
+
+    def proba(self, X, n_threads=1):
+        """Softmax scores of every member, shape (n_members, n_samples, n_classes), float32.
+
+        The scores of :meth:`FlyStack.proba` of each group, the same bits
+        with any ``n_threads``: as :meth:`FlyStack.vote`, at most two
+        threads share the work, the rows split in two, or one row's members
+        (half of every group's on each thread) where the stacks are large (at
+        least ``kernels._SPLIT_MIN_CONNECTIONS`` connections together).
+        """
+        scores = np.empty((self.n_members, len(X), self.n_classes), np.float32)
+        int8 = all(stack._layers is not None for _, stack in self.groups)
+        if n_threads > 1 and int8 and len(X) > 1:
+            half = len(X) // 2
+            _shared(self._fill, (X[:half], scores[:, :half]), (X[half:], scores[:, half:]))
+        elif (n_threads > 1 and int8 and self.n_members > 1
+              and self.n_connections >= _SPLIT_MIN_CONNECTIONS):
+            _shared(self._fill, (X, scores, 0), (X, scores, 1))
+        else:
+            self._fill(X, scores)
+        return scores
+
+    def _fill(self, X, scores, half=None):
+        # scores[members] of every group; half 0 or 1: the first or second half
+        # of each group's members only (the work of one of two threads)
+        for members, stack in self.groups:
+            if stack._layers is None:
+                scores[members] = stack.proba(X)
+                continue
+            lo, hi = 0, len(members)
+            if half is not None:
+                lo, hi = (0, hi // 2) if half == 0 else (hi // 2, hi)
+            if lo < hi:
+                scores[members[lo:hi]] = stack._member_proba(X, (lo, hi))
