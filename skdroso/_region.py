@@ -601,23 +601,32 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
             ]
         ).astype(np.float32, copy=False)
 
+    def _view_columns(self):
+        # (n_shifts, n_features): the columns of X that make each query shift's view
+        return self._derived_value("views", lambda: np.stack([
+            shifted_view_columns(self.image_shape_, shift, self.shift_horizon)
+            for shift in self.query_shifts
+        ]))
+
     def _member_scores(self, X, n_threads=1):
         """Scores of every member at every query shift, shift by shift.
 
         Shape ``(n_shifts * n_members, n_samples, n_classes)``: row
         ``t * n_members + k`` is member ``k`` reading its region of the query
-        moved by ``query_shifts[t]`` pixels. ``n_threads``: as
-        :meth:`~skdroso._core.stack.FlyStacks.proba` (the same bits).
+        moved by ``query_shifts[t]`` pixels. The views of all shifts are
+        scored as one batch (a row's scores do not depend on the batch);
+        ``n_threads`` as :meth:`~skdroso._core.stack.FlyStacks.proba` (the
+        same bits).
         """
-        parts = [
-            self._region_scores(
-                X if shift == 0
-                else X[:, shifted_view_columns(self.image_shape_, shift, self.shift_horizon)],
-                n_threads,
-            )
-            for shift in self.query_shifts
-        ]
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+        if len(self.query_shifts) == 1 and self.query_shifts[0] == 0:
+            return self._region_scores(X, n_threads)
+        n_shifts, n_samples = len(self.query_shifts), len(X)
+        # shift-major rows: view t of query i is row t * n_samples + i
+        views = X[:, self._view_columns()].transpose(1, 0, 2).reshape(n_shifts * n_samples, -1)
+        scores = self._region_scores(views, n_threads)
+        n_members, n_classes = len(scores), scores.shape[2]
+        scores = scores.reshape(n_members, n_shifts, n_samples, n_classes).transpose(1, 0, 2, 3)
+        return np.ascontiguousarray(scores).reshape(n_shifts * n_members, n_samples, n_classes)
 
     def _vote_rows(self, X, n_threads=1):
         # the members' scores on up to two threads (FlyStacks.proba), then the

@@ -439,8 +439,9 @@ def _member_parts(model, monkeypatch):
 @pytest.mark.parametrize("shifts", [(0,), (-2, 0, 3)])
 @pytest.mark.parametrize("region_norm", ["zscore", None])
 def test_two_threads_give_the_bits_of_one(ensemble, route, shifts, region_norm, monkeypatch):
-    # a large model shares one frame's members between two threads, half of
-    # every group's members each; more rows split the rows: the same bits
+    # a large model shares one frame's members (all its shifted views, one
+    # batch) between two threads, half of every group's members each; more
+    # rows split the rows: the same bits
     X, y, query = route
     model = clone(ensemble).set_params(query_shifts=shifts, region_norm=region_norm).fit(X, y)
     expected = model.decision_function(query[:5])
@@ -451,14 +452,14 @@ def test_two_threads_give_the_bits_of_one(ensemble, route, shifts, region_norm, 
         np.testing.assert_array_equal(model.decision_function(query[i : i + 1]), expected[i : i + 1])
     sizes = [len(ks) for ks, _ in model._stack().groups]
     halves = sorted(p for n in sizes for p in [(0, n // 2), (n // 2, n)] if p[0] < p[1])
-    assert sorted(parts) == sorted(halves * 2 * len(shifts))  # two frames
+    assert sorted(parts) == sorted(halves * 2)  # two frames
     parts.clear()
     np.testing.assert_array_equal(model.decision_function(query[:5]), expected)
-    assert sorted(parts) == sorted([(0, n) for n in sizes] * 2 * len(shifts))  # rows split
+    assert sorted(parts) == sorted([(0, n) for n in sizes] * 2)  # the rows split in two
     parts.clear()
     model.set_params(n_jobs=None)
     np.testing.assert_array_equal(model.decision_function(query[:1]), expected[:1])
-    assert sorted(parts) == sorted([(0, n) for n in sizes] * len(shifts))  # one thread
+    assert sorted(parts) == sorted((0, n) for n in sizes)  # one thread
 
 
 def test_a_small_model_scores_a_frame_on_one_thread(ensemble, route, monkeypatch):

@@ -263,6 +263,11 @@ class FlyStack:
         return logits
 
 
+#: FlyStacks.proba: up to this many rows share their members between two
+#: threads rather than split the rows (3 rows would split 1 and 2).
+_SPLIT_MEMBERS_MAX_ROWS = 3
+
+
 class FlyStacks:
     """Several :class:`FlyStack` answering for all members of an ensemble, in order.
 
@@ -315,18 +320,21 @@ class FlyStacks:
 
         The scores of :meth:`FlyStack.proba` of each group, the same bits
         with any ``n_threads``: as :meth:`FlyStack.vote`, at most two
-        threads share the work, the rows split in two, or one row's members
-        (half of every group's on each thread) where the stacks are large (at
-        least ``kernels._SPLIT_MIN_CONNECTIONS`` connections together).
+        threads share the work: a few rows' members (half of every group's
+        on each thread) where the stacks are large (at least
+        ``kernels._SPLIT_MIN_CONNECTIONS`` connections together), else the
+        rows split in two. A few rows are up to ``_SPLIT_MEMBERS_MAX_ROWS``
+        (3: one frame, or the three shifted views of one frame, whose rows
+        would not split evenly).
         """
         scores = np.empty((self.n_members, len(X), self.n_classes), np.float32)
         int8 = all(stack._layers is not None for _, stack in self.groups)
-        if n_threads > 1 and int8 and len(X) > 1:
+        if (n_threads > 1 and int8 and len(X) <= _SPLIT_MEMBERS_MAX_ROWS and self.n_members > 1
+                and self.n_connections >= _SPLIT_MIN_CONNECTIONS):
+            _shared(self._fill, (X, scores, 0), (X, scores, 1))
+        elif n_threads > 1 and int8 and len(X) > 1:
             half = len(X) // 2
             _shared(self._fill, (X[:half], scores[:, :half]), (X[half:], scores[:, half:]))
-        elif (n_threads > 1 and int8 and self.n_members > 1
-              and self.n_connections >= _SPLIT_MIN_CONNECTIONS):
-            _shared(self._fill, (X, scores, 0), (X, scores, 1))
         else:
             self._fill(X, scores)
         return scores
