@@ -22,7 +22,9 @@ layouts and the largest member count costs a vote, not a fit.
 ``--lateral``: what region members buy under a lateral shift: the synthetic
 traversal with ``lateral`` 0, 4 and 8, ``VotingDrosoEnsemble`` against the
 default regions with as many members (``--per-region`` first value per
-region), both ``region_norm`` values; seeds ``--seeds``.
+region), both ``region_norm`` values, and (``--defaults``) the two library
+defaults, ``VotingDrosoEnsemble()`` and ``RegionDrosoEnsemble()``, and the
+candidate default with query views (``VIEWS_CANDIDATE``); seeds ``--seeds``.
 
 ``--views``: shifted views of the images, with the default members
 otherwise: ``train_shifts`` (every member also trained on its region of
@@ -42,16 +44,19 @@ the bands' overlap trades Nordland for Corridor.
 the seeds ``--seeds``, and the default members with ``region_norm=None``,
 with ``query_shifts=(-4, 0, 4)``, with ``query_shifts=(-8, 0, 8)`` moved
 with the ground's parallax (``shift_horizon=1/3``) and (``--candidates``) every
-``n_candidates`` of ``CANDIDATES`` (votes over the cached member fits).
+``n_candidates`` of ``CANDIDATES`` (votes over the cached member fits); and
+the candidate default ``VIEWS_CANDIDATE`` (``overlap=0.5``, 14 members per
+band, ``query_shifts=(-8, 0, 8)``, ``shift_horizon=1/3``; its own fits).
 
-``--resources``: time per frame and file size of ``RegionDrosoEnsemble()``
-and ``VotingDrosoEnsemble()`` in one run, on 1000 random places of 2048
-pixels (as bench_resources.py): ``--frames`` frames, one at a time, the two
-models in turn on each frame (both see the same load of a shared machine),
-``--repeats`` fits; medians over all frames.
+``--resources``: time per frame and file size of ``RegionDrosoEnsemble()``,
+the candidate default ``VIEWS_CANDIDATE`` and ``VotingDrosoEnsemble()`` in one run, on 1000 random places of 2048
+pixels (as bench_resources.py): ``--frames`` frames, one at a time, the
+models in turn on each frame (all see the same load of a shared machine),
+all with each ``n_jobs`` of ``--n-jobs`` (``None`` and 2), ``--repeats``
+fits; medians over all frames.
 
     python benchmarks/bench_region.py --sweep --seeds 0 1 2 3 4
-    python benchmarks/bench_region.py --lateral --seeds 0 1 2 3 4
+    python benchmarks/bench_region.py --lateral --defaults --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --views --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --overlaps --data corridor --seeds 0 1 2 3 4 5 6 7 8 9
     python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
@@ -94,6 +99,13 @@ KEYS = ("recall_at_1", "pr_auc_matches", "pr_auc_queries")
 LATERAL = 4
 SHIFTS = (-4, 0, 4)
 GROUND = 1 / 3  # the horizon of make_traversals' lateral condition
+#: the candidate default measured against the defaults (--final, --lateral
+#: --defaults, --resources): narrower bands, fewer members,
+#: every member also reading the query through views moved with the
+#: ground's parallax
+VIEWS_CANDIDATE = {"overlap": 0.5, "n_estimators_per_region": 14,
+                   "query_shifts": (-8, 0, 8), "shift_horizon": GROUND}
+VIEWS_CANDIDATE_LABEL = "overlap 0.5, 14 per region, (-8, 0, 8) ground"
 #: label -> parameters of the shifted views (the default members otherwise)
 VIEWS = {
     "none (the defaults)": {},
@@ -209,6 +221,14 @@ def lateral(args):
             lambda seed, region_norm=region_norm: RegionDrosoEnsemble(
                 n_estimators_per_region=members, region_norm=region_norm,
                 random_state=seed, n_jobs=2, memory=args.memory))
+    if args.defaults:
+        # the two library defaults, and the candidate default with query views
+        models["VotingDrosoEnsemble() (64)"] = lambda seed: VotingDrosoEnsemble(
+            random_state=seed, n_jobs=2)
+        models["RegionDrosoEnsemble()"] = lambda seed: RegionDrosoEnsemble(
+            random_state=seed, n_jobs=2, memory=args.memory)
+        models[VIEWS_CANDIDATE_LABEL] = lambda seed: RegionDrosoEnsemble(
+            random_state=seed, n_jobs=2, memory=args.memory, **VIEWS_CANDIDATE)
     rows = []
     for shift in (0, 4, 8):
         data = synthetic(shift)
@@ -280,7 +300,8 @@ def final(args, memory):
     variants = {"RegionDrosoEnsemble()": {}, "region_norm=None": {"region_norm": None},
                 f"query_shifts={SHIFTS}": {"query_shifts": SHIFTS},
                 "query_shifts=(-8, 0, 8), ground": {"query_shifts": (-8, 0, 8),
-                                                    "shift_horizon": GROUND}}
+                                                    "shift_horizon": GROUND},
+                VIEWS_CANDIDATE_LABEL: VIEWS_CANDIDATE}
     default = RegionDrosoEnsemble().n_candidates
     for n in CANDIDATES if args.candidates else ():
         if n != default:
@@ -309,9 +330,15 @@ def final(args, memory):
 
 
 def resources(args):
-    """Time per frame, interleaved frame by frame so that both models see the same load."""
-    labels = ("VotingDrosoEnsemble() (64 members)", "RegionDrosoEnsemble()")
-    times = {label: [] for label in labels}
+    """Time per frame, interleaved frame by frame so that both models see the same load.
+
+    Every ``--n-jobs`` setting (``None`` and 2 by default) times both models
+    with that ``n_jobs``, on the same fitted models and frames.
+    """
+    labels = ("VotingDrosoEnsemble() (64 members)", "RegionDrosoEnsemble()",
+              VIEWS_CANDIDATE_LABEL)
+    settings = [None if v == "None" else int(v) for v in args.n_jobs]
+    times = {(label, n): [] for label in labels for n in settings}
     sizes = {label: [] for label in labels}
     for repeat in range(args.repeats):
         rng = np.random.RandomState(repeat)
@@ -319,28 +346,36 @@ def resources(args):
         y = np.arange(1000)
         queries = (X + 0.1 * rng.rand(*X.shape)).astype(np.float32)
         models = [VotingDrosoEnsemble(random_state=repeat, n_jobs=2).fit(X, y),
-                  RegionDrosoEnsemble(random_state=repeat, n_jobs=2).fit(X, y)]
+                  RegionDrosoEnsemble(random_state=repeat, n_jobs=2).fit(X, y),
+                  RegionDrosoEnsemble(random_state=repeat, n_jobs=2,
+                                      **VIEWS_CANDIDATE).fit(X, y)]
         for label, model in zip(labels, models):
             model.predict(queries[:1])  # builds the stacks
             sizes[label].append(model_size(model)[0] / 1e6)
-        for i in range(args.frames):
-            for label, model in zip(labels, models):
-                start = time.perf_counter()
-                model.predict(queries[i : i + 1])
-                times[label].append(1e3 * (time.perf_counter() - start))
-        print(f"  repeat {repeat}: " + ", ".join(
-            f"{label} {np.median(times[label][-args.frames:]):.2f} ms" for label in labels),
-            flush=True)
-    table, base = [], None
-    for label, model in zip(labels, models):
-        ms, mb = float(np.median(times[label])), float(np.median(sizes[label]))
-        base = base or (ms, mb)
-        table.append({"method": label, "members": len(model.estimators_), "ms": ms, "mb": mb,
-                      "ms_ratio": ms / base[0], "mb_ratio": mb / base[1]})
+        for n_jobs in settings:
+            for model in models:
+                model.set_params(n_jobs=n_jobs)  # outside the timed calls
+            for i in range(args.frames):
+                for label, model in zip(labels, models):
+                    start = time.perf_counter()
+                    model.predict(queries[i : i + 1])
+                    times[label, n_jobs].append(1e3 * (time.perf_counter() - start))
+            print(f"  repeat {repeat}, n_jobs={n_jobs}: " + ", ".join(
+                f"{label} {np.median(times[label, n_jobs][-args.frames:]):.2f} ms"
+                for label in labels), flush=True)
+    table = []
+    for n_jobs in settings:
+        base = None
+        for label, model in zip(labels, models):
+            ms, mb = float(np.median(times[label, n_jobs])), float(np.median(sizes[label]))
+            base = base or (ms, mb)
+            table.append({"method": label, "n_jobs": str(n_jobs),
+                          "members": len(model.estimators_), "ms": ms, "mb": mb,
+                          "ms_ratio": ms / base[0], "mb_ratio": mb / base[1]})
     print()
     print(markdown_table(table, [
-        ("method", "method", ""), ("members", "members", "d"), ("ms", "ms/frame", ".2f"),
-        ("ms_ratio", "time vs 64", ".2f"), ("mb", "size (MB)", ".3f"),
+        ("method", "method", ""), ("n_jobs", "n_jobs", ""), ("members", "members", "d"),
+        ("ms", "ms/frame", ".2f"), ("ms_ratio", "time vs 64", ".2f"), ("mb", "size (MB)", ".3f"),
         ("mb_ratio", "size vs 64", ".2f"),
     ]))
 
@@ -369,6 +404,10 @@ def main():
                         help="--final: leave out VotingDrosoEnsemble()")
     parser.add_argument("--candidates", action="store_true",
                         help="--final: also the default members with every n_candidates")
+    parser.add_argument("--n-jobs", nargs="+", default=["None", "2"],
+                        help="--resources: the n_jobs settings timed (both models alike)")
+    parser.add_argument("--defaults", action="store_true",
+                        help="--lateral: also the library defaults of both ensembles")
     args = parser.parse_args()
     print(header())
     if args.sweep:
