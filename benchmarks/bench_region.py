@@ -55,12 +55,21 @@ models in turn on each frame (all see the same load of a shared machine),
 all with each ``n_jobs`` of ``--n-jobs`` (``None`` and 2), ``--repeats``
 fits; medians over all frames.
 
+``--stages``: where a region frame's time goes, stage by stage, for
+``RegionDrosoEnsemble()`` and ``VIEWS_CANDIDATE`` fitted as for
+``--resources``: the members' scores (``FlyStacks.proba``: projection,
+codes, logits and softmax of every member and view), the regions'
+multi-candidate votes (compiled, and the numpy reference in the same run),
+their standardised sum, and ``predict`` itself at ``n_jobs`` None and 2;
+medians of ``--frames`` frames.
+
     python benchmarks/bench_region.py --sweep --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --lateral --defaults --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --views --seeds 0 1 2 3 4
     python benchmarks/bench_region.py --overlaps --data corridor --seeds 0 1 2 3 4 5 6 7 8 9
     python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --resources --repeats 2
+    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --stages
 """
 
 import argparse
@@ -72,6 +81,8 @@ from joblib import Memory
 
 from _common import evaluate, header, load_dataset, markdown_table, mean_std_rows
 from skdroso import RegionDrosoEnsemble, VotingDrosoEnsemble
+from skdroso._core import kernels
+from skdroso._core.vote import candidate_vote, standardised_sum
 from skdroso._region import region_boxes
 from skdroso._bench import model_size
 from skdroso.datasets import make_traversals
@@ -380,6 +391,57 @@ def resources(args):
     ]))
 
 
+def _median_ms(function, frames):
+    """Median milliseconds of ``function(frame)`` over the rows of ``frames``, one at a time."""
+    times = []
+    for i in range(len(frames)):
+        start = time.perf_counter()
+        function(frames[i : i + 1])
+        times.append(1e3 * (time.perf_counter() - start))
+    return float(np.median(times))
+
+
+def stages(args):
+    """Where a region frame's time goes: scores, votes, standardised sum, predict."""
+    rng = np.random.RandomState(0)
+    X = rng.rand(1000, 2048).astype(np.float32)
+    queries = (X[: args.frames] + 0.1 * rng.rand(args.frames, 2048)).astype(np.float32)
+    rows = []
+    for label, params in (("RegionDrosoEnsemble()", {}),
+                          (VIEWS_CANDIDATE_LABEL, VIEWS_CANDIDATE)):
+        model = RegionDrosoEnsemble(random_state=0, n_jobs=2, **params).fit(X, np.arange(1000))
+        model.set_params(n_jobs=None)
+        model.predict(queries[:1])  # builds the stacks
+        regions = np.tile(model.member_regions_, len(model.query_shifts))
+        r, n = model.vote_range_, model.n_candidates
+        scores = model._member_scores(queries[:1])
+
+        def votes(_):
+            return [candidate_vote(scores[regions == g], r, n) for g in range(len(model.regions_))]
+
+        with kernels.backend("numpy"):
+            numpy_votes = _median_ms(votes, queries)
+        done = votes(None)
+        times = {
+            "members' scores (all views)": _median_ms(model._member_scores, queries),
+            "regions' votes, compiled": _median_ms(votes, queries),
+            "regions' votes, numpy reference": numpy_votes,
+            "standardised sum": _median_ms(lambda _: standardised_sum(done), queries),
+            "predict, n_jobs=None": _median_ms(model.predict, queries),
+        }
+        model.set_params(n_jobs=2)
+        times["predict, n_jobs=2"] = _median_ms(model.predict, queries)
+        total = times["predict, n_jobs=None"]
+        for stage, ms in times.items():
+            rows.append({"model": label, "stage": stage, "ms": ms, "share": ms / total})
+        print(f"  {label}: " + ", ".join(f"{k} {v:.3f}" for k, v in times.items()), flush=True)
+    print()
+    print(markdown_table(rows, [
+        ("model", "model", ""), ("stage", "stage", ""), ("ms", "ms/frame", ".3f"),
+        ("share", "of predict (n_jobs=None)", ".2f"),
+    ]))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group(required=True)
@@ -389,6 +451,7 @@ def main():
     mode.add_argument("--lateral", action="store_true")
     mode.add_argument("--views", action="store_true")
     mode.add_argument("--overlaps", action="store_true")
+    mode.add_argument("--stages", action="store_true")
     parser.add_argument("--data", nargs="+", default=["nordland", "corridor", "synthetic"],
                         choices=["nordland", "corridor", "synthetic"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
@@ -399,7 +462,7 @@ def main():
                         help="--overlaps: the labels of the rows to run (all by default)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--frames", type=int, default=300,
-                        help="--resources: frames timed per model and repeat")
+                        help="--resources, --stages: frames timed per model and repeat")
     parser.add_argument("--no-baseline", dest="baseline", action="store_false",
                         help="--final: leave out VotingDrosoEnsemble()")
     parser.add_argument("--candidates", action="store_true",
@@ -412,6 +475,8 @@ def main():
     print(header())
     if args.sweep:
         sweep(args)
+    elif args.stages:
+        stages(args)
     elif args.overlaps:
         overlaps(args)
     elif args.final or args.lateral or args.views:
