@@ -49,11 +49,13 @@ the candidate default ``VIEWS_CANDIDATE`` (``overlap=0.5``, 14 members per
 band, ``query_shifts=(-8, 0, 8)``, ``shift_horizon=1/3``; its own fits).
 
 ``--resources``: time per frame and file size of ``RegionDrosoEnsemble()``,
-the candidate default ``VIEWS_CANDIDATE`` and ``VotingDrosoEnsemble()`` in one run, on 1000 random places of 2048
-pixels (as bench_resources.py): ``--frames`` frames, one at a time, the
-models in turn on each frame (all see the same load of a shared machine),
-all with each ``n_jobs`` of ``--n-jobs`` (``None`` and 2), ``--repeats``
-fits; medians over all frames.
+the candidate default ``VIEWS_CANDIDATE`` and ``VotingDrosoEnsemble()`` in
+one run, on 1000 random places of 2048 pixels (as bench_resources.py):
+``--frames`` frames, one at a time, the models in turn on each frame (all
+see the same load of a shared machine), all with each ``n_jobs`` of
+``--n-jobs`` (``None`` and 2), ``--repeats`` fits; medians over all frames,
+and the time ratio the median of each frame's ratio to the 64-member
+ensemble's on the same frame.
 
 ``--stages``: where a region frame's time goes, stage by stage, for
 ``RegionDrosoEnsemble()`` and ``VIEWS_CANDIDATE`` fitted as for
@@ -376,17 +378,21 @@ def resources(args):
                 for label in labels), flush=True)
     table = []
     for n_jobs in settings:
-        base = None
+        base = np.array(times[labels[0], n_jobs])
         for label, model in zip(labels, models):
-            ms, mb = float(np.median(times[label, n_jobs])), float(np.median(sizes[label]))
-            base = base or (ms, mb)
+            frames, mb = np.array(times[label, n_jobs]), float(np.median(sizes[label]))
+            # the ratio of each frame to the 64-member ensemble's on the same
+            # frame (the two ran back to back): robust to the load changing
+            # between frames and repeats, where a ratio of medians is not
             table.append({"method": label, "n_jobs": str(n_jobs),
-                          "members": len(model.estimators_), "ms": ms, "mb": mb,
-                          "ms_ratio": ms / base[0], "mb_ratio": mb / base[1]})
+                          "members": len(model.estimators_), "ms": float(np.median(frames)),
+                          "mb": mb, "ms_ratio": float(np.median(frames / base)),
+                          "mb_ratio": mb / float(np.median(sizes[labels[0]]))})
     print()
     print(markdown_table(table, [
         ("method", "method", ""), ("n_jobs", "n_jobs", ""), ("members", "members", "d"),
-        ("ms", "ms/frame", ".2f"), ("ms_ratio", "time vs 64", ".2f"), ("mb", "size (MB)", ".3f"),
+        ("ms", "ms/frame", ".2f"), ("ms_ratio", "time vs 64 (paired)", ".2f"),
+        ("mb", "size (MB)", ".3f"),
         ("mb_ratio", "size vs 64", ".2f"),
     ]))
 
