@@ -288,8 +288,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         columns repeated; see ``shift_horizon``); each view votes as one more
         member. ``(-4, 0, 4)`` helps where the query is seen from a little
         to the side (the Corridor data) and costs where it is not
-        (Nordland), at three times the time per frame; see
-        :doc:`/user_guide/regions`.
+        (Nordland), every member evaluated once per view (the views of a
+        frame are scored as one batch); see :doc:`/user_guide/regions`.
 
     train_shifts : tuple of int, default=(0,)
         Horizontal offsets, in pixels, at which every member also trains on
@@ -314,7 +314,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         ``1/3`` is the ``lateral`` condition of
         :func:`~skdroso.datasets.make_traversals`. ``query_shifts=(-8, 0, 8)`` with
         ``shift_horizon=1/3`` raised recall@1 on Nordland and Corridor alike
-        (at three times the time per frame).
+        and lowered it on the synthetic traversal shifted sideways.
 
     vote_range : int, float or None, default=0.5
         Half-width ``r`` of each candidate's window, as in
@@ -329,6 +329,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         already trained.
 
     {n_jobs}
+        As for :class:`VotingDrosoEnsemble`, two or more let a large model
+        share one frame's members between two threads (the same bits).
 
     {random_state}
 
