@@ -456,6 +456,8 @@ def test_two_threads_give_the_bits_of_one(ensemble, route, shifts, region_norm, 
     parts.clear()
     np.testing.assert_array_equal(model.decision_function(query[:5]), expected)
     assert sorted(parts) == sorted([(0, n) for n in sizes] * 2)  # the rows split in two
+    model.set_params(n_jobs=8)  # at most two threads share the work
+    np.testing.assert_array_equal(model.decision_function(query[:1]), expected[:1])
     parts.clear()
     model.set_params(n_jobs=None)
     np.testing.assert_array_equal(model.decision_function(query[:1]), expected[:1])
