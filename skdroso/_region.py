@@ -644,8 +644,9 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
 
     def _vote_row_bytes(self):
         n_voters, n_classes = len(self.query_shifts) * len(self.estimators_), len(self.classes_)
-        # one more copy of the scores for joining the shifts' parts, one for
-        # taking each region's scores out
+        # one more copy of the scores for putting the views' scores in shift
+        # order (a copy only for several shifts), one for taking each
+        # region's scores out
         copies = (len(self.query_shifts) > 1) + (self.region_norm is not None)
         return candidate_vote_bytes(n_voters, n_classes, self.n_candidates) + (
             copies * 4 * n_voters * n_classes
