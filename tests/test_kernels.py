@@ -513,6 +513,65 @@ def test_compiled_softmax_vote_needs_writable_scores():
         _ckernels.shift_rows(scores, 1, 7)
 
 
+def _plain_normalise_vote(E, r):
+    # the fused normalisation and vote of one member's rows, in plain loops
+    # over the formulas: each row divided by its (numpy, pairwise) sum, the
+    # window of the first argmax of the quotients added
+    block = np.zeros(E.shape, dtype=np.float32)
+    with np.errstate(all="ignore"):
+        for row, out in zip(E, block):
+            row /= row.sum()
+            best = int(np.argmax(row))
+            for i in range(max(0, best - r), min(len(row), best + r + 1)):
+                out[i] += row[i]
+    return block
+
+
+# values of a row for the fused vote's argmax: near-ties of the peak that the
+# division may or may not merge, and the rows it leaves to the plain scan
+_PEAK = np.float32(0.7)
+_NEAR = [np.nextafter(_PEAK, np.float32(0), dtype=np.float32)]
+for _ in range(7):
+    _NEAR.append(np.nextafter(_NEAR[-1], np.float32(0), dtype=np.float32))
+_SPECIAL = [np.float32(v) for v in (0.0, -0.0, -0.5, np.nan, np.inf, 1e-40, 3e38)]
+
+
+@needs_kernels
+@settings(max_examples=150, deadline=None)
+@given(
+    kinds=st.lists(st.integers(0, 11), min_size=1, max_size=300),
+    seed=st.integers(0, 2**32 - 1),
+    special=st.booleans(),
+    scale=st.sampled_from([1.0, 2.0**-120, 2.0**100]),
+    r=st.integers(0, 310),
+)
+def test_fused_normalise_vote_finds_the_argmax_of_the_quotients(kinds, seed, special, scale, r):
+    # the compiled vote finds each row's best place before dividing it: the
+    # same place, the same quotients and the same window's additions as
+    # dividing first, even where the division merges or keeps near-ties
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(seed)
+    values = []
+    for kind in kinds:
+        if kind == 0:
+            values.append(_PEAK)
+        elif kind <= len(_NEAR):
+            values.append(_NEAR[kind - 1])
+        elif kind == 9 and special:
+            values.append(_SPECIAL[rng.integers(len(_SPECIAL))])
+        else:
+            values.append(np.float32(rng.random()) * _PEAK)
+    E = np.array([values, values[::-1]], dtype=np.float32) * np.float32(scale)
+    expected = _plain_normalise_vote(E.copy(), r)
+    block = np.zeros(E.shape, dtype=np.float32)
+    scores = E.copy()
+    with np.errstate(all="ignore"):
+        _ckernels.normalise_vote_members(scores, 1, 2, E.shape[1], r, block)
+        np.testing.assert_array_equal(block, expected)
+        np.testing.assert_array_equal(scores, E / E.sum(axis=1, keepdims=True))
+
+
 @needs_kernels
 def test_compiled_floyd_rejects_impossible_sizes():
     with pytest.raises(ValueError, match="need 1 <= c <= n_features"):

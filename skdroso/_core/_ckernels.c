@@ -35,6 +35,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -513,13 +514,18 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
+/* a[lo..hi) /= total */
+SKD_INLINE void divide(float *a, Py_ssize_t lo, Py_ssize_t hi, float total)
+{
+    for (Py_ssize_t i = lo; i < hi; i++) {
+        a[i] /= total;
+    }
+}
+
 /* a[0..n) /= sum(a) in numpy's pairwise order: softmax.py's last step. */
 SKD_INLINE void normalise_row(float *a, Py_ssize_t n)
 {
-    float total = pairwise_sum(a, n);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        a[i] /= total;
-    }
+    divide(a, 0, n, pairwise_sum(a, n));
 }
 
 /* Every row of E (n_rows of n values) divided by its sum, in place. */
@@ -531,6 +537,80 @@ static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
+/* bq[first..last] += a[first..last] */
+SKD_INLINE void add_window(const float *restrict a, Py_ssize_t first, Py_ssize_t last,
+                           float *restrict bq)
+{
+    for (Py_ssize_t i = first; i <= last; i++) {
+        bq[i] += a[i];
+    }
+}
+
+/* The window [best - r, best + r] of n places, clipped to the route. */
+SKD_INLINE void window(Py_ssize_t best, Py_ssize_t r, Py_ssize_t n, Py_ssize_t *first,
+                       Py_ssize_t *last)
+{
+    *first = best - r > 0 ? best - r : 0;
+    *last = best + r < n - 1 ? best + r : n - 1;
+}
+
+/* normalise_row, then the window of its first argmax added into bq, in one
+ * pass over the row after the sum's (the row's softmax and vote while it is
+ * in L1). The argmax is found before the divisions: a division by t > 0 is
+ * monotone, so the largest quotient is q = peak / t, and a value v gives q
+ * only if v >= peak (1 - 2^-22) (v / t rounds to q only within an ulp of
+ * it); the first such v whose quotient is q is numpy's argmax of the divided
+ * row. Rows where this reasoning needs care (a NaN, a negative value, a peak
+ * of 0 or below the normal floats, an infinite sum) take normalise_row and
+ * row_argmax. Returns nothing; the bits are those of normalise_row, then
+ * row_argmax and the window's additions. */
+#define SCAN 16
+
+SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, float *bq)
+{
+    float total = pairwise_sum(a, n);
+    /* nonnegative floats, NaN excluded, sort as their bits do: the largest
+     * bits are the peak's, and above those of +inf where a value is negative
+     * (-0 included) or NaN */
+    uint32_t top = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, a + i, sizeof u);
+        top = u > top ? u : top;
+    }
+    float peak;
+    memcpy(&peak, &top, sizeof peak);
+    Py_ssize_t first, last;
+    if (!(top <= 0x7f800000u && peak >= FLT_MIN && total <= FLT_MAX)) {
+        divide(a, 0, n, total);
+        window(row_argmax(a, n), r, n, &first, &last);
+        add_window(a, first, last, bq);
+        return;
+    }
+    float q = peak / total, near = peak * (1.0f - 0x1p-22f);
+    /* the first value near the peak, SCAN values at a time, then one by one */
+    Py_ssize_t best = 0;
+    for (; best + SCAN <= n; best += SCAN) {
+        int any = 0;
+        for (int k = 0; k < SCAN; k++) {
+            any |= a[best + k] >= near;
+        }
+        if (any) {
+            break;
+        }
+    }
+    while (!(a[best] >= near && a[best] / total == q)) {
+        best++; /* ends: the peak itself gives q */
+    }
+    window(best, r, n, &first, &last);
+    divide(a, 0, first, total);
+    for (Py_ssize_t i = first; i <= last; i++) {
+        a[i] /= total;
+        bq[i] += a[i];
+    }
+    divide(a, last + 1, n, total);
+}
+
 /* block[q, :] += s[d, q, :] inside [best_d - r, best_d + r] for every member d
  * of `scores` (n_members x n_queries x n_places), member after member; best_d
  * = first argmax of s[d, q, :], as numpy's (a NaN counts as the maximum).
@@ -539,7 +619,7 @@ static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
  * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
  * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
  * sum, then one division per value): the last step of softmax.py's softmax,
- * on the row while it is in cache. */
+ * fused with the vote (normalise_vote_row). */
 SKD_CLONES
 static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
                          Py_ssize_t n_places, Py_ssize_t r, int normalise, float *block)
@@ -549,14 +629,12 @@ static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queri
             float *sd = scores + (d * n_queries + q) * n_places;
             float *bq = block + q * n_places;
             if (normalise) {
-                normalise_row(sd, n_places);
+                normalise_vote_row(sd, n_places, r, bq);
+                continue;
             }
-            Py_ssize_t best = row_argmax(sd, n_places);
-            Py_ssize_t first = best - r > 0 ? best - r : 0;
-            Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
-            for (Py_ssize_t i = first; i <= last; i++) {
-                bq[i] += sd[i];
-            }
+            Py_ssize_t first, last;
+            window(row_argmax(sd, n_places), r, n_places, &first, &last);
+            add_window(sd, first, last, bq);
         }
     }
 }

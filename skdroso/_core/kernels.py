@@ -40,7 +40,11 @@ close values:
   with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
 - the fused softmax and vote subtracts the same maxima, runs numpy's own
-  ``exp``, and sums each row in numpy's pairwise order before dividing;
+  ``exp``, and sums each row in numpy's pairwise order before dividing; it
+  finds the row's best place before the divisions (the first value whose
+  quotient is the peak's: a division by a positive sum is monotone, so only
+  values within an ulp of the peak can tie with it), then divides and adds
+  the window in one pass;
 - the pixels are drawn with the same integer arithmetic;
 - the training products add the same subset sums in the same order (their
   definition, :func:`binary_product`), whichever loop runs; Adam makes
