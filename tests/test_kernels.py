@@ -562,11 +562,11 @@ def test_fused_normalise_vote_finds_the_argmax_of_the_quotients(kinds, seed, spe
             values.append(_SPECIAL[rng.integers(len(_SPECIAL))])
         else:
             values.append(np.float32(rng.random()) * _PEAK)
-    E = np.array([values, values[::-1]], dtype=np.float32) * np.float32(scale)
-    expected = _plain_normalise_vote(E.copy(), r)
-    block = np.zeros(E.shape, dtype=np.float32)
-    scores = E.copy()
-    with np.errstate(all="ignore"):
+    block = np.zeros((2, len(values)), dtype=np.float32)
+    with np.errstate(all="ignore"):  # 3e38 scaled up: inf, on both paths
+        E = np.array([values, values[::-1]], dtype=np.float32) * np.float32(scale)
+        expected = _plain_normalise_vote(E.copy(), r)
+        scores = E.copy()
         _ckernels.normalise_vote_members(scores, 1, 2, E.shape[1], r, block)
         np.testing.assert_array_equal(block, expected)
         np.testing.assert_array_equal(scores, E / E.sum(axis=1, keepdims=True))

@@ -366,6 +366,33 @@ static int has_dot(void)
 #endif
 }
 
+/* The 8 partial sums of numpy's leaf of n values (8 <= n <= 128): r[k] =
+ * a[k] + a[k + 8] + ... over the whole blocks of 8, in order. */
+SKD_INLINE void leaf_start(const float *a, float r[8])
+{
+    for (int k = 0; k < 8; k++) {
+        r[k] = a[k];
+    }
+}
+
+SKD_INLINE void leaf_step(const float *a, float r[8])
+{
+    for (int k = 0; k < 8; k++) {
+        r[k] += a[k];
+    }
+}
+
+/* numpy's leaf of n values (n <= 128): 8 partial sums, combined pairwise,
+ * then the values past the last whole block one by one */
+SKD_INLINE float leaf_finish(const float *a, Py_ssize_t n, const float r[8])
+{
+    float res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (Py_ssize_t i = n - (n % 8); i < n; i++) {
+        res += a[i];
+    }
+    return res;
+}
+
 /* numpy's pairwise summation of float32 (pairwise_sum in numpy's
  * numpy/_core/src/umath/loops_utils.h.src, which np.add.reduce runs on a
  * contiguous row): the same additions in the same order, so the same bits;
@@ -381,24 +408,33 @@ static float pairwise_sum(const float *a, Py_ssize_t n)
     }
     if (n <= 128) {
         float r[8];
-        for (int k = 0; k < 8; k++) {
-            r[k] = a[k];
+        leaf_start(a, r);
+        for (Py_ssize_t i = 8; i < n - (n % 8); i += 8) {
+            leaf_step(a + i, r);
         }
-        Py_ssize_t i;
-        for (i = 8; i < n - (n % 8); i += 8) {
-            for (int k = 0; k < 8; k++) {
-                r[k] += a[i + k];
-            }
-        }
-        float res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-        for (; i < n; i++) {
-            res += a[i];
-        }
-        return res;
+        return leaf_finish(a, n, r);
     }
     Py_ssize_t n2 = n / 2;
     n2 -= n2 % 8;
-    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+    const float *b = a + n2;
+    Py_ssize_t m = n - n2;
+    if (n2 >= 8 && m <= 128) {
+        /* two leaves (n2 <= m): their additions side by side, two chains
+         * of dependent additions instead of one, the same sums */
+        float r[8], q[8];
+        leaf_start(a, r);
+        leaf_start(b, q);
+        Py_ssize_t i = 8;
+        for (; i < n2 - (n2 % 8); i += 8) {
+            leaf_step(a + i, r);
+            leaf_step(b + i, q);
+        }
+        for (; i < m - (m % 8); i += 8) {
+            leaf_step(b + i, q);
+        }
+        return leaf_finish(a, n2, r) + leaf_finish(b, m, q);
+    }
+    return pairwise_sum(a, n2) + pairwise_sum(b, m);
 }
 
 /* The largest of a[0..n) (n >= 1), or NaN where one is NaN (numpy's max). The
@@ -459,7 +495,7 @@ SKD_INLINE uint32_t float_key(float v)
  * vectorises (a quickselect's unpredictable branches made it slower than
  * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
  * this 0.034 with every bit). `keys` holds n uint32 of scratch. */
-SKD_CLONES
+SKD_CLONES_512
 static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
                   uint8_t *O)
 {
