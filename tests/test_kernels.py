@@ -122,6 +122,62 @@ def test_lane_projection_is_the_sparse_product(n_samples):
 
 
 @needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_features=st.integers(1, 700),  # up to three blocks of PIXEL_BLOCK pixels
+    n_neurons=st.integers(1, 40),
+    ratio=st.sampled_from([0.02, 0.1, 0.5, 1.0]),
+    n_samples=st.integers(9, 100),  # batches: tiles of 32 samples, full and ragged
+    values=st.sampled_from(["uniform", "signed zeros", "wide"]),
+)
+def test_tile_projection_is_the_sparse_product(
+    seed, n_features, n_neurons, ratio, n_samples, values
+):
+    # the batch kernel over L1 tiles: the neurons of a group with fewer
+    # pixels in a block add the zero row, which must change no bit (signed
+    # zeros and sums that cancel to zero included); any part of the neurons
+    from skdroso._core import _ckernels
+
+    assert _ckernels.PIXEL_BLOCK < 700 and 9 > kernels._ONE_MAX_ROWS
+    rng = np.random.default_rng(seed)
+    parts = list(fly_projection_indices(n_features, n_neurons, ratio, [seed % 7, 11]))
+    if values == "uniform":
+        X = rng.random((n_samples, n_features), dtype=np.float32)
+    elif values == "signed zeros":
+        X = rng.choice(np.array([-0.0, 0.0, 1.0, -1.0, 0.5], np.float32), (n_samples, n_features))
+    else:
+        X = (rng.standard_normal((n_samples, n_features)) * 10.0 ** rng.integers(-30, 30)).astype(
+            np.float32
+        )
+    projection = Projection(parts, n_features)
+    reference = numpy_reference(Projection, parts, n_features)
+    total = 2 * n_neurons
+    with np.errstate(over="ignore"):
+        F = projection(X)
+        assert projection._tiles is not None  # the tiles ran
+        expected = reference(X)
+        np.testing.assert_array_equal(F, expected)
+        for lo, hi in [(1, total), (n_neurons, total), (total - 1, total)]:
+            np.testing.assert_array_equal(projection(X, (lo, hi)), expected[:, lo:hi])
+    # the signs of zero sums too (assert_array_equal takes -0.0 for 0.0)
+    np.testing.assert_array_equal(np.signbit(F), np.signbit(expected))
+
+
+@needs_kernels
+def test_projection_of_unordered_indices_keeps_their_order():
+    # the tiles add each neuron's pixels in ascending order: indices in
+    # another order of summation take the lanes kernel, which keeps it
+    rng = np.random.default_rng(0)
+    parts = [ix[:, ::-1].copy() for ix in fly_projection_indices(300, 16, 0.3, [1, 2])]
+    projection = Projection(parts, 300)
+    assert projection.compiled and not projection._ascending
+    X = (rng.standard_normal((40, 300)) * 1e6).astype(np.float32)
+    np.testing.assert_array_equal(projection(X), numpy_reference(Projection, parts, 300)(X))
+    assert projection._tiles is None
+
+
+@needs_kernels
 @pytest.mark.parametrize("n_neurons", [5, 8, 24, 31, 32, 40, 57, 72])
 def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
     # one frame: groups of LANES neurons four at a time (AVX2 gathers) and

@@ -191,6 +191,76 @@ static void project_many(const float *XT, Py_ssize_t n_samples, Py_ssize_t strid
     }
 }
 
+/* The batch projection in tiles that stay in L1 (project_tiles): TILE_SAMPLES
+ * samples of PIXEL_BLOCK pixels, 32 KB. */
+#define TILE_SAMPLES 32
+#define PIXEL_BLOCK 256
+
+/* project_many's sums with the pixels read from L1. XT comes in tiles of
+ * TILE_SAMPLES samples, (n_tiles, n_features + 1, TILE_SAMPLES) floats, the
+ * last pixel row of each tile zeros. For each tile the pixels are taken in
+ * blocks of PIXEL_BLOCK; a group's LANES neurons add their pixels of the
+ * block side by side (LANES * TILE_SAMPLES / 16 independent vector sums).
+ * `steps` holds, block after block and in each block group after group, a
+ * group's pixels in the block: step t is the t-th pixel of each of its
+ * LANES neurons in the block (LANES uint16), or the zero row (n_features)
+ * where a neuron has fewer: x + 0.0f is x (a sum started at 0.0f is never
+ * -0.0f), so each neuron adds its pixels in their order from 0.0f, as
+ * project_many does, where its indices ascend (the caller's condition).
+ * The steps of block b and group g are [offsets[b * n_groups + g],
+ * offsets[b * n_groups + g + 1]) (in units of LANES indices); the pixels of
+ * `steps` are below n_features + 1 (the caller's layout). Groups g0 to g1 - 1
+ * are computed, F[s, (g - g0) * LANES + l]; their partial sums wait in `part`
+ * ((g1 - g0) * LANES * TILE_SAMPLES floats) from block to block. */
+SKD_CLONES_512 SKD_NO_JAM
+static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssize_t n_features,
+                          const uint16_t *restrict steps, Py_ssize_t n_steps,
+                          const int64_t *restrict offsets, Py_ssize_t n_groups, Py_ssize_t g0,
+                          Py_ssize_t g1, Py_ssize_t n_blocks, float *restrict part,
+                          float *restrict F)
+{
+    Py_ssize_t width = (g1 - g0) * LANES, rows = n_features + 1;
+    for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += TILE_SAMPLES) {
+        const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
+        for (Py_ssize_t b = 0; b < n_blocks; b++) {
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                /* clamped: a damaged layout reads nothing outside `steps` */
+                Py_ssize_t lo = offsets[b * n_groups + g], hi = offsets[b * n_groups + g + 1];
+                lo = lo < 0 ? 0 : lo < n_steps ? lo : n_steps;
+                hi = hi < lo ? lo : hi < n_steps ? hi : n_steps;
+                float acc[LANES][TILE_SAMPLES];
+                float *sums = part + (g - g0) * LANES * TILE_SAMPLES;
+                for (int l = 0; l < LANES; l++) {
+                    for (int k = 0; k < TILE_SAMPLES; k++) {
+                        acc[l][k] = b ? sums[l * TILE_SAMPLES + k] : 0.0f;
+                    }
+                }
+                for (Py_ssize_t t = lo; t < hi; t++) {
+                    const uint16_t *ix = steps + t * LANES;
+                    for (int l = 0; l < LANES; l++) {
+                        const float *row = tile + (Py_ssize_t)ix[l] * TILE_SAMPLES;
+                        for (int k = 0; k < TILE_SAMPLES; k++) {
+                            acc[l][k] += row[k];
+                        }
+                    }
+                }
+                for (int l = 0; l < LANES; l++) {
+                    for (int k = 0; k < TILE_SAMPLES; k++) {
+                        sums[l * TILE_SAMPLES + k] = acc[l][k];
+                    }
+                }
+            }
+        }
+        Py_ssize_t n = n_samples - s0 < TILE_SAMPLES ? n_samples - s0 : TILE_SAMPLES;
+        for (Py_ssize_t k = 0; k < n; k++) {
+            float *f = F + (s0 + k) * width;
+            for (Py_ssize_t i = 0; i < width; i++) {
+                f[i] = part[i * TILE_SAMPLES + k];
+            }
+        }
+    }
+}
+
 #if defined(__GNUC__)
 #define SKD_INLINE static inline __attribute__((always_inline))
 #else
@@ -1072,6 +1142,41 @@ static PyObject *py_project_many(PyObject *self, PyObject *args)
     return run_projection(args, 1);
 }
 
+/* Parse (XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F) and
+ * run project_tiles for the groups [g0, g1). */
+static PyObject *py_project_tiles(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 4};
+    Py_buffer *XT = &call.args[0].view, *steps = &call.args[1].view,
+              *offsets = &call.args[2].view, *F = &call.args[3].view;
+    Py_ssize_t n_samples, n_features, n_groups, g0, g1;
+    if (!PyArg_ParseTuple(args, "y*nny*y*nnnw*", XT, &n_samples, &n_features, steps, offsets,
+                          &n_groups, &g0, &g1, F)) {
+        return NULL;
+    }
+    if (n_features < 1 || !(0 <= g0 && g0 < g1 && g1 <= n_groups)) {
+        PyErr_Format(PyExc_ValueError, "need n_features >= 1 and 0 <= g0 < g1 <= n_groups, got"
+                     " n_features=%zd, g0=%zd, g1=%zd, n_groups=%zd", n_features, g0, g1,
+                     n_groups);
+        return finish(&call, 0);
+    }
+    Py_ssize_t n_tiles = (n_samples + TILE_SAMPLES - 1) / TILE_SAMPLES;
+    Py_ssize_t n_blocks = (n_features + PIXEL_BLOCK - 1) / PIXEL_BLOCK;
+    Py_ssize_t n_steps = steps->len / (Py_ssize_t)(LANES * sizeof(uint16_t));
+    expect(&call, 0, "XT", n_tiles * (n_features + 1) * TILE_SAMPLES, sizeof(float));
+    expect(&call, 1, "steps", n_steps * LANES, sizeof(uint16_t));
+    expect(&call, 2, "offsets", n_blocks * n_groups + 1, sizeof(int64_t));
+    expect(&call, 3, "F", n_samples * (g1 - g0) * LANES, sizeof(float));
+    if (prepare(&call, (g1 - g0) * LANES * TILE_SAMPLES * (Py_ssize_t)sizeof(float)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    project_tiles(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf, n_groups,
+                  g0, g1, n_blocks, call.scratch, F->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
 /* The sizes of a logits call. */
 typedef struct {
     Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
@@ -1391,6 +1496,10 @@ static PyMethodDef methods[] = {
     {"project_many", py_project_many, METH_VARARGS,
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
      " from its transposed pixels, rows padded to a multiple of SAMPLE_BLOCK samples."},
+    {"project_tiles", py_project_tiles, METH_VARARGS,
+     "project_tiles(XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F): the"
+     " activations of project_many for the groups g0..g1-1 from tiles of TILE_SAMPLES samples,"
+     " PIXEL_BLOCK pixels a block, for ascending indices."},
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
@@ -1437,6 +1546,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
                       PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "TILE_SAMPLES", TILE_SAMPLES) < 0 ||
+                      PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {

@@ -280,6 +280,13 @@ class Projection:
     Compiled: neurons in groups of :data:`LANES`; ``lanes[g, j, l]`` is the
     ``j``-th pixel of neuron ``g * LANES + l`` (uint16, 2 bytes a connection;
     the last group padded with neurons on pixel 0, computed and dropped).
+    Batches of more than ``_ONE_MAX_ROWS`` rows, where every neuron's indices
+    ascend (Floyd's draws do), run over tiles that stay in L1: the pixels in
+    blocks of ``PIXEL_BLOCK``, each group's neurons adding their pixels of a
+    block side by side, the neurons with fewer pixels there adding a row of
+    zeros (``x + 0.0`` is ``x``), the same sums in the same order; their
+    layout (about 2.5 bytes a connection) is built from ``lanes`` on the
+    first batch.
     Reference: one scipy CSR matrix of the transposed projections (an int32
     index and a float32 weight of 1 a connection). The compiled layout needs
     the same number of connections for every neuron and at most 65536 pixels;
@@ -319,9 +326,15 @@ class Projection:
             padded[: self.n_neurons] = indices
             lanes = padded.reshape(self.n_groups, LANES, self.c).transpose(0, 2, 1)
             self._layout = np.ascontiguousarray(lanes)
+            # the tiles need each neuron's pixels in ascending order (their
+            # order of addition) and a pixel number left for the zero row
+            self._ascending = self.n_features < _UINT16_PIXELS and bool(
+                (indices[:, 1:] > indices[:, :-1]).all()
+            )
         else:
             self._layout = _csr_projection(indices_list, self.n_features)
             self.n_neurons = self._layout.shape[0]
+        self._tiles = None
         self.n_connections = sum(ix.size for ix in indices_list)
 
     def __call__(self, X, neurons=None):
@@ -348,6 +361,10 @@ class Projection:
         shape = (n_samples, self.n_features, self._layout[g0:g1], self.c, g1 - g0, F)
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
+        elif self._ascending:
+            steps, offsets = self._tile_layout()
+            _ckernels.project_tiles(_sample_tiles(X), n_samples, self.n_features, steps,
+                                    offsets, self.n_groups, g0, g1, F)
         else:
             # the kernel's blocks of samples: rows of XT padded with zeros
             stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
@@ -356,12 +373,54 @@ class Projection:
             _ckernels.project_many(XT, *shape)
         return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
+    def _tile_layout(self):
+        # the layout of project_tiles, built on the first batch: for each
+        # block of pixels, then each group, `depth` steps of LANES pixels (the
+        # t-th pixel of each neuron of the group in the block, or the zero
+        # row n_features), and where each (block, group) starts, in steps
+        if self._tiles is None:
+            n_groups, c = self.n_groups, self.c
+            n_blocks = -(-self.n_features // _ckernels.PIXEL_BLOCK)
+            indices = self._layout.transpose(0, 2, 1).reshape(-1, c)[: self.n_neurons]
+            neuron = np.repeat(np.arange(self.n_neurons), c)
+            blocks = indices.ravel() // _ckernels.PIXEL_BLOCK
+            key = neuron * n_blocks + blocks
+            counts = np.bincount(key, minlength=n_groups * LANES * n_blocks)
+            counts = counts.reshape(n_groups * LANES, n_blocks)
+            # the first connection of each neuron in each block (they ascend)
+            first = (np.cumsum(counts, axis=1) - counts).ravel()
+            depth = counts.reshape(n_groups, LANES, n_blocks).max(axis=1).T
+            offsets = np.zeros(n_blocks * n_groups + 1, dtype=np.int64)
+            np.cumsum(depth, out=offsets[1:])
+            steps = np.full(offsets[-1] * LANES, self.n_features, dtype=np.uint16)
+            step = offsets[blocks * n_groups + neuron // LANES] + (
+                np.tile(np.arange(c), self.n_neurons) - first[key]
+            )
+            steps[step * LANES + neuron % LANES] = indices.ravel()
+            self._tiles = steps, offsets
+        return self._tiles
+
     @property
     def nbytes(self):
-        """Bytes of the layout."""
+        """Bytes of the layout (and of the tiles' layout, once built)."""
         if self.compiled:
-            return self._layout.nbytes
+            tiles = 0 if self._tiles is None else sum(a.nbytes for a in self._tiles)
+            return self._layout.nbytes + tiles
         return sum(a.nbytes for a in (self._layout.data, self._layout.indices, self._layout.indptr))
+
+
+def _sample_tiles(X):
+    # the pixels of project_tiles: (n_tiles, n_features + 1, TILE_SAMPLES),
+    # tiles of TILE_SAMPLES rows transposed, the last pixel row zeros
+    n_samples, n_features = X.shape
+    size = _ckernels.TILE_SAMPLES
+    n_full, rest = divmod(n_samples, size)
+    tiles = np.zeros((n_full + (rest > 0), n_features + 1, size), dtype=np.float32)
+    full = X[: n_full * size].reshape(n_full, size, n_features)
+    tiles[:n_full, :n_features] = full.transpose(0, 2, 1)
+    if rest:
+        tiles[n_full, :n_features, :rest] = X[n_full * size :].T
+    return tiles
 
 
 def _csr_projection(indices_list, n_features):
