@@ -59,6 +59,7 @@ Where to add a kernel: its numpy reference and its dispatching function here
 two bit for bit.
 """
 
+import threading
 from contextlib import contextmanager
 
 import numpy as np
@@ -132,6 +133,8 @@ _SPLITMIX64_C = np.array(
 )
 
 _backend = "auto"
+# one thread builds a projection's tiles while the others wait for them
+_tiles_lock = threading.Lock()
 
 
 def available():
@@ -374,31 +377,35 @@ class Projection:
         return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
     def _tile_layout(self):
-        # the layout of project_tiles, built on the first batch: for each
-        # block of pixels, then each group, `depth` steps of LANES pixels (the
-        # t-th pixel of each neuron of the group in the block, or the zero
-        # row n_features), and where each (block, group) starts, in steps
-        if self._tiles is None:
-            n_groups, c = self.n_groups, self.c
-            n_blocks = -(-self.n_features // _ckernels.PIXEL_BLOCK)
-            indices = self._layout.transpose(0, 2, 1).reshape(-1, c)[: self.n_neurons]
-            neuron = np.repeat(np.arange(self.n_neurons), c)
-            blocks = indices.ravel() // _ckernels.PIXEL_BLOCK
-            key = neuron * n_blocks + blocks
-            counts = np.bincount(key, minlength=n_groups * LANES * n_blocks)
-            counts = counts.reshape(n_groups * LANES, n_blocks)
-            # the first connection of each neuron in each block (they ascend)
-            first = (np.cumsum(counts, axis=1) - counts).ravel()
-            depth = counts.reshape(n_groups, LANES, n_blocks).max(axis=1).T
-            offsets = np.zeros(n_blocks * n_groups + 1, dtype=np.int64)
-            np.cumsum(depth, out=offsets[1:])
-            steps = np.full(offsets[-1] * LANES, self.n_features, dtype=np.uint16)
-            step = offsets[blocks * n_groups + neuron // LANES] + (
-                np.tile(np.arange(c), self.n_neurons) - first[key]
-            )
-            steps[step * LANES + neuron % LANES] = indices.ravel()
-            self._tiles = steps, offsets
+        # the layout of project_tiles, built by one thread on the first batch
+        with _tiles_lock:
+            if self._tiles is None:
+                self._tiles = self._build_tiles()
         return self._tiles
+
+    def _build_tiles(self):
+        # for each block of pixels, then each group, `depth` steps of LANES
+        # pixels (the t-th pixel of each neuron of the group in the block, or
+        # the zero row n_features), and where each (block, group) starts, in steps
+        n_groups, c = self.n_groups, self.c
+        n_blocks = -(-self.n_features // _ckernels.PIXEL_BLOCK)
+        indices = self._layout.transpose(0, 2, 1).reshape(-1, c)[: self.n_neurons]
+        neuron = np.repeat(np.arange(self.n_neurons), c)
+        blocks = indices.ravel() // _ckernels.PIXEL_BLOCK
+        key = neuron * n_blocks + blocks
+        counts = np.bincount(key, minlength=n_groups * LANES * n_blocks)
+        counts = counts.reshape(n_groups * LANES, n_blocks)
+        # the first connection of each neuron in each block (they ascend)
+        first = (np.cumsum(counts, axis=1) - counts).ravel()
+        depth = counts.reshape(n_groups, LANES, n_blocks).max(axis=1).T
+        offsets = np.zeros(n_blocks * n_groups + 1, dtype=np.int64)
+        np.cumsum(depth, out=offsets[1:])
+        steps = np.full(offsets[-1] * LANES, self.n_features, dtype=np.uint16)
+        step = offsets[blocks * n_groups + neuron // LANES] + (
+            np.tile(np.arange(c), self.n_neurons) - first[key]
+        )
+        steps[step * LANES + neuron % LANES] = indices.ravel()
+        return steps, offsets
 
     @property
     def nbytes(self):
