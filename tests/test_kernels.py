@@ -283,21 +283,24 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
 
 @contextmanager
 def logits_kernel(name):
-    """Int8Layers' compiled logits from the row sums or the dot products, whatever the batch."""
+    """Int8Layers' compiled logits from the row sums, the dot products or AMX tiles."""
     from skdroso._core import _ckernels
 
-    if name == "dot" and not _ckernels.DOT:
-        pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernel never runs here")
-    saved = kernels._DOT_MIN_ROWS
-    kernels._DOT_MIN_ROWS = 0 if name == "dot" else 2**62
+    if name in ("dot", "amx") and not _ckernels.DOT:
+        pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernels never run here")
+    if name == "amx" and not _ckernels.amx():
+        pytest.skip("this CPU (or its kernel) has no AMX-INT8 tiles: logits_amx never runs here")
+    saved = kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS
+    kernels._DOT_MIN_ROWS = 2**62 if name == "rows" else 0
+    kernels._AMX_MIN_ROWS = 0 if name == "amx" else 2**62
     try:
         yield
     finally:
-        kernels._DOT_MIN_ROWS = saved
+        kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS = saved
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot"])
+@pytest.mark.parametrize("kernel", ["rows", "dot", "amx"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -332,7 +335,7 @@ def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot"])
+@pytest.mark.parametrize("kernel", ["rows", "dot", "amx"])
 def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
     # a thread's or a fused part's members: the same bits as all members' logits
     rng = np.random.default_rng(1)
@@ -351,6 +354,23 @@ def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
             layers(codes, (1, 3))
     reference = numpy_reference(Int8Layers, weights, scale, bias)
     np.testing.assert_array_equal(reference(codes[:, 2:5], (2, 5)), every[2:5])
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_neurons", [63, 64, 65, 192, 300])  # whole tiles of 64 and the rest
+@pytest.mark.parametrize("n_samples, n_classes", [(16, 32), (17, 33), (40, 1000)])
+def test_amx_tiles_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
+    # the tiles of 16 codes x 64 neurons x 16 classes, two of classes at a
+    # time: every whole and ragged tile against the row sums
+    rng = np.random.default_rng(n_neurons + n_samples)
+    weights = rng.integers(-127, 128, (3, n_neurons, n_classes), dtype=np.int8)
+    codes = rng.random((n_samples, 3, n_neurons)) < 0.5
+    scale = rng.uniform(1e-4, 1, 3).astype(np.float32)
+    bias = rng.standard_normal((3, n_classes)).astype(np.float32)
+    with logits_kernel("rows"):
+        expected = Int8Layers(weights, scale, bias)(codes)
+    with logits_kernel("amx"):
+        np.testing.assert_array_equal(Int8Layers(weights, scale, bias)(codes), expected)
 
 
 @needs_kernels
@@ -408,6 +428,14 @@ def test_raw_kernels_check_buffer_lengths():
         with pytest.raises(ValueError, match="stride a multiple of 64"):
             _ckernels.logits_dot(np.zeros(12, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1,
                                  one, zero, zero)
+        if _ckernels.amx():
+            with pytest.raises(ValueError, match="W has 128 bytes, expected 512"):
+                _ckernels.logits_amx(np.zeros(128, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8),
+                                     1, one, zero, zero)
+        else:
+            with pytest.raises(RuntimeError, match="AMX-INT8"):
+                _ckernels.logits_amx(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8),
+                                     1, one, zero, zero)
     else:
         with pytest.raises(RuntimeError, match="AVX-512 VNNI"):
             _ckernels.logits_dot(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,

@@ -425,6 +425,130 @@ static void logits_dot(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neur
 }
 #endif
 
+/* Codes a tile of logits_amx holds. */
+#define AMX_ROWS 16
+
+#if defined(SKD_X86) && defined(__linux__)
+#include <cpuid.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+#define SKD_AMX 1
+/* The logits of `logits` from AMX tiles (Intel's Advanced Matrix
+ * Extensions, TDPBUSD: a 16 x 64 tile of unsigned bytes times a 16 x 64
+ * tile of signed bytes in quads, into 16 x 16 int32 sums): the layout of
+ * logits_dot (Wp[m, j / 4, k, j % 4], rows of `stride` classes), the codes
+ * of AMX_ROWS samples copied into `a` (AMX_ROWS rows of `arow` bytes,
+ * zero-padded), two tiles of 16 classes at a time over every neuron (the
+ * zeros of a code add nothing). The sums are exact integers, as the row
+ * sums' and the dot products'; their scaling is logits_dot's (one rounded
+ * multiplication, then one rounded addition). `c` holds 16 x 32 int32. */
+typedef struct {
+    uint8_t palette, start_row, reserved[14];
+    uint16_t colsb[16];
+    uint8_t rows[16];
+} TileConfig;
+
+__attribute__((target("amx-tile,amx-int8,avx512f")))
+static void logits_amx(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                       Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                       Py_ssize_t n_samples, const float *scale, const float *bias, uint8_t *a,
+                       int32_t *c, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4, full = n4 / 16, rest = n4 % 16;
+    Py_ssize_t arow = (full + (rest > 0)) * 64;
+    TileConfig config;
+    memset(&config, 0, sizeof config);
+    config.palette = 1;
+    /* tmm0 / tmm5 the sums of two tiles of 16 classes, tmm1 a tile of codes
+     * over 64 neurons, tmm2 / tmm6 the two tiles of weights; tmm3, tmm4 and
+     * tmm7 the same over the last rest * 4 neurons */
+    static const int wide[] = {0, 1, 2, 5, 6};
+    for (int t = 0; t < 5; t++) {
+        config.rows[wide[t]] = 16;
+        config.colsb[wide[t]] = 64;
+    }
+    if (rest) {
+        config.rows[3] = 16;
+        config.colsb[3] = (uint16_t)(rest * 4);
+        config.rows[4] = config.rows[7] = (uint8_t)rest;
+        config.colsb[4] = config.colsb[7] = 64;
+    }
+    _tile_loadconfig(&config);
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        __m512 sc = _mm512_set1_ps(scale[m]);
+        for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += AMX_ROWS) {
+            int n_rows = n_samples - s0 < AMX_ROWS ? (int)(n_samples - s0) : AMX_ROWS;
+            memset(a, 0, (size_t)(AMX_ROWS * arow));
+            for (int q = 0; q < n_rows; q++) {
+                memcpy(a + q * arow, codes + ((s0 + q) * n_members + m) * n_neurons,
+                       (size_t)n_neurons);
+            }
+            /* two tiles of classes at a time: stride is a multiple of 64 */
+            for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += 32) {
+                const int8_t *w = Wm + k0 * 4;
+                _tile_zero(0);
+                _tile_zero(5);
+                for (Py_ssize_t t = 0; t < full; t++) {
+                    _tile_loadd(1, a + t * 64, arow);
+                    _tile_loadd(2, w + t * 16 * stride * 4, stride * 4);
+                    _tile_loadd(6, w + t * 16 * stride * 4 + 64, stride * 4);
+                    _tile_dpbusd(0, 1, 2);
+                    _tile_dpbusd(5, 1, 6);
+                }
+                if (rest) {
+                    _tile_loadd(3, a + full * 64, arow);
+                    _tile_loadd(4, w + full * 16 * stride * 4, stride * 4);
+                    _tile_loadd(7, w + full * 16 * stride * 4 + 64, stride * 4);
+                    _tile_dpbusd(0, 3, 4);
+                    _tile_dpbusd(5, 3, 7);
+                }
+                _tile_stored(0, c, 128);
+                _tile_stored(5, c + 16, 128);
+                for (int h = 0; h < 2; h++) {
+                    Py_ssize_t k = k0 + 16 * h;
+                    if (k >= n_classes) {
+                        break;
+                    }
+                    int n = n_classes - k < 16 ? (int)(n_classes - k) : 16;
+                    __mmask16 keep = (__mmask16)((1u << n) - 1u);
+                    __m512 shift = _mm512_maskz_loadu_ps(keep, bm + k);
+                    for (int q = 0; q < n_rows; q++) {
+                        __m512i sums = _mm512_loadu_si512((const void *)(c + q * 32 + 16 * h));
+                        __m512 scaled = _mm512_mul_ps(_mm512_cvtepi32_ps(sums), sc);
+                        _mm512_mask_storeu_ps(out + (m * n_samples + s0 + q) * n_classes + k,
+                                              keep, _mm512_add_ps(scaled, shift));
+                    }
+                }
+            }
+        }
+    }
+    _tile_release();
+}
+
+/* Whether logits_amx runs here: the CPU has AMX-INT8 and Linux lets this
+ * process use the tiles' state (asked once, with the GIL held). */
+static int has_amx(void)
+{
+    static int state = -1;
+    if (state < 0) {
+        unsigned eax, ebx, ecx, edx;
+        /* CPUID leaf 7: EDX bit 24 AMX-TILE, bit 25 AMX-INT8 */
+        int cpu = __get_cpuid_count(7, 0, &eax, &ebx, &ecx, &edx) && (edx >> 24 & 1) &&
+                  (edx >> 25 & 1) && __builtin_cpu_supports("avx512f");
+        /* ARCH_REQ_XCOMP_PERM (0x1023) for XFEATURE_XTILEDATA (18) */
+        state = cpu && syscall(SYS_arch_prctl, 0x1023, 18) == 0;
+    }
+    return state;
+}
+#else
+static int has_amx(void)
+{
+    return 0;
+}
+#endif
+
 /* Whether logits_dot runs on this CPU. */
 static int has_dot(void)
 {
@@ -1247,28 +1371,63 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+/* Parse the arguments of logits_dot and run it, or with `tiles` logits_amx
+ * (the same layout, arguments and bits). */
+static PyObject *run_dot(PyObject *args, int tiles)
 {
     Call call = {.n_args = 0};
     LogitsShape z;
     if (parse_logits(args, &call, &z, 1) < 0) {
         return call.n_args ? finish(&call, 0) : NULL;
     }
-    if (!has_dot()) {
-        PyErr_SetString(PyExc_RuntimeError, "logits_dot needs a CPU with AVX-512 VNNI");
+    if (!(tiles ? has_amx() : has_dot())) {
+        PyErr_SetString(PyExc_RuntimeError,
+                        tiles ? "logits_amx needs a CPU with AMX-INT8, and Linux's leave to use"
+                                " its tiles"
+                              : "logits_dot needs a CPU with AVX-512 VNNI");
         return finish(&call, 0);
     }
-    if (prepare(&call, DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4)) < 0) {
+    /* logits_amx's codes (rows of whole tiles of 64 neurons) and sums, or
+     * logits_dot's codes */
+    Py_ssize_t arow = (z.n_neurons + 63) / 64 * 64;
+    Py_ssize_t scratch = tiles ? AMX_ROWS * arow + AMX_ROWS * 32 * (Py_ssize_t)sizeof(int32_t)
+                               : DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4);
+    if (prepare(&call, scratch) < 0) {
         return finish(&call, 0);
     }
 #if defined(SKD_X86)
+    const void *W = call.args[0].view.buf, *codes = call.args[1].view.buf;
+    const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
+    float *out = call.args[4].view.buf;
     Py_BEGIN_ALLOW_THREADS
-    logits_dot(call.args[0].view.buf, z.n_members, z.n_neurons, z.n_classes, z.stride,
-               call.args[1].view.buf, z.n_samples, call.args[2].view.buf, call.args[3].view.buf,
-               call.scratch, call.args[4].view.buf);
+    if (tiles) {
+#if defined(SKD_AMX)
+        logits_amx(W, z.n_members, z.n_neurons, z.n_classes, z.stride, codes, z.n_samples, scale,
+                   bias, call.scratch, (int32_t *)((uint8_t *)call.scratch + AMX_ROWS * arow),
+                   out);
+#endif
+    } else {
+        logits_dot(W, z.n_members, z.n_neurons, z.n_classes, z.stride, codes, z.n_samples,
+                   scale, bias, call.scratch, out);
+    }
     Py_END_ALLOW_THREADS
 #endif
     return finish(&call, 1);
+}
+
+static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+{
+    return run_dot(args, 0);
+}
+
+static PyObject *py_logits_amx(PyObject *self, PyObject *args)
+{
+    return run_dot(args, 1);
+}
+
+static PyObject *py_amx(PyObject *self, PyObject *args)
+{
+    return PyBool_FromLong(has_amx());
 }
 
 /* Parse (scores, n_members, n_queries, n_places, r, block) and add the
@@ -1507,6 +1666,11 @@ static PyMethodDef methods[] = {
      "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
      " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
      " (n_members, ceil(n_neurons / 4), stride, 4)."},
+    {"logits_amx", py_logits_amx, METH_VARARGS,
+     "logits_amx(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out): the logits of logits_dot from AMX tiles (its layout)."},
+    {"amx", py_amx, METH_NOARGS,
+     "amx(): whether logits_amx runs here (asks Linux for the tiles' state once)."},
     {"vote_members", py_vote_members, METH_VARARGS,
      "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
      " windowed scores into block."},

@@ -9,10 +9,13 @@ optional C extension ``skdroso._core._ckernels`` and the row softmax of
 Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
-- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
+- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_tiles``
+  (batches, ascending indices), ``project_many`` (other batches);
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
   (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
-  AVX-512 VNNI, ``logits_dot`` (int8 dot products);
+  AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
+  ``_AMX_MIN_ROWS`` codes where the CPU has AMX-INT8, ``logits_amx`` (the
+  same dot products in tiles);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
 - :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
@@ -97,6 +100,13 @@ _GATHER_MAX_ROWS = 4
 # 0.19 / 0.17, 8 codes 0.17 / 0.13, 128 codes 0.18 / 0.09 (Int8Layers alone,
 # best of repeats, load 2.3 on 2 cores).
 _DOT_MIN_ROWS = 4
+# The same dot products from AMX tiles (TDPBUSD, 16 codes x 16 classes x 64
+# neurons an instruction; CPUs with AMX-INT8 where Linux grants the tiles'
+# state) from this many codes: 64 members of 192 neurons, 1000 classes, ms a
+# code, dot products / tiles: 2 codes 0.30 / 0.33, 4 codes 0.16 / 0.15,
+# 8 codes 0.094 / 0.091, 16 codes 0.074 / 0.049, 128 codes 0.12 / 0.045
+# (Int8Layers' kernels alone, best of repeats, load 4 on 2 cores).
+_AMX_MIN_ROWS = 4
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
@@ -518,8 +528,10 @@ class Int8Layers:
         stride = self._padded.shape[2]
         codes = np.ascontiguousarray(codes).view(np.uint8)
         if _ckernels.DOT and n_samples >= _DOT_MIN_ROWS:
-            _ckernels.logits_dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
-                                 codes, n_samples, scale, bias, out)
+            tiles = n_samples >= _AMX_MIN_ROWS and _ckernels.amx()
+            dot = _ckernels.logits_amx if tiles else _ckernels.logits_dot
+            dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride, codes, n_samples,
+                scale, bias, out)
         else:
             _ckernels.logits(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes,
                              n_samples, scale, bias, out)
