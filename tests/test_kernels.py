@@ -440,6 +440,16 @@ def test_raw_kernels_check_buffer_lengths():
         with pytest.raises(RuntimeError, match="AVX-512 VNNI"):
             _ckernels.logits_dot(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
                                  one, zero, zero)
+    with pytest.raises(ValueError, match="offsets has 8 bytes, expected 16"):
+        _ckernels.tile_layout(lanes, 3, 1, 8, 10, np.zeros(1, np.int64), np.zeros(0, np.uint16))
+    with pytest.raises(ValueError, match="n_neurons <= n_groups"):
+        _ckernels.tile_layout(lanes, 3, 1, 9, 10, np.zeros(2, np.int64), np.zeros(0, np.uint16))
+    with pytest.raises(ValueError, match="XT has"):
+        _ckernels.project_tiles(X, 2, 10, np.zeros(8, np.uint16), np.zeros(2, np.int64), 1, 0, 1,
+                                F)
+    with pytest.raises(ValueError, match="0 <= g0 < g1 <= n_groups"):
+        _ckernels.project_tiles(X, 2, 10, np.zeros(8, np.uint16), np.zeros(2, np.int64), 1, 1, 1,
+                                F)
     with pytest.raises(ValueError, match="O has 5 bytes, expected 6"):
         _ckernels.top_k(np.zeros(6, np.float32), 2, 3, 1, np.zeros(5, np.uint8))
     with pytest.raises(ValueError, match="need 1 <= k < n"):

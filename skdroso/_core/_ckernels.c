@@ -261,6 +261,48 @@ static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssi
     }
 }
 
+/* The layout of project_tiles from the lanes (indices ascending in each
+ * neuron): with `steps` NULL, offsets[b * n_groups + g + 1] - offsets[b *
+ * n_groups + g] = the most pixels a neuron of group g has in block b
+ * (offsets[0] = 0, the rest cumulative); else steps filled from the offsets
+ * (n_features where a neuron has fewer pixels than its group's most). */
+static void tile_layout(const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups,
+                        Py_ssize_t n_neurons, Py_ssize_t n_features, int64_t *offsets,
+                        uint16_t *steps, Py_ssize_t n_steps)
+{
+    Py_ssize_t n_blocks = (n_features + PIXEL_BLOCK - 1) / PIXEL_BLOCK;
+    if (steps == NULL) {
+        memset(offsets, 0, sizeof(int64_t) * (size_t)(n_blocks * n_groups + 1));
+    } else {
+        for (Py_ssize_t i = 0; i < n_steps * LANES; i++) {
+            steps[i] = (uint16_t)n_features;
+        }
+    }
+    for (Py_ssize_t g = 0; g < n_groups; g++) {
+        /* the padding neurons of the last group (not ascending) add the zero row */
+        for (int l = 0; l < LANES && g * LANES + l < n_neurons; l++) {
+            const uint16_t *ix = lanes + g * c * LANES + l;
+            Py_ssize_t b = -1, t = 0;
+            for (Py_ssize_t j = 0; j < c; j++) {
+                Py_ssize_t block = ix[j * LANES] / PIXEL_BLOCK;
+                t = block == b ? t + 1 : 0; /* the t-th pixel of the block */
+                b = block;
+                int64_t *o = offsets + b * n_groups + g;
+                if (steps == NULL) {
+                    o[1] = o[1] > t + 1 ? o[1] : t + 1;
+                } else if (o[0] + t < o[1] && o[1] <= n_steps) {
+                    steps[(o[0] + t) * LANES + l] = ix[j * LANES];
+                }
+            }
+        }
+    }
+    if (steps == NULL) {
+        for (Py_ssize_t k = 0; k < n_blocks * n_groups; k++) {
+            offsets[k + 1] += offsets[k];
+        }
+    }
+}
+
 #if defined(__GNUC__)
 #define SKD_INLINE static inline __attribute__((always_inline))
 #else
@@ -1301,6 +1343,38 @@ static PyObject *py_project_tiles(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* Parse (lanes, c, n_groups, n_neurons, n_features, offsets, steps) and run tile_layout:
+ * the offsets when steps is empty, else the steps. */
+static PyObject *py_tile_layout(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 3};
+    Py_buffer *lanes = &call.args[0].view, *offsets = &call.args[1].view,
+              *steps = &call.args[2].view;
+    Py_ssize_t c, n_groups, n_neurons, n_features;
+    if (!PyArg_ParseTuple(args, "y*nnnnw*w*", lanes, &c, &n_groups, &n_neurons, &n_features,
+                          offsets, steps)) {
+        return NULL;
+    }
+    Py_ssize_t n_blocks = (n_features + PIXEL_BLOCK - 1) / PIXEL_BLOCK;
+    Py_ssize_t n_steps = steps->len / (Py_ssize_t)(LANES * sizeof(uint16_t));
+    expect(&call, 0, "lanes", n_groups * c * LANES, sizeof(uint16_t));
+    expect(&call, 1, "offsets", n_blocks * n_groups + 1, sizeof(int64_t));
+    expect(&call, 2, "steps", n_steps * LANES, sizeof(uint16_t));
+    if (c < 1 || n_features < 1 || n_features >= 65536 || n_neurons > n_groups * LANES) {
+        PyErr_SetString(PyExc_ValueError, "need c >= 1, 1 <= n_features < 65536 and"
+                        " n_neurons <= n_groups * LANES");
+        return finish(&call, 0);
+    }
+    if (prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    tile_layout(lanes->buf, c, n_groups, n_neurons, n_features, offsets->buf,
+                n_steps ? steps->buf : NULL, n_steps);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
 /* The sizes of a logits call. */
 typedef struct {
     Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
@@ -1659,6 +1733,9 @@ static PyMethodDef methods[] = {
      "project_tiles(XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F): the"
      " activations of project_many for the groups g0..g1-1 from tiles of TILE_SAMPLES samples,"
      " PIXEL_BLOCK pixels a block, for ascending indices."},
+    {"tile_layout", py_tile_layout, METH_VARARGS,
+     "tile_layout(lanes, c, n_groups, n_neurons, n_features, offsets, steps): project_tiles'"
+     " offsets (steps empty), then its steps, from the lanes of ascending indices."},
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},

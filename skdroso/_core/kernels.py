@@ -396,25 +396,15 @@ class Projection:
     def _build_tiles(self):
         # for each block of pixels, then each group, `depth` steps of LANES
         # pixels (the t-th pixel of each neuron of the group in the block, or
-        # the zero row n_features), and where each (block, group) starts, in steps
-        n_groups, c = self.n_groups, self.c
+        # the zero row n_features), and where each (block, group) starts, in
+        # steps: the offsets first, then the steps (tile_layout, 5 ms for the
+        # benchmark model against 110 to 180 ms in numpy)
         n_blocks = -(-self.n_features // _ckernels.PIXEL_BLOCK)
-        indices = self._layout.transpose(0, 2, 1).reshape(-1, c)[: self.n_neurons]
-        neuron = np.repeat(np.arange(self.n_neurons), c)
-        blocks = indices.ravel() // _ckernels.PIXEL_BLOCK
-        key = neuron * n_blocks + blocks
-        counts = np.bincount(key, minlength=n_groups * LANES * n_blocks)
-        counts = counts.reshape(n_groups * LANES, n_blocks)
-        # the first connection of each neuron in each block (they ascend)
-        first = (np.cumsum(counts, axis=1) - counts).ravel()
-        depth = counts.reshape(n_groups, LANES, n_blocks).max(axis=1).T
-        offsets = np.zeros(n_blocks * n_groups + 1, dtype=np.int64)
-        np.cumsum(depth, out=offsets[1:])
-        steps = np.full(offsets[-1] * LANES, self.n_features, dtype=np.uint16)
-        step = offsets[blocks * n_groups + neuron // LANES] + (
-            np.tile(np.arange(c), self.n_neurons) - first[key]
-        )
-        steps[step * LANES + neuron % LANES] = indices.ravel()
+        offsets = np.empty(n_blocks * self.n_groups + 1, dtype=np.int64)
+        shape = (self._layout, self.c, self.n_groups, self.n_neurons, self.n_features, offsets)
+        _ckernels.tile_layout(*shape, np.empty(0, dtype=np.uint16))
+        steps = np.empty(int(offsets[-1]) * LANES, dtype=np.uint16)
+        _ckernels.tile_layout(*shape, steps)
         return steps, offsets
 
     @property
