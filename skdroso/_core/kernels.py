@@ -82,9 +82,11 @@ ROW_ALIGN = 64 if _ckernels is None else _ckernels.ROW_ALIGN
 
 _UINT16_PIXELS = np.iinfo(np.uint16).max + 1
 
-# Projection: up to this many rows, frame-by-frame sums beat the kernel
+# Projection: up to this many rows, frame-by-frame sums beat the kernels
 # vectorised over rows (measured for 64 x 192 neurons: 0.93 against 1.6 ms per
-# row at 4 rows, equal at 8, 0.83 against 0.45 at 16).
+# row at 4 rows, equal at 8, 0.83 against 0.45 at 16; against the tiles of
+# 32 rows, medians of paired calls at load 6.5: 6 rows 1.31 / 1.62 ms a row,
+# 8 rows 1.25 / 1.14, 12 rows 0.82 / 0.67, 16 rows 0.80 / 0.37).
 _ONE_MAX_ROWS = 8
 # Integer logits: the compiled kernel is the fastest at every batch size (a
 # block of classes in registers; 64 members of 1000 places: 0.37-0.40 ms per
@@ -397,7 +399,7 @@ class Projection:
         # for each block of pixels, then each group, `depth` steps of LANES
         # pixels (the t-th pixel of each neuron of the group in the block, or
         # the zero row n_features), and where each (block, group) starts, in
-        # steps: the offsets first, then the steps (tile_layout, 5 ms for the
+        # steps: the offsets first, then the steps (tile_layout, 10 ms for the
         # benchmark model against 110 to 180 ms in numpy)
         n_blocks = -(-self.n_features // _ckernels.PIXEL_BLOCK)
         offsets = np.empty(n_blocks * self.n_groups + 1, dtype=np.int64)
