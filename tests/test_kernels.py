@@ -136,7 +136,8 @@ def test_tile_projection_is_the_sparse_product(
 ):
     # the batch kernel over L1 tiles: the neurons of a group with fewer
     # pixels in a block add the zero row, which must change no bit (signed
-    # zeros and sums that cancel to zero included); any part of the neurons
+    # zeros and sums that cancel to zero included); any part of the neurons.
+    # Forced where the CPU would keep project_many (no AVX-512): the same bits
     from skdroso._core import _ckernels
 
     assert _ckernels.PIXEL_BLOCK < 700 and 9 > kernels._ONE_MAX_ROWS
@@ -153,13 +154,19 @@ def test_tile_projection_is_the_sparse_product(
     projection = Projection(parts, n_features)
     reference = numpy_reference(Projection, parts, n_features)
     total = 2 * n_neurons
-    with np.errstate(over="ignore"):
-        F = projection(X)
-        assert projection._tiles is not None  # the tiles ran
-        expected = reference(X)
-        np.testing.assert_array_equal(F, expected)
-        for lo, hi in [(1, total), (n_neurons, total), (total - 1, total)]:
-            np.testing.assert_array_equal(projection(X, (lo, hi)), expected[:, lo:hi])
+    ranges = [(1, total), (n_neurons, total), (total - 1, total)]
+    saved, kernels._TILES = kernels._TILES, True
+    try:
+        with np.errstate(over="ignore"):
+            F = projection(X)
+            assert projection._tiles is not None  # the tiles ran
+            parts_F = [projection(X, neurons) for neurons in ranges]
+            expected = reference(X)
+    finally:
+        kernels._TILES = saved
+    np.testing.assert_array_equal(F, expected)
+    for part, (lo, hi) in zip(parts_F, ranges):
+        np.testing.assert_array_equal(part, expected[:, lo:hi])
     # the signs of zero sums too (assert_array_equal takes -0.0 for 0.0)
     np.testing.assert_array_equal(np.signbit(F), np.signbit(expected))
 

@@ -591,6 +591,18 @@ static int has_amx(void)
 }
 #endif
 
+/* Whether project_tiles is the faster batch projection here: measured on
+ * AVX-512 (32 vector registers hold a group's 16 sums); with 16 registers
+ * (AVX2, NEON) its sums would spill, and project_many stays. */
+static int has_tiles(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx512f");
+#else
+    return 0;
+#endif
+}
+
 /* Whether logits_dot runs on this CPU. */
 static int has_dot(void)
 {
@@ -1788,6 +1800,7 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
                       PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "TILE_SAMPLES", TILE_SAMPLES) < 0 ||
+                      PyModule_AddIntConstant(m, "TILES", has_tiles()) < 0 ||
                       PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||

@@ -109,6 +109,11 @@ _DOT_MIN_ROWS = 4
 # 8 codes 0.094 / 0.091, 16 codes 0.074 / 0.049, 128 codes 0.12 / 0.045
 # (Int8Layers' kernels alone, best of repeats, load 4 on 2 cores).
 _AMX_MIN_ROWS = 4
+# Batches over L1 tiles (project_tiles) where the CPU has 32 vector registers
+# for a group's 16 sums (AVX-512): 0.131 against 0.255 ms a query for
+# project_many in chunks of 128 (best of 40 paired calls, load 7); elsewhere
+# (AVX2, NEON: 16 registers, unmeasured) project_many stays. Tests set it.
+_TILES = bool(_ckernels is not None and _ckernels.TILES)
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
@@ -296,7 +301,8 @@ class Projection:
     ``j``-th pixel of neuron ``g * LANES + l`` (uint16, 2 bytes a connection;
     the last group padded with neurons on pixel 0, computed and dropped).
     Batches of more than ``_ONE_MAX_ROWS`` rows, where every neuron's indices
-    ascend (Floyd's draws do), run over tiles that stay in L1: the pixels in
+    ascend (Floyd's draws do) and the CPU has AVX-512 (``_TILES``), run over
+    tiles that stay in L1: the pixels in
     blocks of ``PIXEL_BLOCK``, each group's neurons adding their pixels of a
     block side by side, the neurons with fewer pixels there adding a row of
     zeros (``x + 0.0`` is ``x``), the same sums in the same order; their
@@ -376,7 +382,7 @@ class Projection:
         shape = (n_samples, self.n_features, self._layout[g0:g1], self.c, g1 - g0, F)
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
-        elif self._ascending:
+        elif self._ascending and _TILES:
             steps, offsets = self._tile_layout()
             _ckernels.project_tiles(_sample_tiles(X), n_samples, self.n_features, steps,
                                     offsets, self.n_groups, g0, g1, F)
