@@ -1033,29 +1033,6 @@ def test_stack_vote_on_two_threads_gives_the_bits_of_one(n_rows, monkeypatch):
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_members", [16, 20, 33])
-@pytest.mark.parametrize("r", [0, 3, 39, 10**6])
-def test_one_frame_on_two_threads_votes_whole_blocks_on_each(n_members, r, monkeypatch):
-    # each thread votes whole blocks of the vote's additions (the fused
-    # softmax and vote), the caller adds the block sums in order: the bits of
-    # one thread; an unbounded window is one block, which is not split
-    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
-    rng = np.random.default_rng(n_members + r)
-    stack = _split_stack(rng, n_members)
-    X = rng.random((1, 200), dtype=np.float32)
-    expected = stack.vote(X, r)
-    np.testing.assert_array_equal(expected, numpy_reference(range_vote, stack.proba(X), r))
-    halves = []
-    real = stack._member_blocks
-    monkeypatch.setattr(stack, "_member_blocks",
-                        lambda *args: halves.append(args[1]) or real(*args))
-    np.testing.assert_array_equal(stack.vote(X, r, n_threads=2), expected)
-    blocked = r < 40 - 1  # 40 classes: a window of 39 either side covers them all
-    half = n_members // 2 // 8 * 8
-    assert sorted(halves) == ([(0, half), (half, n_members)] if blocked else [])
-
-
-@needs_kernels
 def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
     rng = np.random.default_rng(0)
@@ -1076,8 +1053,8 @@ def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_rows, n_members", [(1, 5), (1, 20), (5, 5)])
-def test_a_helper_without_a_core_leaves_its_half_to_the_caller(n_rows, n_members, monkeypatch):
+@pytest.mark.parametrize("n_rows", [1, 5])
+def test_a_helper_without_a_core_leaves_its_half_to_the_caller(n_rows, monkeypatch):
     # the helper never starts (a loaded machine): the caller does both halves
     from concurrent.futures import Future
 
@@ -1088,7 +1065,7 @@ def test_a_helper_without_a_core_leaves_its_half_to_the_caller(n_rows, n_members
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
     monkeypatch.setattr("skdroso._core.stack._worker", Busy)
     rng = np.random.default_rng(n_rows)
-    stack = _split_stack(rng, n_members)
+    stack = _split_stack(rng)
     X = rng.random((n_rows, 200), dtype=np.float32)
     np.testing.assert_array_equal(stack.vote(X, 3, n_threads=2), stack.vote(X, 3))
 

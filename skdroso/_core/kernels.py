@@ -781,113 +781,35 @@ def streamed_softmax_vote(member_logits, shape, r):
     return _compiled_vote(member_logits, shape, r, normalise=True)
 
 
-def vote_blocks(n_members, n_places, r):
-    """Members per block of the vote's additions: ``f`` adds the blocks' sums in order.
-
-    The vote sums the members' windowed scores block by block (each block
-    member by member, from zeros), then adds the blocks' sums into ``f``
-    from zeros, in order: :data:`_MEMBER_BLOCK` members a block, or every
-    member in one block where each window covers the whole route (the
-    unbounded soft vote). Any run of whole blocks can therefore be voted
-    apart (another thread) and its block sums added into ``f`` in their turn,
-    with the same bits.
-
-    Parameters
-    ----------
-    n_members, n_places : int
-    r : int
-        Window half-width in places, at least 0.
-
-    Returns
-    -------
-    members_per_block : int
-
-    Examples
-    --------
-    >>> from skdroso._core.kernels import vote_blocks
-    >>> vote_blocks(64, 1000, 10), vote_blocks(64, 1000, 999)
-    (8, 64)
-    """
-    return max(1, n_members) if min(r, n_places) >= n_places - 1 else _MEMBER_BLOCK
-
-
-def softmax_vote_blocks(member_logits, shape, r):
-    """The block sums of :func:`streamed_softmax_vote`, one array per block, in order.
-
-    ``f`` of :func:`streamed_softmax_vote` is ``0 + blocks[0] + blocks[1] +
-    ...`` in float32; the members of ``shape`` must start a block (see
-    :func:`vote_blocks`), so that a caller can vote runs of blocks on
-    different threads and add all the block sums in order.
-
-    Parameters
-    ----------
-    member_logits : callable
-        As in :func:`streamed_softmax_vote`.
-    shape : tuple of int
-        ``(n_members, n_queries, n_places)``, ``n_places >= 1``.
-    r : int
-        Window half-width in places, at least 0.
-
-    Returns
-    -------
-    blocks : list of ndarray of shape (n_queries, n_places), float32
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from skdroso._core.kernels import softmax_vote, softmax_vote_blocks
-    >>> logits = np.random.default_rng(0).random((20, 2, 30), dtype=np.float32)
-    >>> blocks = softmax_vote_blocks(lambda lo, hi: logits[lo:hi].copy(), logits.shape, 3)
-    >>> f = np.zeros((2, 30), np.float32)
-    >>> for block in blocks:
-    ...     f += block
-    >>> len(blocks), bool((f == softmax_vote(logits.copy(), 3)).all())
-    (3, True)
-    """
-    n_members, n_queries, n_places = shape
-    if not compiled():
-        scores = softmax(member_logits(0, n_members).reshape(-1, n_places), copy=False)
-        scores = scores.reshape(shape)
-        size = vote_blocks(n_members, n_places, r)
-        return [range_vote(scores[lo : lo + size], r) for lo in range(0, n_members, size)]
-    return list(_compiled_blocks(member_logits, shape, r, normalise=True))
-
-
 def _compiled_vote(member_scores, shape, r, normalise):
     # range_vote (of softmax scores, with normalise: member_scores gives
-    # logits) of the members' scores: the blocks' sums added into f, as the
-    # reference does
-    f = np.zeros(shape[1:], dtype=np.float32)
-    for block in _compiled_blocks(member_scores, shape, r, normalise):
-        f += block
-    return f
-
-
-def _compiled_blocks(member_scores, shape, r, normalise):
-    # the block sums of range_vote, one array each, in order: the members'
-    # scores fetched a part of members at a time, each block of members summed
-    # into its array (a part may hold several blocks; one frame: all members)
+    # logits) of the members' scores, fetched a part of members at a time:
+    # each block of members summed into `block`, then added to f, as the
+    # reference does; a part may hold several blocks (one frame: all members)
     n_members, n_queries, n_places = shape
     r = min(r, n_places)
-    members_per_block = vote_blocks(n_members, n_places, r)
+    members_per_block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
     part = max(1, _PART_BYTES // max(1, 4 * n_queries * n_places))
-    vote = _ckernels.normalise_vote_members if normalise else _ckernels.vote_members
+    f = np.zeros((n_queries, n_places), dtype=np.float32)
+    block = np.empty_like(f)
     for a in range(0, n_members, part):
         b = min(a + part, n_members)
         scores = member_scores(a, b)
         if normalise:
             _ckernels.shift_rows(scores, (b - a) * n_queries, n_places)
             np.exp(scores, out=scores)
+        vote = _ckernels.normalise_vote_members if normalise else _ckernels.vote_members
         lo = a
         while lo < b:
             # the members of this part in lo's block
             hi = min(b, (lo // members_per_block + 1) * members_per_block)
             if lo % members_per_block == 0:
-                block = np.zeros((n_queries, n_places), dtype=np.float32)
+                block.fill(0)
             vote(scores[lo - a : hi - a], hi - lo, n_queries, n_places, r, block)
             if hi % members_per_block == 0 or hi == n_members:
-                yield block
+                f += block
             lo = hi
+    return f
 
 
 def _range_vote_numpy(scores, r, unbounded):

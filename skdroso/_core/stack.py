@@ -33,9 +33,7 @@ from .kernels import (
     range_vote,
     softmax_rows,
     softmax_vote,
-    softmax_vote_blocks,
     streamed_softmax_vote,
-    vote_blocks,
 )
 from .softmax import softmax
 
@@ -217,16 +215,6 @@ class FlyStack:
         # softmax scores of members lo..hi-1 from the pixels (the work of one thread)
         return softmax_rows(self._layers(self._sample_codes(X, members), members))
 
-    def _member_blocks(self, X, members, r):
-        # the vote's block sums of members lo..hi-1 (whole blocks) from the
-        # pixels, the softmax fused into the vote (the work of one thread)
-        lo, hi = members
-        codes = self._sample_codes(X, members)
-        return softmax_vote_blocks(
-            lambda a, b: self._layers(codes[:, a:b], (lo + a, lo + b)),
-            (hi - lo, len(X), self.n_classes), r,
-        )
-
     def vote(self, X, r, n_threads=1):
         """The members' range vote of every row, shape (n_samples, n_classes).
 
@@ -254,20 +242,10 @@ class FlyStack:
                 first, second = _shared(self.vote, (X[:half], r), (X[half:], r))
                 return np.concatenate([first, second])
             if self.n_members > 1 and self._projection.n_connections >= _SPLIT_MIN_CONNECTIONS:
-                # one frame: each thread projects, encodes, scores and votes
-                # half the members (whole blocks of the vote's additions, see
-                # vote_blocks), the caller adds the block sums in order
-                size = vote_blocks(self.n_members, self.n_classes, r)
-                half = self.n_members // 2 // size * size
-                n = self.n_members
-                if half > 0:
-                    first, second = _shared(self._member_blocks, (X, (0, half), r),
-                                            (X, (half, n), r))
-                    f = np.zeros((len(X), self.n_classes), dtype=np.float32)
-                    for block in first + second:
-                        f += block
-                    return f
-                parts = _shared(self._member_proba, (X, (0, n // 2)), (X, (n // 2, n)))
+                # one frame: each thread projects, encodes, scores and
+                # normalises half the members; the vote adds them all in order
+                half = self.n_members // 2
+                parts = _shared(self._member_proba, (X, (0, half)), (X, (half, self.n_members)))
                 return range_vote(np.concatenate(parts), r)
         codes = self._sample_codes(X)
         if self._layers is None:
