@@ -251,11 +251,16 @@ static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssi
                 }
             }
         }
+        /* F's rows from the partial sums, 16 neurons at a time (their sums,
+         * 2 KB, stay in L1 while the samples' rows are written) */
         Py_ssize_t n = n_samples - s0 < TILE_SAMPLES ? n_samples - s0 : TILE_SAMPLES;
-        for (Py_ssize_t k = 0; k < n; k++) {
-            float *f = F + (s0 + k) * width;
-            for (Py_ssize_t i = 0; i < width; i++) {
-                f[i] = part[i * TILE_SAMPLES + k];
+        for (Py_ssize_t i0 = 0; i0 < width; i0 += 16) {
+            Py_ssize_t i1 = i0 + 16 < width ? i0 + 16 : width;
+            for (Py_ssize_t k = 0; k < n; k++) {
+                float *f = F + (s0 + k) * width;
+                for (Py_ssize_t i = i0; i < i1; i++) {
+                    f[i] = part[i * TILE_SAMPLES + k];
+                }
             }
         }
     }
