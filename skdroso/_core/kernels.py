@@ -110,9 +110,10 @@ _DOT_MIN_ROWS = 4
 # (Int8Layers' kernels alone, best of repeats, load 4 on 2 cores).
 _AMX_MIN_ROWS = 4
 # Batches over L1 tiles (project_tiles) where the CPU has 32 vector registers
-# for a group's 16 sums (AVX-512): 0.131 against 0.255 ms a query for
-# project_many in chunks of 128 (best of 40 paired calls, load 7); elsewhere
-# (AVX2, NEON: 16 registers, unmeasured) project_many stays. Tests set it.
+# for a group's 16 sums (AVX-512): ms a query in chunks of 128 against
+# project_many, best of 40 paired calls, 0.115 / 0.190 at load 3.1 and
+# 0.131 / 0.255 at load 7 (medians 1.6 and 1.8 times less); elsewhere (AVX2,
+# NEON: 16 registers, unmeasured) project_many stays. Tests set it.
 _TILES = bool(_ckernels is not None and _ckernels.TILES)
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
