@@ -233,6 +233,13 @@ def test_compiled_top_k_is_the_reference_and_the_rule(seed, shape, values, k_fra
     O = top_k(F, k)
     assert O.dtype == bool and O.shape == shape
     np.testing.assert_array_equal(O, numpy_reference(top_k, F, k))
+    if k < n:
+        # the portable bit steps where the AVX-512 masks would run
+        from skdroso._core import _ckernels
+
+        portable = np.empty(shape, np.uint8)
+        _ckernels.top_k(F, n_rows, n, k, portable, True)
+        np.testing.assert_array_equal(portable.view(bool), O)
     # the rule itself: the first k of a stable sort by decreasing value
     for row, o in zip(F, O):
         order = sorted(range(n), key=lambda j: -float(row[j]))

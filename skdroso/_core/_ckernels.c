@@ -747,11 +747,62 @@ SKD_INLINE uint32_t float_key(float v)
  * at least k keys >= t, each step one branch-free count that the compiler
  * vectorises (a quickselect's unpredictable branches made it slower than
  * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
- * this 0.034 with every bit). `keys` holds n uint32 of scratch. */
+ * this 0.034 with every bit; with AVX-512 masks, top_k_row_avx512, 0.025
+ * against 0.035 a query of 64 rows, paired at load 1.5). `keys` holds n
+ * uint32 of scratch; `portable` keeps the portable loop (for the tests). */
+#if defined(SKD_X86)
+/* One row of top_k after its keys, with AVX-512 compare masks: each bit
+ * step's count is 16 keys a compare and a popcount (the portable loop's
+ * candidates and counts: the same threshold), then the ones above the
+ * threshold and the first `missing` keys equal to it, in index order, found
+ * 16 at a time (the portable loop scans them one by one). */
+__attribute__((target("avx512f,avx512bw,avx512vl,popcnt,bmi")))
+static void top_k_row_avx512(const uint32_t *keys, Py_ssize_t n, Py_ssize_t k, int bit,
+                             uint32_t threshold, uint8_t *o)
+{
+    Py_ssize_t whole = n / 16 * 16;
+    __mmask16 tail = (__mmask16)((1u << (n % 16)) - 1u);
+    __m512i last = _mm512_maskz_loadu_epi32(tail, keys + whole);
+    for (; bit >= 0; bit--) {
+        uint32_t candidate = threshold | (1u << bit);
+        __m512i c = _mm512_set1_epi32((int)candidate);
+        Py_ssize_t count = _mm_popcnt_u32(_mm512_mask_cmpge_epu32_mask(tail, last, c));
+        for (Py_ssize_t j = 0; j < whole; j += 16) {
+            __m512i v = _mm512_loadu_si512((const void *)(keys + j));
+            count += _mm_popcnt_u32(_mm512_cmpge_epu32_mask(v, c));
+        }
+        threshold = count >= k ? candidate : threshold;
+    }
+    __m512i t = _mm512_set1_epi32((int)threshold);
+    __m128i one = _mm_set1_epi8(1);
+    Py_ssize_t missing = k;
+    for (Py_ssize_t j = 0; j < n; j += 16) {
+        __mmask16 in = j < whole ? (__mmask16)0xFFFF : tail;
+        __m512i v = _mm512_maskz_loadu_epi32(in, keys + j);
+        __mmask16 above = _mm512_mask_cmpgt_epu32_mask(in, v, t);
+        _mm_mask_storeu_epi8(o + j, in, _mm_maskz_mov_epi8(above, one));
+        missing -= _mm_popcnt_u32(above);
+    }
+    for (Py_ssize_t j = 0; j < n && missing > 0; j += 16) {
+        __mmask16 in = j < whole ? (__mmask16)0xFFFF : tail;
+        unsigned equal = _mm512_mask_cmpeq_epu32_mask(in, _mm512_maskz_loadu_epi32(in, keys + j), t);
+        for (; equal && missing > 0; equal &= equal - 1, missing--) {
+            o[j + _tzcnt_u32(equal)] = 1;
+        }
+    }
+}
+#endif
+
 SKD_CLONES_512
 static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
-                  uint8_t *O)
+                  int portable, uint8_t *O)
 {
+#if defined(SKD_X86)
+    int masks = !portable && __builtin_cpu_supports("avx512f") &&
+                __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
+#else
+    (void)portable;
+#endif
     for (Py_ssize_t row = 0; row < n_rows; row++) {
         const float *f = F + row * n;
         uint8_t *o = O + row * n;
@@ -766,6 +817,12 @@ static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k,
             bit--;
         }
         uint32_t threshold = bit < 0 ? keys[0] : bit == 31 ? 0 : keys[0] & ~((2u << bit) - 1u);
+#if defined(SKD_X86)
+        if (masks) {
+            top_k_row_avx512(keys, n, k, bit, threshold, o);
+            continue;
+        }
+#endif
         for (; bit >= 0; bit--) {
             uint32_t candidate = threshold | (1u << bit);
             uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
@@ -1602,7 +1659,8 @@ static PyObject *py_top_k(PyObject *self, PyObject *args)
     Call call = {.n_args = 2};
     Py_buffer *F = &call.args[0].view, *O = &call.args[1].view;
     Py_ssize_t n_rows, n, k;
-    if (!PyArg_ParseTuple(args, "y*nnnw*", F, &n_rows, &n, &k, O)) {
+    int portable = 0;
+    if (!PyArg_ParseTuple(args, "y*nnnw*|p", F, &n_rows, &n, &k, O, &portable)) {
         return NULL;
     }
     expect(&call, 0, "F", n_rows * n, sizeof(float));
@@ -1615,7 +1673,7 @@ static PyObject *py_top_k(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    top_k(F->buf, n_rows, n, k, call.scratch, O->buf);
+    top_k(F->buf, n_rows, n, k, call.scratch, portable, O->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -1774,8 +1832,8 @@ static PyMethodDef methods[] = {
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
     {"top_k", py_top_k, METH_VARARGS,
-     "top_k(F, n_rows, n, k, O): O[row] = the k largest of F[row], the lowest indices first"
-     " among ties at the k-th."},
+     "top_k(F, n_rows, n, k, O, portable=False): O[row] = the k largest of F[row], the lowest"
+     " indices first among ties at the k-th; portable forces the portable bit steps (tests)."},
     {"normalise_rows", py_normalise_rows, METH_VARARGS,
      "normalise_rows(A, n_rows, n): each row divided by its sum (numpy's pairwise order),"
      " in place."},
