@@ -122,6 +122,69 @@ def test_lane_projection_is_the_sparse_product(n_samples):
 
 
 @needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_features=st.integers(1, 700),  # up to three blocks of PIXEL_BLOCK pixels
+    n_neurons=st.integers(1, 40),
+    ratio=st.sampled_from([0.02, 0.1, 0.5, 1.0]),
+    n_samples=st.integers(9, 100),  # batches: tiles of 32 samples, full and ragged
+    values=st.sampled_from(["uniform", "signed zeros", "wide"]),
+)
+def test_tile_projection_is_the_sparse_product(
+    seed, n_features, n_neurons, ratio, n_samples, values
+):
+    # the batch kernel over L1 tiles: the neurons of a group with fewer
+    # pixels in a block add the zero row, which must change no bit (signed
+    # zeros and sums that cancel to zero included); any part of the neurons.
+    # Forced where the CPU would keep project_many (no AVX-512): the same bits
+    from skdroso._core import _ckernels
+
+    assert _ckernels.PIXEL_BLOCK < 700 and 9 > kernels._ONE_MAX_ROWS
+    rng = np.random.default_rng(seed)
+    parts = list(fly_projection_indices(n_features, n_neurons, ratio, [seed % 7, 11]))
+    if values == "uniform":
+        X = rng.random((n_samples, n_features), dtype=np.float32)
+    elif values == "signed zeros":
+        X = rng.choice(np.array([-0.0, 0.0, 1.0, -1.0, 0.5], np.float32), (n_samples, n_features))
+    else:
+        X = (rng.standard_normal((n_samples, n_features)) * 10.0 ** rng.integers(-30, 30)).astype(
+            np.float32
+        )
+    projection = Projection(parts, n_features)
+    reference = numpy_reference(Projection, parts, n_features)
+    total = 2 * n_neurons
+    ranges = [(1, total), (n_neurons, total), (total - 1, total)]
+    saved, kernels._TILES = kernels._TILES, True
+    try:
+        with np.errstate(over="ignore"):
+            F = projection(X)
+            assert projection._tiles is not None  # the tiles ran
+            parts_F = [projection(X, neurons) for neurons in ranges]
+            expected = reference(X)
+    finally:
+        kernels._TILES = saved
+    np.testing.assert_array_equal(F, expected)
+    for part, (lo, hi) in zip(parts_F, ranges):
+        np.testing.assert_array_equal(part, expected[:, lo:hi])
+    # the signs of zero sums too (assert_array_equal takes -0.0 for 0.0)
+    np.testing.assert_array_equal(np.signbit(F), np.signbit(expected))
+
+
+@needs_kernels
+def test_projection_of_unordered_indices_keeps_their_order():
+    # the tiles add each neuron's pixels in ascending order: indices in
+    # another order of summation take the lanes kernel, which keeps it
+    rng = np.random.default_rng(0)
+    parts = [ix[:, ::-1].copy() for ix in fly_projection_indices(300, 16, 0.3, [1, 2])]
+    projection = Projection(parts, 300)
+    assert projection.compiled and not projection._ascending
+    X = (rng.standard_normal((40, 300)) * 1e6).astype(np.float32)
+    np.testing.assert_array_equal(projection(X), numpy_reference(Projection, parts, 300)(X))
+    assert projection._tiles is None
+
+
+@needs_kernels
 @pytest.mark.parametrize("n_neurons", [5, 8, 24, 31, 32, 40, 57, 72])
 def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
     # one frame: groups of LANES neurons four at a time (AVX2 gathers) and
@@ -170,6 +233,13 @@ def test_compiled_top_k_is_the_reference_and_the_rule(seed, shape, values, k_fra
     O = top_k(F, k)
     assert O.dtype == bool and O.shape == shape
     np.testing.assert_array_equal(O, numpy_reference(top_k, F, k))
+    if k < n:
+        # the portable bit steps where the AVX-512 masks would run
+        from skdroso._core import _ckernels
+
+        portable = np.empty(shape, np.uint8)
+        _ckernels.top_k(F, n_rows, n, k, portable, True)
+        np.testing.assert_array_equal(portable.view(bool), O)
     # the rule itself: the first k of a stable sort by decreasing value
     for row, o in zip(F, O):
         order = sorted(range(n), key=lambda j: -float(row[j]))
@@ -227,21 +297,24 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
 
 @contextmanager
 def logits_kernel(name):
-    """Int8Layers' compiled logits from the row sums or the dot products, whatever the batch."""
+    """Int8Layers' compiled logits from the row sums, the dot products or AMX tiles."""
     from skdroso._core import _ckernels
 
-    if name == "dot" and not _ckernels.DOT:
-        pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernel never runs here")
-    saved = kernels._DOT_MIN_ROWS
-    kernels._DOT_MIN_ROWS = 0 if name == "dot" else 2**62
+    if name in ("dot", "amx") and not _ckernels.DOT:
+        pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernels never run here")
+    if name == "amx" and not _ckernels.amx():
+        pytest.skip("this CPU (or its kernel) has no AMX-INT8 tiles: logits_amx never runs here")
+    saved = kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS
+    kernels._DOT_MIN_ROWS = 2**62 if name == "rows" else 0
+    kernels._AMX_MIN_ROWS = 0 if name == "amx" else 2**62
     try:
         yield
     finally:
-        kernels._DOT_MIN_ROWS = saved
+        kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS = saved
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot"])
+@pytest.mark.parametrize("kernel", ["rows", "dot", "amx"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -276,7 +349,7 @@ def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot"])
+@pytest.mark.parametrize("kernel", ["rows", "dot", "amx"])
 def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
     # a thread's or a fused part's members: the same bits as all members' logits
     rng = np.random.default_rng(1)
@@ -295,6 +368,23 @@ def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
             layers(codes, (1, 3))
     reference = numpy_reference(Int8Layers, weights, scale, bias)
     np.testing.assert_array_equal(reference(codes[:, 2:5], (2, 5)), every[2:5])
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_neurons", [63, 64, 65, 192, 300])  # whole tiles of 64 and the rest
+@pytest.mark.parametrize("n_samples, n_classes", [(16, 32), (17, 33), (40, 1000)])
+def test_amx_tiles_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
+    # the tiles of 16 codes x 64 neurons x 16 classes, two of classes at a
+    # time: every whole and ragged tile against the row sums
+    rng = np.random.default_rng(n_neurons + n_samples)
+    weights = rng.integers(-127, 128, (3, n_neurons, n_classes), dtype=np.int8)
+    codes = rng.random((n_samples, 3, n_neurons)) < 0.5
+    scale = rng.uniform(1e-4, 1, 3).astype(np.float32)
+    bias = rng.standard_normal((3, n_classes)).astype(np.float32)
+    with logits_kernel("rows"):
+        expected = Int8Layers(weights, scale, bias)(codes)
+    with logits_kernel("amx"):
+        np.testing.assert_array_equal(Int8Layers(weights, scale, bias)(codes), expected)
 
 
 @needs_kernels
@@ -352,10 +442,28 @@ def test_raw_kernels_check_buffer_lengths():
         with pytest.raises(ValueError, match="stride a multiple of 64"):
             _ckernels.logits_dot(np.zeros(12, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1,
                                  one, zero, zero)
+        if _ckernels.amx():
+            with pytest.raises(ValueError, match="W has 128 bytes, expected 512"):
+                _ckernels.logits_amx(np.zeros(128, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8),
+                                     1, one, zero, zero)
+        else:
+            with pytest.raises(RuntimeError, match="AMX-INT8"):
+                _ckernels.logits_amx(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8),
+                                     1, one, zero, zero)
     else:
         with pytest.raises(RuntimeError, match="AVX-512 VNNI"):
             _ckernels.logits_dot(np.zeros(512, np.int8), 1, 5, 3, 64, np.zeros(5, np.uint8), 1,
                                  one, zero, zero)
+    with pytest.raises(ValueError, match="offsets has 8 bytes, expected 16"):
+        _ckernels.tile_layout(lanes, 3, 1, 8, 10, np.zeros(1, np.int64), np.zeros(0, np.uint16))
+    with pytest.raises(ValueError, match="n_neurons <= n_groups"):
+        _ckernels.tile_layout(lanes, 3, 1, 9, 10, np.zeros(2, np.int64), np.zeros(0, np.uint16))
+    with pytest.raises(ValueError, match="XT has"):
+        _ckernels.project_tiles(X, 2, 10, np.zeros(8, np.uint16), np.zeros(2, np.int64), 1, 0, 1,
+                                F)
+    with pytest.raises(ValueError, match="0 <= g0 < g1 <= n_groups"):
+        _ckernels.project_tiles(X, 2, 10, np.zeros(8, np.uint16), np.zeros(2, np.int64), 1, 1, 1,
+                                F)
     with pytest.raises(ValueError, match="O has 5 bytes, expected 6"):
         _ckernels.top_k(np.zeros(6, np.float32), 2, 3, 1, np.zeros(5, np.uint8))
     with pytest.raises(ValueError, match="need 1 <= k < n"):
@@ -511,6 +619,65 @@ def test_compiled_softmax_vote_needs_writable_scores():
         _ckernels.normalise_vote_members(scores.tobytes(), 1, 1, 6, 1, np.zeros(6, np.float32))
     with pytest.raises(ValueError, match="A has 24 bytes, expected 28"):
         _ckernels.shift_rows(scores, 1, 7)
+
+
+def _plain_normalise_vote(E, r):
+    # the fused normalisation and vote of one member's rows, in plain loops
+    # over the formulas: each row divided by its (numpy, pairwise) sum, the
+    # window of the first argmax of the quotients added
+    block = np.zeros(E.shape, dtype=np.float32)
+    with np.errstate(all="ignore"):
+        for row, out in zip(E, block):
+            row /= row.sum()
+            best = int(np.argmax(row))
+            for i in range(max(0, best - r), min(len(row), best + r + 1)):
+                out[i] += row[i]
+    return block
+
+
+# values of a row for the fused vote's argmax: near-ties of the peak that the
+# division may or may not merge, and the rows it leaves to the plain scan
+_PEAK = np.float32(0.7)
+_NEAR = [np.nextafter(_PEAK, np.float32(0), dtype=np.float32)]
+for _ in range(7):
+    _NEAR.append(np.nextafter(_NEAR[-1], np.float32(0), dtype=np.float32))
+_SPECIAL = [np.float32(v) for v in (0.0, -0.0, -0.5, np.nan, np.inf, 1e-40, 3e38)]
+
+
+@needs_kernels
+@settings(max_examples=150, deadline=None)
+@given(
+    kinds=st.lists(st.integers(0, 11), min_size=1, max_size=300),
+    seed=st.integers(0, 2**32 - 1),
+    special=st.booleans(),
+    scale=st.sampled_from([1.0, 2.0**-120, 2.0**100]),
+    r=st.integers(0, 310),
+)
+def test_fused_normalise_vote_finds_the_argmax_of_the_quotients(kinds, seed, special, scale, r):
+    # the compiled vote finds each row's best place before dividing it: the
+    # same place, the same quotients and the same window's additions as
+    # dividing first, even where the division merges or keeps near-ties
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(seed)
+    values = []
+    for kind in kinds:
+        if kind == 0:
+            values.append(_PEAK)
+        elif kind <= len(_NEAR):
+            values.append(_NEAR[kind - 1])
+        elif kind == 9 and special:
+            values.append(_SPECIAL[rng.integers(len(_SPECIAL))])
+        else:
+            values.append(np.float32(rng.random()) * _PEAK)
+    block = np.zeros((2, len(values)), dtype=np.float32)
+    with np.errstate(all="ignore"):  # 3e38 scaled up: inf, on both paths
+        E = np.array([values, values[::-1]], dtype=np.float32) * np.float32(scale)
+        expected = _plain_normalise_vote(E.copy(), r)
+        scores = E.copy()
+        _ckernels.normalise_vote_members(scores, 1, 2, E.shape[1], r, block)
+        np.testing.assert_array_equal(block, expected)
+        np.testing.assert_array_equal(scores, E / E.sum(axis=1, keepdims=True))
 
 
 @needs_kernels

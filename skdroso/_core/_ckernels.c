@@ -35,6 +35,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -186,6 +187,123 @@ static void project_many(const float *XT, Py_ssize_t n_samples, Py_ssize_t strid
                     f[(s0 + k) * width] = acc[k];
                 }
             }
+        }
+    }
+}
+
+/* The batch projection in tiles that stay in L1 (project_tiles): TILE_SAMPLES
+ * samples of PIXEL_BLOCK pixels, 32 KB. */
+#define TILE_SAMPLES 32
+#define PIXEL_BLOCK 256
+
+/* project_many's sums with the pixels read from L1. XT comes in tiles of
+ * TILE_SAMPLES samples, (n_tiles, n_features + 1, TILE_SAMPLES) floats, the
+ * last pixel row of each tile zeros. For each tile the pixels are taken in
+ * blocks of PIXEL_BLOCK; a group's LANES neurons add their pixels of the
+ * block side by side (LANES * TILE_SAMPLES / 16 independent vector sums).
+ * `steps` holds, block after block and in each block group after group, a
+ * group's pixels in the block: step t is the t-th pixel of each of its
+ * LANES neurons in the block (LANES uint16), or the zero row (n_features)
+ * where a neuron has fewer: x + 0.0f is x (a sum started at 0.0f is never
+ * -0.0f), so each neuron adds its pixels in their order from 0.0f, as
+ * project_many does, where its indices ascend (the caller's condition).
+ * The steps of block b and group g are [offsets[b * n_groups + g],
+ * offsets[b * n_groups + g + 1]) (in units of LANES indices); the pixels of
+ * `steps` are below n_features + 1 (the caller's layout). Groups g0 to g1 - 1
+ * are computed, F[s, (g - g0) * LANES + l]; their partial sums wait in `part`
+ * ((g1 - g0) * LANES * TILE_SAMPLES floats) from block to block. */
+SKD_CLONES_512 SKD_NO_JAM
+static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssize_t n_features,
+                          const uint16_t *restrict steps, Py_ssize_t n_steps,
+                          const int64_t *restrict offsets, Py_ssize_t n_groups, Py_ssize_t g0,
+                          Py_ssize_t g1, Py_ssize_t n_blocks, float *restrict part,
+                          float *restrict F)
+{
+    Py_ssize_t width = (g1 - g0) * LANES, rows = n_features + 1;
+    for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += TILE_SAMPLES) {
+        const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
+        for (Py_ssize_t b = 0; b < n_blocks; b++) {
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                /* clamped: a damaged layout reads nothing outside `steps` */
+                Py_ssize_t lo = offsets[b * n_groups + g], hi = offsets[b * n_groups + g + 1];
+                lo = lo < 0 ? 0 : lo < n_steps ? lo : n_steps;
+                hi = hi < lo ? lo : hi < n_steps ? hi : n_steps;
+                float acc[LANES][TILE_SAMPLES];
+                float *sums = part + (g - g0) * LANES * TILE_SAMPLES;
+                for (int l = 0; l < LANES; l++) {
+                    for (int k = 0; k < TILE_SAMPLES; k++) {
+                        acc[l][k] = b ? sums[l * TILE_SAMPLES + k] : 0.0f;
+                    }
+                }
+                for (Py_ssize_t t = lo; t < hi; t++) {
+                    const uint16_t *ix = steps + t * LANES;
+                    for (int l = 0; l < LANES; l++) {
+                        const float *row = tile + (Py_ssize_t)ix[l] * TILE_SAMPLES;
+                        for (int k = 0; k < TILE_SAMPLES; k++) {
+                            acc[l][k] += row[k];
+                        }
+                    }
+                }
+                for (int l = 0; l < LANES; l++) {
+                    for (int k = 0; k < TILE_SAMPLES; k++) {
+                        sums[l * TILE_SAMPLES + k] = acc[l][k];
+                    }
+                }
+            }
+        }
+        /* F's rows from the partial sums, 16 neurons at a time (their sums,
+         * 2 KB, stay in L1 while the samples' rows are written) */
+        Py_ssize_t n = n_samples - s0 < TILE_SAMPLES ? n_samples - s0 : TILE_SAMPLES;
+        for (Py_ssize_t i0 = 0; i0 < width; i0 += 16) {
+            Py_ssize_t i1 = i0 + 16 < width ? i0 + 16 : width;
+            for (Py_ssize_t k = 0; k < n; k++) {
+                float *f = F + (s0 + k) * width;
+                for (Py_ssize_t i = i0; i < i1; i++) {
+                    f[i] = part[i * TILE_SAMPLES + k];
+                }
+            }
+        }
+    }
+}
+
+/* The layout of project_tiles from the lanes (indices ascending in each
+ * neuron): with `steps` NULL, offsets[b * n_groups + g + 1] - offsets[b *
+ * n_groups + g] = the most pixels a neuron of group g has in block b
+ * (offsets[0] = 0, the rest cumulative); else steps filled from the offsets
+ * (n_features where a neuron has fewer pixels than its group's most). */
+static void tile_layout(const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups,
+                        Py_ssize_t n_neurons, Py_ssize_t n_features, int64_t *offsets,
+                        uint16_t *steps, Py_ssize_t n_steps)
+{
+    Py_ssize_t n_blocks = (n_features + PIXEL_BLOCK - 1) / PIXEL_BLOCK;
+    if (steps == NULL) {
+        memset(offsets, 0, sizeof(int64_t) * (size_t)(n_blocks * n_groups + 1));
+    } else {
+        for (Py_ssize_t i = 0; i < n_steps * LANES; i++) {
+            steps[i] = (uint16_t)n_features;
+        }
+    }
+    for (Py_ssize_t g = 0; g < n_groups; g++) {
+        /* the padding neurons of the last group (not ascending) add the zero row */
+        for (int l = 0; l < LANES && g * LANES + l < n_neurons; l++) {
+            const uint16_t *ix = lanes + g * c * LANES + l;
+            Py_ssize_t b = -1, t = 0;
+            for (Py_ssize_t j = 0; j < c; j++) {
+                Py_ssize_t block = ix[j * LANES] / PIXEL_BLOCK;
+                t = block == b ? t + 1 : 0; /* the t-th pixel of the block */
+                b = block;
+                int64_t *o = offsets + b * n_groups + g;
+                if (steps == NULL) {
+                    o[1] = o[1] > t + 1 ? o[1] : t + 1;
+                } else if (o[0] + t < o[1] && o[1] <= n_steps) {
+                    steps[(o[0] + t) * LANES + l] = ix[j * LANES];
+                }
+            }
+        }
+    }
+    if (steps == NULL) {
+        for (Py_ssize_t k = 0; k < n_blocks * n_groups; k++) {
+            offsets[k + 1] += offsets[k];
         }
     }
 }
@@ -354,6 +472,142 @@ static void logits_dot(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neur
 }
 #endif
 
+/* Codes a tile of logits_amx holds. */
+#define AMX_ROWS 16
+
+#if defined(SKD_X86) && defined(__linux__)
+#include <cpuid.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+#define SKD_AMX 1
+/* The logits of `logits` from AMX tiles (Intel's Advanced Matrix
+ * Extensions, TDPBUSD: a 16 x 64 tile of unsigned bytes times a 16 x 64
+ * tile of signed bytes in quads, into 16 x 16 int32 sums): the layout of
+ * logits_dot (Wp[m, j / 4, k, j % 4], rows of `stride` classes), the codes
+ * of AMX_ROWS samples copied into `a` (AMX_ROWS rows of `arow` bytes,
+ * zero-padded), two tiles of 16 classes at a time over every neuron (the
+ * zeros of a code add nothing). The sums are exact integers, as the row
+ * sums' and the dot products'; their scaling is logits_dot's (one rounded
+ * multiplication, then one rounded addition). `c` holds 16 x 32 int32. */
+typedef struct {
+    uint8_t palette, start_row, reserved[14];
+    uint16_t colsb[16];
+    uint8_t rows[16];
+} TileConfig;
+
+__attribute__((target("amx-tile,amx-int8,avx512f")))
+static void logits_amx(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                       Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                       Py_ssize_t n_samples, const float *scale, const float *bias, uint8_t *a,
+                       int32_t *c, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4, full = n4 / 16, rest = n4 % 16;
+    Py_ssize_t arow = (full + (rest > 0)) * 64;
+    TileConfig config;
+    memset(&config, 0, sizeof config);
+    config.palette = 1;
+    /* tmm0 / tmm5 the sums of two tiles of 16 classes, tmm1 a tile of codes
+     * over 64 neurons, tmm2 / tmm6 the two tiles of weights; tmm3, tmm4 and
+     * tmm7 the same over the last rest * 4 neurons */
+    static const int wide[] = {0, 1, 2, 5, 6};
+    for (int t = 0; t < 5; t++) {
+        config.rows[wide[t]] = 16;
+        config.colsb[wide[t]] = 64;
+    }
+    if (rest) {
+        config.rows[3] = 16;
+        config.colsb[3] = (uint16_t)(rest * 4);
+        config.rows[4] = config.rows[7] = (uint8_t)rest;
+        config.colsb[4] = config.colsb[7] = 64;
+    }
+    _tile_loadconfig(&config);
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        __m512 sc = _mm512_set1_ps(scale[m]);
+        for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += AMX_ROWS) {
+            int n_rows = n_samples - s0 < AMX_ROWS ? (int)(n_samples - s0) : AMX_ROWS;
+            memset(a, 0, (size_t)(AMX_ROWS * arow));
+            for (int q = 0; q < n_rows; q++) {
+                memcpy(a + q * arow, codes + ((s0 + q) * n_members + m) * n_neurons,
+                       (size_t)n_neurons);
+            }
+            /* two tiles of classes at a time: stride is a multiple of 64 */
+            for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += 32) {
+                const int8_t *w = Wm + k0 * 4;
+                _tile_zero(0);
+                _tile_zero(5);
+                for (Py_ssize_t t = 0; t < full; t++) {
+                    _tile_loadd(1, a + t * 64, arow);
+                    _tile_loadd(2, w + t * 16 * stride * 4, stride * 4);
+                    _tile_loadd(6, w + t * 16 * stride * 4 + 64, stride * 4);
+                    _tile_dpbusd(0, 1, 2);
+                    _tile_dpbusd(5, 1, 6);
+                }
+                if (rest) {
+                    _tile_loadd(3, a + full * 64, arow);
+                    _tile_loadd(4, w + full * 16 * stride * 4, stride * 4);
+                    _tile_loadd(7, w + full * 16 * stride * 4 + 64, stride * 4);
+                    _tile_dpbusd(0, 3, 4);
+                    _tile_dpbusd(5, 3, 7);
+                }
+                _tile_stored(0, c, 128);
+                _tile_stored(5, c + 16, 128);
+                for (int h = 0; h < 2; h++) {
+                    Py_ssize_t k = k0 + 16 * h;
+                    if (k >= n_classes) {
+                        break;
+                    }
+                    int n = n_classes - k < 16 ? (int)(n_classes - k) : 16;
+                    __mmask16 keep = (__mmask16)((1u << n) - 1u);
+                    __m512 shift = _mm512_maskz_loadu_ps(keep, bm + k);
+                    for (int q = 0; q < n_rows; q++) {
+                        __m512i sums = _mm512_loadu_si512((const void *)(c + q * 32 + 16 * h));
+                        __m512 scaled = _mm512_mul_ps(_mm512_cvtepi32_ps(sums), sc);
+                        _mm512_mask_storeu_ps(out + (m * n_samples + s0 + q) * n_classes + k,
+                                              keep, _mm512_add_ps(scaled, shift));
+                    }
+                }
+            }
+        }
+    }
+    _tile_release();
+}
+
+/* Whether logits_amx runs here: the CPU has AMX-INT8 and Linux lets this
+ * process use the tiles' state (asked once, with the GIL held). */
+static int has_amx(void)
+{
+    static int state = -1;
+    if (state < 0) {
+        unsigned eax, ebx, ecx, edx;
+        /* CPUID leaf 7: EDX bit 24 AMX-TILE, bit 25 AMX-INT8 */
+        int cpu = __get_cpuid_count(7, 0, &eax, &ebx, &ecx, &edx) && (edx >> 24 & 1) &&
+                  (edx >> 25 & 1) && __builtin_cpu_supports("avx512f");
+        /* ARCH_REQ_XCOMP_PERM (0x1023) for XFEATURE_XTILEDATA (18) */
+        state = cpu && syscall(SYS_arch_prctl, 0x1023, 18) == 0;
+    }
+    return state;
+}
+#else
+static int has_amx(void)
+{
+    return 0;
+}
+#endif
+
+/* Whether project_tiles is the faster batch projection here: measured on
+ * AVX-512 (32 vector registers hold a group's 16 sums); with 16 registers
+ * (AVX2, NEON) its sums would spill, and project_many stays. */
+static int has_tiles(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx512f");
+#else
+    return 0;
+#endif
+}
+
 /* Whether logits_dot runs on this CPU. */
 static int has_dot(void)
 {
@@ -363,6 +617,33 @@ static int has_dot(void)
 #else
     return 0;
 #endif
+}
+
+/* The 8 partial sums of numpy's leaf of n values (8 <= n <= 128): r[k] =
+ * a[k] + a[k + 8] + ... over the whole blocks of 8, in order. */
+SKD_INLINE void leaf_start(const float *a, float r[8])
+{
+    for (int k = 0; k < 8; k++) {
+        r[k] = a[k];
+    }
+}
+
+SKD_INLINE void leaf_step(const float *a, float r[8])
+{
+    for (int k = 0; k < 8; k++) {
+        r[k] += a[k];
+    }
+}
+
+/* numpy's leaf of n values (n <= 128): 8 partial sums, combined pairwise,
+ * then the values past the last whole block one by one */
+SKD_INLINE float leaf_finish(const float *a, Py_ssize_t n, const float r[8])
+{
+    float res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (Py_ssize_t i = n - (n % 8); i < n; i++) {
+        res += a[i];
+    }
+    return res;
 }
 
 /* numpy's pairwise summation of float32 (pairwise_sum in numpy's
@@ -380,24 +661,33 @@ static float pairwise_sum(const float *a, Py_ssize_t n)
     }
     if (n <= 128) {
         float r[8];
-        for (int k = 0; k < 8; k++) {
-            r[k] = a[k];
+        leaf_start(a, r);
+        for (Py_ssize_t i = 8; i < n - (n % 8); i += 8) {
+            leaf_step(a + i, r);
         }
-        Py_ssize_t i;
-        for (i = 8; i < n - (n % 8); i += 8) {
-            for (int k = 0; k < 8; k++) {
-                r[k] += a[i + k];
-            }
-        }
-        float res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-        for (; i < n; i++) {
-            res += a[i];
-        }
-        return res;
+        return leaf_finish(a, n, r);
     }
     Py_ssize_t n2 = n / 2;
     n2 -= n2 % 8;
-    return pairwise_sum(a, n2) + pairwise_sum(a + n2, n - n2);
+    const float *b = a + n2;
+    Py_ssize_t m = n - n2;
+    if (n2 >= 8 && m <= 128) {
+        /* two leaves (n2 <= m): their additions side by side, two chains
+         * of dependent additions instead of one, the same sums */
+        float r[8], q[8];
+        leaf_start(a, r);
+        leaf_start(b, q);
+        Py_ssize_t i = 8;
+        for (; i < n2 - (n2 % 8); i += 8) {
+            leaf_step(a + i, r);
+            leaf_step(b + i, q);
+        }
+        for (; i < m - (m % 8); i += 8) {
+            leaf_step(b + i, q);
+        }
+        return leaf_finish(a, n2, r) + leaf_finish(b, m, q);
+    }
+    return pairwise_sum(a, n2) + pairwise_sum(b, m);
 }
 
 /* The largest of a[0..n) (n >= 1), or NaN where one is NaN (numpy's max). The
@@ -457,11 +747,62 @@ SKD_INLINE uint32_t float_key(float v)
  * at least k keys >= t, each step one branch-free count that the compiler
  * vectorises (a quickselect's unpredictable branches made it slower than
  * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
- * this 0.034 with every bit). `keys` holds n uint32 of scratch. */
-SKD_CLONES
-static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
-                  uint8_t *O)
+ * this 0.034 with every bit; with AVX-512 masks, top_k_row_avx512, 0.025
+ * against 0.035 a query of 64 rows, paired at load 1.5). `keys` holds n
+ * uint32 of scratch; `portable` keeps the portable loop (for the tests). */
+#if defined(SKD_X86)
+/* One row of top_k after its keys, with AVX-512 compare masks: each bit
+ * step's count is 16 keys a compare and a popcount (the portable loop's
+ * candidates and counts: the same threshold), then the ones above the
+ * threshold and the first `missing` keys equal to it, in index order, found
+ * 16 at a time (the portable loop scans them one by one). */
+__attribute__((target("avx512f,avx512bw,avx512vl,popcnt,bmi")))
+static void top_k_row_avx512(const uint32_t *keys, Py_ssize_t n, Py_ssize_t k, int bit,
+                             uint32_t threshold, uint8_t *o)
 {
+    Py_ssize_t whole = n / 16 * 16;
+    __mmask16 tail = (__mmask16)((1u << (n % 16)) - 1u);
+    __m512i last = _mm512_maskz_loadu_epi32(tail, keys + whole);
+    for (; bit >= 0; bit--) {
+        uint32_t candidate = threshold | (1u << bit);
+        __m512i c = _mm512_set1_epi32((int)candidate);
+        Py_ssize_t count = _mm_popcnt_u32(_mm512_mask_cmpge_epu32_mask(tail, last, c));
+        for (Py_ssize_t j = 0; j < whole; j += 16) {
+            __m512i v = _mm512_loadu_si512((const void *)(keys + j));
+            count += _mm_popcnt_u32(_mm512_cmpge_epu32_mask(v, c));
+        }
+        threshold = count >= k ? candidate : threshold;
+    }
+    __m512i t = _mm512_set1_epi32((int)threshold);
+    __m128i one = _mm_set1_epi8(1);
+    Py_ssize_t missing = k;
+    for (Py_ssize_t j = 0; j < n; j += 16) {
+        __mmask16 in = j < whole ? (__mmask16)0xFFFF : tail;
+        __m512i v = _mm512_maskz_loadu_epi32(in, keys + j);
+        __mmask16 above = _mm512_mask_cmpgt_epu32_mask(in, v, t);
+        _mm_mask_storeu_epi8(o + j, in, _mm_maskz_mov_epi8(above, one));
+        missing -= _mm_popcnt_u32(above);
+    }
+    for (Py_ssize_t j = 0; j < n && missing > 0; j += 16) {
+        __mmask16 in = j < whole ? (__mmask16)0xFFFF : tail;
+        unsigned equal = _mm512_mask_cmpeq_epu32_mask(in, _mm512_maskz_loadu_epi32(in, keys + j), t);
+        for (; equal && missing > 0; equal &= equal - 1, missing--) {
+            o[j + _tzcnt_u32(equal)] = 1;
+        }
+    }
+}
+#endif
+
+SKD_CLONES_512
+static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
+                  int portable, uint8_t *O)
+{
+#if defined(SKD_X86)
+    int masks = !portable && __builtin_cpu_supports("avx512f") &&
+                __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
+#else
+    (void)portable;
+#endif
     for (Py_ssize_t row = 0; row < n_rows; row++) {
         const float *f = F + row * n;
         uint8_t *o = O + row * n;
@@ -476,6 +817,12 @@ static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k,
             bit--;
         }
         uint32_t threshold = bit < 0 ? keys[0] : bit == 31 ? 0 : keys[0] & ~((2u << bit) - 1u);
+#if defined(SKD_X86)
+        if (masks) {
+            top_k_row_avx512(keys, n, k, bit, threshold, o);
+            continue;
+        }
+#endif
         for (; bit >= 0; bit--) {
             uint32_t candidate = threshold | (1u << bit);
             uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
@@ -513,13 +860,18 @@ static void shift_rows(float *A, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
+/* a[lo..hi) /= total */
+SKD_INLINE void divide(float *a, Py_ssize_t lo, Py_ssize_t hi, float total)
+{
+    for (Py_ssize_t i = lo; i < hi; i++) {
+        a[i] /= total;
+    }
+}
+
 /* a[0..n) /= sum(a) in numpy's pairwise order: softmax.py's last step. */
 SKD_INLINE void normalise_row(float *a, Py_ssize_t n)
 {
-    float total = pairwise_sum(a, n);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        a[i] /= total;
-    }
+    divide(a, 0, n, pairwise_sum(a, n));
 }
 
 /* Every row of E (n_rows of n values) divided by its sum, in place. */
@@ -531,6 +883,80 @@ static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
     }
 }
 
+/* bq[first..last] += a[first..last] */
+SKD_INLINE void add_window(const float *restrict a, Py_ssize_t first, Py_ssize_t last,
+                           float *restrict bq)
+{
+    for (Py_ssize_t i = first; i <= last; i++) {
+        bq[i] += a[i];
+    }
+}
+
+/* The window [best - r, best + r] of n places, clipped to the route. */
+SKD_INLINE void window(Py_ssize_t best, Py_ssize_t r, Py_ssize_t n, Py_ssize_t *first,
+                       Py_ssize_t *last)
+{
+    *first = best - r > 0 ? best - r : 0;
+    *last = best + r < n - 1 ? best + r : n - 1;
+}
+
+/* normalise_row, then the window of its first argmax added into bq, in one
+ * pass over the row after the sum's (the row's softmax and vote while it is
+ * in L1). The argmax is found before the divisions: a division by t > 0 is
+ * monotone, so the largest quotient is q = peak / t, and a value v gives q
+ * only if v >= peak (1 - 2^-22) (v / t rounds to q only within an ulp of
+ * it); the first such v whose quotient is q is numpy's argmax of the divided
+ * row. Rows where this reasoning needs care (a NaN, a negative value, a peak
+ * of 0 or below the normal floats, an infinite sum) take normalise_row and
+ * row_argmax. Returns nothing; the bits are those of normalise_row, then
+ * row_argmax and the window's additions. */
+#define SCAN 16
+
+SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, float *bq)
+{
+    float total = pairwise_sum(a, n);
+    /* nonnegative floats, NaN excluded, sort as their bits do: the largest
+     * bits are the peak's, and above those of +inf where a value is negative
+     * (-0 included) or NaN */
+    uint32_t top = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, a + i, sizeof u);
+        top = u > top ? u : top;
+    }
+    float peak;
+    memcpy(&peak, &top, sizeof peak);
+    Py_ssize_t first, last;
+    if (!(top <= 0x7f800000u && peak >= FLT_MIN && total <= FLT_MAX)) {
+        divide(a, 0, n, total);
+        window(row_argmax(a, n), r, n, &first, &last);
+        add_window(a, first, last, bq);
+        return;
+    }
+    float q = peak / total, near = peak * (1.0f - 0x1p-22f);
+    /* the first value near the peak, SCAN values at a time, then one by one */
+    Py_ssize_t best = 0;
+    for (; best + SCAN <= n; best += SCAN) {
+        int any = 0;
+        for (int k = 0; k < SCAN; k++) {
+            any |= a[best + k] >= near;
+        }
+        if (any) {
+            break;
+        }
+    }
+    while (!(a[best] >= near && a[best] / total == q)) {
+        best++; /* ends: the peak itself gives q */
+    }
+    window(best, r, n, &first, &last);
+    divide(a, 0, first, total);
+    for (Py_ssize_t i = first; i <= last; i++) {
+        a[i] /= total;
+        bq[i] += a[i];
+    }
+    divide(a, last + 1, n, total);
+}
+
 /* block[q, :] += s[d, q, :] inside [best_d - r, best_d + r] for every member d
  * of `scores` (n_members x n_queries x n_places), member after member; best_d
  * = first argmax of s[d, q, :], as numpy's (a NaN counts as the maximum).
@@ -539,7 +965,7 @@ static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
  * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
  * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
  * sum, then one division per value): the last step of softmax.py's softmax,
- * on the row while it is in cache. */
+ * fused with the vote (normalise_vote_row). */
 SKD_CLONES
 static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
                          Py_ssize_t n_places, Py_ssize_t r, int normalise, float *block)
@@ -549,14 +975,12 @@ static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queri
             float *sd = scores + (d * n_queries + q) * n_places;
             float *bq = block + q * n_places;
             if (normalise) {
-                normalise_row(sd, n_places);
+                normalise_vote_row(sd, n_places, r, bq);
+                continue;
             }
-            Py_ssize_t best = row_argmax(sd, n_places);
-            Py_ssize_t first = best - r > 0 ? best - r : 0;
-            Py_ssize_t last = best + r < n_places - 1 ? best + r : n_places - 1;
-            for (Py_ssize_t i = first; i <= last; i++) {
-                bq[i] += sd[i];
-            }
+            Py_ssize_t first, last;
+            window(row_argmax(sd, n_places), r, n_places, &first, &last);
+            add_window(sd, first, last, bq);
         }
     }
 }
@@ -958,6 +1382,73 @@ static PyObject *py_project_many(PyObject *self, PyObject *args)
     return run_projection(args, 1);
 }
 
+/* Parse (XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F) and
+ * run project_tiles for the groups [g0, g1). */
+static PyObject *py_project_tiles(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 4};
+    Py_buffer *XT = &call.args[0].view, *steps = &call.args[1].view,
+              *offsets = &call.args[2].view, *F = &call.args[3].view;
+    Py_ssize_t n_samples, n_features, n_groups, g0, g1;
+    if (!PyArg_ParseTuple(args, "y*nny*y*nnnw*", XT, &n_samples, &n_features, steps, offsets,
+                          &n_groups, &g0, &g1, F)) {
+        return NULL;
+    }
+    if (n_features < 1 || !(0 <= g0 && g0 < g1 && g1 <= n_groups)) {
+        PyErr_Format(PyExc_ValueError, "need n_features >= 1 and 0 <= g0 < g1 <= n_groups, got"
+                     " n_features=%zd, g0=%zd, g1=%zd, n_groups=%zd", n_features, g0, g1,
+                     n_groups);
+        return finish(&call, 0);
+    }
+    Py_ssize_t n_tiles = (n_samples + TILE_SAMPLES - 1) / TILE_SAMPLES;
+    Py_ssize_t n_blocks = (n_features + PIXEL_BLOCK - 1) / PIXEL_BLOCK;
+    Py_ssize_t n_steps = steps->len / (Py_ssize_t)(LANES * sizeof(uint16_t));
+    expect(&call, 0, "XT", n_tiles * (n_features + 1) * TILE_SAMPLES, sizeof(float));
+    expect(&call, 1, "steps", n_steps * LANES, sizeof(uint16_t));
+    expect(&call, 2, "offsets", n_blocks * n_groups + 1, sizeof(int64_t));
+    expect(&call, 3, "F", n_samples * (g1 - g0) * LANES, sizeof(float));
+    if (prepare(&call, (g1 - g0) * LANES * TILE_SAMPLES * (Py_ssize_t)sizeof(float)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    project_tiles(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf, n_groups,
+                  g0, g1, n_blocks, call.scratch, F->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* Parse (lanes, c, n_groups, n_neurons, n_features, offsets, steps) and run tile_layout:
+ * the offsets when steps is empty, else the steps. */
+static PyObject *py_tile_layout(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 3};
+    Py_buffer *lanes = &call.args[0].view, *offsets = &call.args[1].view,
+              *steps = &call.args[2].view;
+    Py_ssize_t c, n_groups, n_neurons, n_features;
+    if (!PyArg_ParseTuple(args, "y*nnnnw*w*", lanes, &c, &n_groups, &n_neurons, &n_features,
+                          offsets, steps)) {
+        return NULL;
+    }
+    Py_ssize_t n_blocks = (n_features + PIXEL_BLOCK - 1) / PIXEL_BLOCK;
+    Py_ssize_t n_steps = steps->len / (Py_ssize_t)(LANES * sizeof(uint16_t));
+    expect(&call, 0, "lanes", n_groups * c * LANES, sizeof(uint16_t));
+    expect(&call, 1, "offsets", n_blocks * n_groups + 1, sizeof(int64_t));
+    expect(&call, 2, "steps", n_steps * LANES, sizeof(uint16_t));
+    if (c < 1 || n_features < 1 || n_features >= 65536 || n_neurons > n_groups * LANES) {
+        PyErr_SetString(PyExc_ValueError, "need c >= 1, 1 <= n_features < 65536 and"
+                        " n_neurons <= n_groups * LANES");
+        return finish(&call, 0);
+    }
+    if (prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    tile_layout(lanes->buf, c, n_groups, n_neurons, n_features, offsets->buf,
+                n_steps ? steps->buf : NULL, n_steps);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
 /* The sizes of a logits call. */
 typedef struct {
     Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
@@ -1028,28 +1519,63 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+/* Parse the arguments of logits_dot and run it, or with `tiles` logits_amx
+ * (the same layout, arguments and bits). */
+static PyObject *run_dot(PyObject *args, int tiles)
 {
     Call call = {.n_args = 0};
     LogitsShape z;
     if (parse_logits(args, &call, &z, 1) < 0) {
         return call.n_args ? finish(&call, 0) : NULL;
     }
-    if (!has_dot()) {
-        PyErr_SetString(PyExc_RuntimeError, "logits_dot needs a CPU with AVX-512 VNNI");
+    if (!(tiles ? has_amx() : has_dot())) {
+        PyErr_SetString(PyExc_RuntimeError,
+                        tiles ? "logits_amx needs a CPU with AMX-INT8, and Linux's leave to use"
+                                " its tiles"
+                              : "logits_dot needs a CPU with AVX-512 VNNI");
         return finish(&call, 0);
     }
-    if (prepare(&call, DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4)) < 0) {
+    /* logits_amx's codes (rows of whole tiles of 64 neurons) and sums, or
+     * logits_dot's codes */
+    Py_ssize_t arow = (z.n_neurons + 63) / 64 * 64;
+    Py_ssize_t scratch = tiles ? AMX_ROWS * arow + AMX_ROWS * 32 * (Py_ssize_t)sizeof(int32_t)
+                               : DOT_SAMPLES * 4 * ((z.n_neurons + 3) / 4);
+    if (prepare(&call, scratch) < 0) {
         return finish(&call, 0);
     }
 #if defined(SKD_X86)
+    const void *W = call.args[0].view.buf, *codes = call.args[1].view.buf;
+    const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
+    float *out = call.args[4].view.buf;
     Py_BEGIN_ALLOW_THREADS
-    logits_dot(call.args[0].view.buf, z.n_members, z.n_neurons, z.n_classes, z.stride,
-               call.args[1].view.buf, z.n_samples, call.args[2].view.buf, call.args[3].view.buf,
-               call.scratch, call.args[4].view.buf);
+    if (tiles) {
+#if defined(SKD_AMX)
+        logits_amx(W, z.n_members, z.n_neurons, z.n_classes, z.stride, codes, z.n_samples, scale,
+                   bias, call.scratch, (int32_t *)((uint8_t *)call.scratch + AMX_ROWS * arow),
+                   out);
+#endif
+    } else {
+        logits_dot(W, z.n_members, z.n_neurons, z.n_classes, z.stride, codes, z.n_samples,
+                   scale, bias, call.scratch, out);
+    }
     Py_END_ALLOW_THREADS
 #endif
     return finish(&call, 1);
+}
+
+static PyObject *py_logits_dot(PyObject *self, PyObject *args)
+{
+    return run_dot(args, 0);
+}
+
+static PyObject *py_logits_amx(PyObject *self, PyObject *args)
+{
+    return run_dot(args, 1);
+}
+
+static PyObject *py_amx(PyObject *self, PyObject *args)
+{
+    return PyBool_FromLong(has_amx());
 }
 
 /* Parse (scores, n_members, n_queries, n_places, r, block) and add the
@@ -1133,7 +1659,8 @@ static PyObject *py_top_k(PyObject *self, PyObject *args)
     Call call = {.n_args = 2};
     Py_buffer *F = &call.args[0].view, *O = &call.args[1].view;
     Py_ssize_t n_rows, n, k;
-    if (!PyArg_ParseTuple(args, "y*nnnw*", F, &n_rows, &n, &k, O)) {
+    int portable = 0;
+    if (!PyArg_ParseTuple(args, "y*nnnw*|p", F, &n_rows, &n, &k, O, &portable)) {
         return NULL;
     }
     expect(&call, 0, "F", n_rows * n, sizeof(float));
@@ -1146,7 +1673,7 @@ static PyObject *py_top_k(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    top_k(F->buf, n_rows, n, k, call.scratch, O->buf);
+    top_k(F->buf, n_rows, n, k, call.scratch, portable, O->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -1397,6 +1924,13 @@ static PyMethodDef methods[] = {
     {"project_many", py_project_many, METH_VARARGS,
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
      " from its transposed pixels, rows padded to a multiple of SAMPLE_BLOCK samples."},
+    {"project_tiles", py_project_tiles, METH_VARARGS,
+     "project_tiles(XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F): the"
+     " activations of project_many for the groups g0..g1-1 from tiles of TILE_SAMPLES samples,"
+     " PIXEL_BLOCK pixels a block, for ascending indices."},
+    {"tile_layout", py_tile_layout, METH_VARARGS,
+     "tile_layout(lanes, c, n_groups, n_neurons, n_features, offsets, steps): project_tiles'"
+     " offsets (steps empty), then its steps, from the lanes of ascending indices."},
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
@@ -1404,6 +1938,11 @@ static PyMethodDef methods[] = {
      "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
      " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
      " (n_members, ceil(n_neurons / 4), stride, 4)."},
+    {"logits_amx", py_logits_amx, METH_VARARGS,
+     "logits_amx(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out): the logits of logits_dot from AMX tiles (its layout)."},
+    {"amx", py_amx, METH_NOARGS,
+     "amx(): whether logits_amx runs here (asks Linux for the tiles' state once)."},
     {"vote_members", py_vote_members, METH_VARARGS,
      "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
      " windowed scores into block."},
@@ -1413,8 +1952,8 @@ static PyMethodDef methods[] = {
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
     {"top_k", py_top_k, METH_VARARGS,
-     "top_k(F, n_rows, n, k, O): O[row] = the k largest of F[row], the lowest indices first"
-     " among ties at the k-th."},
+     "top_k(F, n_rows, n, k, O, portable=False): O[row] = the k largest of F[row], the lowest"
+     " indices first among ties at the k-th; portable forces the portable bit steps (tests)."},
     {"normalise_rows", py_normalise_rows, METH_VARARGS,
      "normalise_rows(A, n_rows, n): each row divided by its sum (numpy's pairwise order),"
      " in place."},
@@ -1447,6 +1986,9 @@ PyMODINIT_FUNC PyInit__ckernels(void)
     if (m != NULL && (PyModule_AddIntConstant(m, "LANES", LANES) < 0 ||
                       PyModule_AddIntConstant(m, "ROW_ALIGN", NARROW) < 0 ||
                       PyModule_AddIntConstant(m, "SAMPLE_BLOCK", SAMPLE_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "TILE_SAMPLES", TILE_SAMPLES) < 0 ||
+                      PyModule_AddIntConstant(m, "TILES", has_tiles()) < 0 ||
+                      PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {

@@ -9,10 +9,13 @@ optional C extension ``skdroso._core._ckernels`` and the row softmax of
 Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
-- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
+- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_tiles``
+  (batches, ascending indices), ``project_many`` (other batches);
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
   (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
-  AVX-512 VNNI, ``logits_dot`` (int8 dot products);
+  AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
+  ``_AMX_MIN_ROWS`` codes where the CPU has AMX-INT8, ``logits_amx`` (the
+  same dot products in tiles);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
 - :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
@@ -42,7 +45,11 @@ close values:
   with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
 - the fused softmax and vote subtracts the same maxima, runs numpy's own
-  ``exp``, and sums each row in numpy's pairwise order before dividing;
+  ``exp``, and sums each row in numpy's pairwise order before dividing; it
+  finds the row's best place before the divisions (the first value whose
+  quotient is the peak's: a division by a positive sum is monotone, so only
+  values within an ulp of the peak can tie with it), then divides and adds
+  the window in one pass;
 - the pixels are drawn with the same integer arithmetic;
 - the training products add the same subset sums in the same order (their
   definition, :func:`binary_product`), whichever loop runs; Adam makes
@@ -57,6 +64,7 @@ Where to add a kernel: its numpy reference and its dispatching function here
 two bit for bit.
 """
 
+import threading
 from contextlib import contextmanager
 
 import numpy as np
@@ -76,9 +84,11 @@ ROW_ALIGN = 64 if _ckernels is None else _ckernels.ROW_ALIGN
 
 _UINT16_PIXELS = np.iinfo(np.uint16).max + 1
 
-# Projection: up to this many rows, frame-by-frame sums beat the kernel
+# Projection: up to this many rows, frame-by-frame sums beat the kernels
 # vectorised over rows (measured for 64 x 192 neurons: 0.93 against 1.6 ms per
-# row at 4 rows, equal at 8, 0.83 against 0.45 at 16).
+# row at 4 rows, equal at 8, 0.83 against 0.45 at 16; against the tiles of
+# 32 rows, medians of paired calls at load 6.5: 6 rows 1.31 / 1.62 ms a row,
+# 8 rows 1.25 / 1.14, 12 rows 0.82 / 0.67, 16 rows 0.80 / 0.37).
 _ONE_MAX_ROWS = 8
 # Integer logits: the compiled kernel is the fastest at every batch size (a
 # block of classes in registers; 64 members of 1000 places: 0.37-0.40 ms per
@@ -94,6 +104,19 @@ _GATHER_MAX_ROWS = 4
 # 0.19 / 0.17, 8 codes 0.17 / 0.13, 128 codes 0.18 / 0.09 (Int8Layers alone,
 # best of repeats, load 2.3 on 2 cores).
 _DOT_MIN_ROWS = 4
+# The same dot products from AMX tiles (TDPBUSD, 16 codes x 16 classes x 64
+# neurons an instruction; CPUs with AMX-INT8 where Linux grants the tiles'
+# state) from this many codes: 64 members of 192 neurons, 1000 classes, ms a
+# code, dot products / tiles: 2 codes 0.30 / 0.33, 4 codes 0.16 / 0.15,
+# 8 codes 0.094 / 0.091, 16 codes 0.074 / 0.049, 128 codes 0.12 / 0.045
+# (Int8Layers' kernels alone, best of repeats, load 4 on 2 cores).
+_AMX_MIN_ROWS = 4
+# Batches over L1 tiles (project_tiles) where the CPU has 32 vector registers
+# for a group's 16 sums (AVX-512): ms a query in chunks of 128 against
+# project_many, best of 40 paired calls, 0.115 / 0.190 at load 3.1 and
+# 0.131 / 0.255 at load 7 (medians 1.6 and 1.8 times less); elsewhere (AVX2,
+# NEON: 16 registers, unmeasured) project_many stays. Tests set it.
+_TILES = bool(_ckernels is not None and _ckernels.TILES)
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
@@ -130,6 +153,8 @@ _SPLITMIX64_C = np.array(
 )
 
 _backend = "auto"
+# one thread builds a projection's tiles while the others wait for them
+_tiles_lock = threading.Lock()
 
 
 def available():
@@ -278,6 +303,14 @@ class Projection:
     Compiled: neurons in groups of :data:`LANES`; ``lanes[g, j, l]`` is the
     ``j``-th pixel of neuron ``g * LANES + l`` (uint16, 2 bytes a connection;
     the last group padded with neurons on pixel 0, computed and dropped).
+    Batches of more than ``_ONE_MAX_ROWS`` rows, where every neuron's indices
+    ascend (Floyd's draws do) and the CPU has AVX-512 (``_TILES``), run over
+    tiles that stay in L1: the pixels in
+    blocks of ``PIXEL_BLOCK``, each group's neurons adding their pixels of a
+    block side by side, the neurons with fewer pixels there adding a row of
+    zeros (``x + 0.0`` is ``x``), the same sums in the same order; their
+    layout (about 2.5 bytes a connection) is built from ``lanes`` on the
+    first batch.
     Reference: one scipy CSR matrix of the transposed projections (an int32
     index and a float32 weight of 1 a connection). The compiled layout needs
     the same number of connections for every neuron and at most 65536 pixels;
@@ -317,9 +350,15 @@ class Projection:
             padded[: self.n_neurons] = indices
             lanes = padded.reshape(self.n_groups, LANES, self.c).transpose(0, 2, 1)
             self._layout = np.ascontiguousarray(lanes)
+            # the tiles need each neuron's pixels in ascending order (their
+            # order of addition) and a pixel number left for the zero row
+            self._ascending = self.n_features < _UINT16_PIXELS and bool(
+                (indices[:, 1:] > indices[:, :-1]).all()
+            )
         else:
             self._layout = _csr_projection(indices_list, self.n_features)
             self.n_neurons = self._layout.shape[0]
+        self._tiles = None
         self.n_connections = sum(ix.size for ix in indices_list)
 
     def __call__(self, X, neurons=None):
@@ -346,6 +385,10 @@ class Projection:
         shape = (n_samples, self.n_features, self._layout[g0:g1], self.c, g1 - g0, F)
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
+        elif self._ascending and _TILES:
+            steps, offsets = self._tile_layout()
+            _ckernels.project_tiles(_sample_tiles(X), n_samples, self.n_features, steps,
+                                    offsets, self.n_groups, g0, g1, F)
         else:
             # the kernel's blocks of samples: rows of XT padded with zeros
             stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
@@ -354,12 +397,48 @@ class Projection:
             _ckernels.project_many(XT, *shape)
         return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
+    def _tile_layout(self):
+        # the layout of project_tiles, built by one thread on the first batch
+        with _tiles_lock:
+            if self._tiles is None:
+                self._tiles = self._build_tiles()
+        return self._tiles
+
+    def _build_tiles(self):
+        # for each block of pixels, then each group, `depth` steps of LANES
+        # pixels (the t-th pixel of each neuron of the group in the block, or
+        # the zero row n_features), and where each (block, group) starts, in
+        # steps: the offsets first, then the steps (tile_layout, 10 ms for the
+        # benchmark model against 110 to 180 ms in numpy)
+        n_blocks = -(-self.n_features // _ckernels.PIXEL_BLOCK)
+        offsets = np.empty(n_blocks * self.n_groups + 1, dtype=np.int64)
+        shape = (self._layout, self.c, self.n_groups, self.n_neurons, self.n_features, offsets)
+        _ckernels.tile_layout(*shape, np.empty(0, dtype=np.uint16))
+        steps = np.empty(int(offsets[-1]) * LANES, dtype=np.uint16)
+        _ckernels.tile_layout(*shape, steps)
+        return steps, offsets
+
     @property
     def nbytes(self):
-        """Bytes of the layout."""
+        """Bytes of the layout (and of the tiles' layout, once built)."""
         if self.compiled:
-            return self._layout.nbytes
+            tiles = 0 if self._tiles is None else sum(a.nbytes for a in self._tiles)
+            return self._layout.nbytes + tiles
         return sum(a.nbytes for a in (self._layout.data, self._layout.indices, self._layout.indptr))
+
+
+def _sample_tiles(X):
+    # the pixels of project_tiles: (n_tiles, n_features + 1, TILE_SAMPLES),
+    # tiles of TILE_SAMPLES rows transposed, the last pixel row zeros
+    n_samples, n_features = X.shape
+    size = _ckernels.TILE_SAMPLES
+    n_full, rest = divmod(n_samples, size)
+    tiles = np.zeros((n_full + (rest > 0), n_features + 1, size), dtype=np.float32)
+    full = X[: n_full * size].reshape(n_full, size, n_features)
+    tiles[:n_full, :n_features] = full.transpose(0, 2, 1)
+    if rest:
+        tiles[n_full, :n_features, :rest] = X[n_full * size :].T
+    return tiles
 
 
 def _csr_projection(indices_list, n_features):
@@ -450,8 +529,10 @@ class Int8Layers:
         stride = self._padded.shape[2]
         codes = np.ascontiguousarray(codes).view(np.uint8)
         if _ckernels.DOT and n_samples >= _DOT_MIN_ROWS:
-            _ckernels.logits_dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
-                                 codes, n_samples, scale, bias, out)
+            tiles = n_samples >= _AMX_MIN_ROWS and _ckernels.amx()
+            dot = _ckernels.logits_amx if tiles else _ckernels.logits_dot
+            dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride, codes, n_samples,
+                scale, bias, out)
         else:
             _ckernels.logits(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes,
                              n_samples, scale, bias, out)
