@@ -32,7 +32,7 @@ from ._base import (
 )
 from ._classifier import DrosoNetClassifier, _BaseFlyClassifier
 from ._core.blas import one_blas_thread
-from ._core.kernels import splitmix64
+from ._core.kernels import shared_rows, splitmix64
 from ._core.stack import FlyStack
 from ._core.vote import (
     candidate_vote,
@@ -139,7 +139,8 @@ def _fit_members(jobs, X, y, sample_weight, *, memory, n_jobs, verbose, name):
                 members[k] = fit_member(member, X, y, sample_weight, data_key)
     todo = [k for k, member in enumerate(members) if member is None]
     progress = Progress(len(todo), f"{name}: members fitted", enabled=verbose > 0)
-    with progress:
+    # every member projects X itself: one transposed copy for all of them
+    with progress, shared_rows(X):
         fitted = _run_members(
             fit_member, [(jobs[k], X, y, sample_weight, data_key) for k in todo],
             n_jobs=n_jobs, verbose=verbose, size=X.size,
@@ -552,12 +553,13 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
             return self  # no new place: nothing to learn (check_new_places warned)
         # every member's new state first: a failure leaves the ensemble as it was
         tasks = [(member, X, y_index, len(grown), sample_weight) for member in self.estimators_]
-        states = list(
-            _run_members(
-                _grown_member_state, tasks, n_jobs=self.n_jobs, verbose=self.verbose,
-                size=X.size, fly=True,
+        with shared_rows(X):
+            states = list(
+                _run_members(
+                    _grown_member_state, tasks, n_jobs=self.n_jobs, verbose=self.verbose,
+                    size=X.size, fly=True,
+                )
             )
-        )
         for member, state in zip(self.estimators_, states):
             member._set_grown_state(grown, state)
         self.classes_ = grown

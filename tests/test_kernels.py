@@ -25,6 +25,8 @@ from skdroso._core.kernels import (
     floyd_indices,
     pack_codes,
     range_vote,
+    shared_rows,
+    shift_rows,
     softmax_rows,
     softmax_vote,
     splitmix64,
@@ -781,6 +783,111 @@ def test_adam_update_checks_its_arrays():
         adam_update(p, np.zeros(3), p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
     with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
         adam_update(p, p[:2], p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
+
+
+def _awkward_rows(rng, n_rows, n):
+    """float32 rows with ties, signed zeros, infinities and a NaN now and then."""
+    A = rng.standard_normal((n_rows, n)).astype(np.float32)
+    A[rng.random(A.shape) < 0.1] = 0.0
+    A[rng.random(A.shape) < 0.1] = -0.0
+    A[rng.random(A.shape) < 0.02] = np.inf
+    A[rng.random(A.shape) < 0.02] = -np.inf
+    A[rng.random(A.shape) < 0.01] = np.nan
+    return A
+
+
+@needs_kernels
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_rows=st.integers(1, 40), n=st.integers(1, 300),
+       with_floor=st.booleans())
+def test_shift_rows_gives_numpys_bits(seed, n_rows, n, with_floor):
+    rng = np.random.default_rng(seed)
+    A = _awkward_rows(rng, n_rows, n)
+    floor = _awkward_rows(rng, 1, n_rows)[0] if with_floor else None
+    fast, reference = A.copy(), A.copy()
+    with np.errstate(invalid="ignore"):  # inf - inf is NaN on both paths
+        peak = shift_rows(fast, floor)
+        expected = numpy_reference(shift_rows, reference, floor)
+    np.testing.assert_array_equal(_bits(peak), _bits(expected))
+    np.testing.assert_array_equal(_bits(fast), _bits(reference))
+
+
+def test_shift_rows_follows_its_definition():
+    # a plain loop over the rows: each row minus its maximum, or the floor
+    A = np.array([[1.0, 5.0, 2.0], [-1.0, -3.0, -2.0], [0.0, np.nan, 1.0]], np.float32)
+    floor = np.array([6.0, -np.inf, 0.0], np.float32)
+    for f in (None, floor):
+        for run in (lambda g: g(), numpy_reference):
+            shifted = A.copy()
+            peak = run(lambda: shift_rows(shifted, f))
+            for row in range(3):
+                top = max(A[row]) if not np.isnan(A[row]).any() else np.nan
+                if f is not None and not np.isnan(top):
+                    top = max(top, f[row])
+                assert _bits(peak[row]) == _bits(np.float32(top))
+                np.testing.assert_array_equal(shifted[row], A[row] - np.float32(top))
+
+
+def test_shift_rows_takes_the_reference_for_other_layouts():
+    # float64 rows and a float64 floor are shifted as numpy does, in their dtype
+    A = np.array([[1.0, 3.0], [4.0, 2.0]])
+    peak = shift_rows(A, np.array([0.0, 9.0]))
+    assert peak.dtype == np.float64
+    np.testing.assert_array_equal(A, [[-2.0, 0.0], [-5.0, -7.0]])
+
+
+@needs_kernels
+def test_raw_shift_rows_checks_buffer_lengths():
+    A, peak, none = np.zeros((2, 3), np.float32), np.zeros(2, np.float32), np.empty(0, np.float32)
+    with pytest.raises(ValueError, match="peak"):
+        kernels._ckernels.shift_rows_peak(A, 2, 3, none, False, peak[:1])
+    with pytest.raises(ValueError, match="floor"):
+        kernels._ckernels.shift_rows_peak(A, 2, 3, peak[:1], True, peak)
+    with pytest.raises(ValueError, match="at least one value"):
+        kernels._ckernels.shift_rows_peak(A[:, :0], 2, 0, none, False, peak)
+
+
+def test_shared_rows_transposes_once_and_gives_the_same_bits(monkeypatch):
+    rng = np.random.default_rng(5)
+    X = rng.random((40, 60), dtype=np.float32)
+    indices = fly_projection_indices(60, 16, 0.2, [1, 2])
+    projections = [Projection([ix], 60) for ix in indices]
+    alone = [p(X) for p in projections]
+    calls = []
+    transpose = kernels._padded_transpose
+    monkeypatch.setattr(kernels, "_padded_transpose", lambda A: calls.append(A) or transpose(A))
+    with shared_rows(X), shared_rows(X):  # blocks of one X nest
+        shared = [p(X) for p in projections]
+        copied = projections[0](X.copy())  # another array: projected as usual
+    after = projections[0](X)
+    for a, b in zip(alone, shared):
+        np.testing.assert_array_equal(_bits(a), _bits(b))
+    np.testing.assert_array_equal(_bits(copied), _bits(alone[0]))
+    np.testing.assert_array_equal(_bits(after), _bits(alone[0]))
+    compiled_projection = projections[0].compiled
+    # shared: one transpose for both projections; the copy and the call after
+    # the block transpose their own
+    assert len(calls) == (3 if compiled_projection else 0)
+    assert kernels._shared == {}
+
+
+def test_ensemble_members_share_one_transpose_on_threads(monkeypatch):
+    # 1000 rows: the members go to two threads (_ensemble._SERIAL_BELOW), each
+    # projects the same X; the fit is the one of members fitted alone
+    rng = np.random.default_rng(6)
+    X = rng.random((1000, 520), dtype=np.float32)
+    y = np.arange(1000)
+    calls = []
+    transpose = kernels._padded_transpose
+    monkeypatch.setattr(kernels, "_padded_transpose", lambda A: calls.append(A) or transpose(A))
+    base = DrosoNetClassifier(n_neurons=16, max_iter=1)
+    ensemble = VotingDrosoEnsemble(base, n_estimators=3, n_jobs=2, random_state=0).fit(X, y)
+    assert len(calls) == (1 if kernels.compiled() else 0)
+    for member in ensemble.estimators_:
+        alone = DrosoNetClassifier(**member.get_params()).fit(X, y)
+        np.testing.assert_array_equal(alone.weights_, member.weights_)
+        np.testing.assert_array_equal(_bits(alone.intercept_), _bits(member.intercept_))
+    assert kernels._shared == {}
 
 
 _SCHEDULES = {

@@ -843,6 +843,32 @@ static void adam_update(float *restrict p, const float *restrict g, float *restr
     }
 }
 
+/* ---- The shift of the trainer's softmax ----
+ *
+ * peak[row] = max(A[row, :]) (numpy's max: row_max), with `floor` the larger
+ * of it and floor[row] as numpy's maximum takes it (a NaN on either side, else
+ * the second where neither is larger), then A[row, :] -= peak[row]: the
+ * trainer's shift before numpy's exp (skdroso/_core/kernels.py,
+ * _shift_rows_numpy), the max and the subtraction of a row while it is in
+ * cache, in one call instead of numpy's three passes. */
+SKD_CLONES_512
+static void shift_rows_peak(float *A, Py_ssize_t n_rows, Py_ssize_t n, const float *floor,
+                            float *peak)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        float *a = A + row * n;
+        float p = row_max(a, n);
+        if (floor != NULL) {
+            float f = floor[row];
+            p = isnan(p) ? p : isnan(f) ? f : p > f ? p : f;
+        }
+        peak[row] = p;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            a[i] -= p;
+        }
+    }
+}
+
 /* ---- end of the training products ---- */
 
 /* The buffers of one kernel call: each argument's view, the items of which
@@ -1269,6 +1295,32 @@ static PyObject *py_adam_update(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* Parse (A, n_rows, n, floor, has_floor, peak) and run shift_rows_peak. */
+static PyObject *py_shift_rows_peak(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 3};
+    Py_buffer *A = &call.args[0].view, *floor = &call.args[1].view, *peak = &call.args[2].view;
+    Py_ssize_t n_rows, n;
+    int has_floor;
+    if (!PyArg_ParseTuple(args, "w*nny*pw*", A, &n_rows, &n, floor, &has_floor, peak)) {
+        return NULL;
+    }
+    expect(&call, 0, "A", n_rows * n, sizeof(float));
+    expect(&call, 1, "floor", has_floor ? n_rows : 0, sizeof(float));
+    expect(&call, 2, "peak", n_rows, sizeof(float));
+    int rows_ok = n >= 1;
+    if (!rows_ok) {
+        PyErr_Format(PyExc_ValueError, "need rows of at least one value, got n=%zd", n);
+    }
+    if (!rows_ok || prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    shift_rows_peak(A->buf, n_rows, n, has_floor ? floor->buf : NULL, peak->buf);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
 /* ---- end of the wrappers of the training products ---- */
 
 static PyMethodDef methods[] = {
@@ -1309,6 +1361,9 @@ static PyMethodDef methods[] = {
      " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
     {"adam_update", py_adam_update, METH_VARARGS,
      "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
+    {"shift_rows_peak", py_shift_rows_peak, METH_VARARGS,
+     "shift_rows_peak(A, n_rows, n, floor, has_floor, peak): peak = each row's maximum (at"
+     " least floor), subtracted from the row in place."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -23,7 +23,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   by :func:`pack_codes`): ``_binary_product_numpy``; ``binary_product``
   (an AVX-512 loop where the processor has it, a portable loop elsewhere);
 - :func:`adam_update` (the trainer's optimizer step): ``_adam_update_numpy``;
-  ``adam_update``.
+  ``adam_update``;
+- :func:`shift_rows` (the trainer's softmax shift, each row minus its peak):
+  ``_shift_rows_numpy``; ``shift_rows_peak``.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
@@ -44,7 +46,8 @@ close values:
 - the pixels are drawn with the same integer arithmetic;
 - the training products add the same subset sums in the same order (their
   definition, :func:`binary_product`), whichever loop runs; Adam makes
-  numpy's float32 and float64 operations in numpy's order.
+  numpy's float32 and float64 operations in numpy's order; the trainer's
+  shift takes numpy's maxima and makes its subtractions.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs,
 running the references under :func:`backend` ``("numpy")``.
@@ -55,6 +58,7 @@ Where to add a kernel: its numpy reference and its dispatching function here
 two bit for bit.
 """
 
+import threading
 from contextlib import contextmanager
 
 import numpy as np
@@ -345,11 +349,7 @@ class Projection:
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
         else:
-            # the kernel's blocks of samples: rows of XT padded with zeros
-            stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
-            XT = np.zeros((self.n_features, stride), dtype=np.float32)
-            XT[:, :n_samples] = X.T
-            _ckernels.project_many(XT, *shape)
+            _ckernels.project_many(_transposed_rows(X), *shape)
         return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
     @property
@@ -358,6 +358,88 @@ class Projection:
         if self.compiled:
             return self._layout.nbytes
         return sum(a.nbytes for a in (self._layout.data, self._layout.indices, self._layout.indptr))
+
+
+def _padded_transpose(X):
+    # the batch projection kernel's operand: X.T, its rows (one per pixel)
+    # padded with zeros to whole blocks of SAMPLE_BLOCK samples
+    n_samples, n_features = X.shape
+    stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
+    XT = np.zeros((n_features, stride), dtype=np.float32)
+    XT[:, :n_samples] = X.T
+    return XT
+
+
+class _SharedRows:
+    """A batch of rows whose transposed pixels several projections share (see :func:`shared_rows`)."""
+
+    def __init__(self, X):
+        self.X = X
+        self.holders = 0
+        self.lock = threading.Lock()
+        self.XT = None
+
+    def transposed(self):
+        with self.lock:  # the first projection transposes, the others wait for it
+            if self.XT is None:
+                self.XT = _padded_transpose(self.X)
+            return self.XT
+
+
+_shared = {}  # id(X) -> _SharedRows, while a shared_rows(X) block runs
+_shared_lock = threading.Lock()
+
+
+@contextmanager
+def shared_rows(X):
+    """Inside the block, the projections of ``X`` itself share one transposed copy of it.
+
+    The compiled batch projection reads the pixels transposed (one row of
+    samples per pixel); building that copy of 1000 rows of 2048 pixels
+    costs about as much as the projection itself. An ensemble fits every
+    member on the same rows, each through its own :class:`Projection`:
+    inside this block the first of them transposes ``X`` and the others
+    reuse it. Only the very array ``X`` (the same object, float32 and
+    C-contiguous, as the members' validation returns it) is shared, so a
+    member that converts or slices its input projects as usual; the rows
+    must not change inside the block (the caller's guarantee: a fit reads
+    them). Blocks of the same ``X`` nest, and threads may project at once.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import Projection, shared_rows
+    >>> X = np.random.default_rng(0).random((20, 8), dtype=np.float32)
+    >>> projection = Projection([np.array([[0, 1], [2, 7]])], 8)
+    >>> with shared_rows(X):
+    ...     F = projection(X)
+    >>> bool((F == projection(X)).all())
+    True
+    """
+    with _shared_lock:
+        entry = _shared.get(id(X))
+        if entry is None:
+            entry = _shared[id(X)] = _SharedRows(X)
+        entry.holders += 1
+    try:
+        yield
+    finally:
+        with _shared_lock:
+            entry.holders -= 1
+            if entry.holders == 0:
+                del _shared[id(X)]
+
+
+def _transposed_rows(X):
+    # the padded transpose of X, shared inside a shared_rows(X) block
+    entry = _shared.get(id(X))
+    if entry is not None and entry.X is X:
+        return entry.transposed()
+    return _padded_transpose(X)
 
 
 def _csr_projection(indices_list, n_features):
@@ -1008,3 +1090,61 @@ def _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps):
     v *= beta2
     v += (1.0 - beta2) * (grad * grad)
     param -= step * m / (np.sqrt(v) + eps)
+
+
+def shift_rows(A, floor=None):
+    """Each row of ``A`` minus its largest value (or ``floor``, where larger), in place.
+
+    The shift of the trainer's softmax before ``exp``: ``peak = A.max(axis=1)``,
+    ``np.maximum(peak, floor)`` with a floor, ``A -= peak[:, None]``, numpy's
+    operations (its NaN rules included); compiled, the maximum and the
+    subtraction of a row run while the row is in cache (one call instead of
+    three passes over ``A``), the same bits.
+
+    Parameters
+    ----------
+    A : ndarray of shape (n_rows, n)
+        Overwritten with the shifted values (the compiled path needs float32
+        C-contiguous rows of at least one value and a float32 ``floor``;
+        others take the reference).
+    floor : ndarray of shape (n_rows,) or None, default=None
+        A lower bound of each row's peak (the trainer's frozen log-mass).
+
+    Returns
+    -------
+    peak : ndarray of shape (n_rows,)
+        What was subtracted from each row.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import shift_rows
+    >>> A = np.array([[1.0, 3.0], [2.0, 0.0]], dtype=np.float32)
+    >>> shift_rows(A, floor=np.array([0.0, 5.0], dtype=np.float32))
+    array([3., 5.], dtype=float32)
+    >>> A
+    array([[-2.,  0.],
+           [-3., -5.]], dtype=float32)
+    """
+    n_rows, n = A.shape
+    if not (
+        compiled() and A.dtype == np.float32 and A.flags.c_contiguous and n > 0
+        and (floor is None or (floor.dtype == np.float32 and floor.shape == (n_rows,)))
+    ):
+        return _shift_rows_numpy(A, floor)
+    peak = np.empty(n_rows, dtype=np.float32)
+    none = np.empty(0, dtype=np.float32)
+    _ckernels.shift_rows_peak(
+        A, n_rows, n, none if floor is None else np.ascontiguousarray(floor), floor is not None,
+        peak,
+    )
+    return peak
+
+
+def _shift_rows_numpy(A, floor):
+    # the reference of shift_rows
+    peak = A.max(axis=1)
+    if floor is not None:
+        peak = np.maximum(peak, floor)
+    A -= peak[:, None]
+    return peak

@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from scipy.special import logsumexp
 
 from .blas import one_blas_thread
-from .kernels import adam_update, binary_product, pack_codes
+from .kernels import adam_update, binary_product, pack_codes, shift_rows
 
 # rows of the softmax probabilities held at once by a full-batch step; the
 # blocks' gradients add into one array (kernels.binary_product's partial
@@ -291,10 +291,7 @@ def _shifted_exp(O_rows, W, b, fixed=None):
     ``rest`` (None without one).
     """
     expd = O_rows.logits(W, b)
-    peak = expd.max(axis=1)
-    if fixed is not None:
-        peak = np.maximum(peak, fixed)
-    expd -= peak[:, None]
+    peak = shift_rows(expd, fixed)
     np.exp(expd, out=expd)
     total = expd.sum(axis=1)
     rest = None
@@ -320,7 +317,10 @@ def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, f
         grad_W, grad_b, loss = _blocked_softmax_part(
             blocks, y_index, sample_weight, W, b, 1.0 / n_samples, fixed
         )
-        yield grad_W - target_W, grad_b - target_b, loss
+        # in place: the step's own arrays, no temporaries as large as W
+        grad_W -= target_W
+        grad_b -= target_b
+        yield grad_W, grad_b, loss
 
     def estimated_steps(W, b):
         if not pending:
@@ -541,7 +541,9 @@ def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
             )
             grad_W, grad_b = grad[:-1], grad[-1]
             target_W, target_b = _target_part(O.values[idx], yb, scale * wb, W.shape[1])
-            yield grad_W - target_W, grad_b - target_b, loss * len(idx) / n_samples
+            grad_W -= target_W
+            grad_b -= target_b
+            yield grad_W, grad_b, loss * len(idx) / n_samples
 
     return steps
 
