@@ -1,38 +1,64 @@
-"""Training cost of the 64-member ensemble: the subset-sum products against BLAS, same run.
+"""Training cost of the 64-member ensemble, before and after, and where one member's fit goes.
 
 Fits ``VotingDrosoEnsemble(n_estimators=64, n_jobs=2)`` on the resources
 benchmark's rows (1000 random places of 2048 pixels, as
 ``bench_resources.py``) and on Nordland summer places 1000-1999
-(``ImagePreprocessor()``), once with the trainer's products run by BLAS
-(``kernels.backend("blas")``: the BLAS products and numpy's Adam, the
-arithmetic before the subset sums) and once as shipped, alternately in each
-repeat; reports the median fit time of each and the median of the per-repeat
-ratios. Then times where one member's fit goes: one DrosoNet fit, its
-projection and binarisation, and one full-batch step's parts (the forward
-product ``O @ W + b``, the softmax, the gradient ``O.T @ G``, Adam) under
-both, medians of 30 calls (the gradient includes the row weights, which the
-shipped product applies while it builds its tables and BLAS in a pass of its
-own).
+(``ImagePreprocessor()``). Each fit runs in a fresh Python process (the same
+start for every trainer), the trainers alternately in each repeat: this tree
+("after"), and with ``--before DIR`` the source tree of an earlier commit
+whose extension is built in place ("before"; see docs/results.rst, "Training
+cost", for the commands that prepare it), and with ``--blas`` this tree with
+the trainer's products run by BLAS (``kernels.backend("blas")``, the
+arithmetic before the subset sums). Reports the median wall-clock and CPU
+time (of the fitting process: both threads) of each, and the medians of the
+per-repeat ratios to the first trainer; on a shared machine the CPU time is
+the steadier of the two, half of it the wall clock of two free cores. Then times where
+one member's fit goes, in this process: one DrosoNet fit, its projection and
+binarisation (transposing its pixels itself, and with the transposed pixels
+shared as an ensemble's members share them), and one full-batch step's
+parts (medians of 30 calls), their sum over the fit's steps beside the fit.
 
-    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_training.py
+    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_training.py \\
+        --before /tmp/skdroso-before
 
 Options: ``--repeats N`` (default 3), ``--datasets random nordland``,
-``--n-estimators N`` (64), ``--n-jobs N`` (2).
+``--n-estimators N`` (64), ``--n-jobs N`` (2), ``--before DIR``, ``--blas``.
 """
 
 import argparse
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from _common import header, load_dataset, markdown_table
-from skdroso import DrosoNetClassifier, VotingDrosoEnsemble
+from skdroso import DrosoNetClassifier
 from skdroso._core import kernels
 from skdroso._core.blas import one_blas_thread
-from skdroso._core.training import _Adam, _Codes, _shifted_exp
+from skdroso._core.encoding import fly_encode, fly_projection_indices, n_active
+from skdroso._core.training import _Adam, _as_codes, _target_part
 
-BACKENDS = {"BLAS products (before)": "blas", "subset sums (after)": "auto"}
+ROOT = Path(__file__).resolve().parents[1]
+
+# one ensemble fit, in a process of its own: prints its wall-clock and CPU seconds
+FIT = """
+import sys, time
+import numpy as np
+from skdroso import VotingDrosoEnsemble
+from skdroso._core import kernels
+data = np.load(sys.argv[1])
+X, y = data["X"], data["y"]
+model = VotingDrosoEnsemble(n_estimators=int(sys.argv[2]), n_jobs=int(sys.argv[3]),
+                            random_state=int(sys.argv[4]))
+with kernels.backend(sys.argv[5]):
+    start, cpu = time.perf_counter(), time.process_time()
+    model.fit(X, y)
+    print(time.perf_counter() - start, time.process_time() - cpu)
+"""
 
 
 def random_rows(n_places=1000, n_pixels=2048, seed=0):
@@ -47,12 +73,6 @@ def nordland_rows():
     return X_ref, y_ref
 
 
-def timed_fit(model, X, y):
-    start = time.perf_counter()
-    model.fit(X, y)
-    return time.perf_counter() - start
-
-
 def median_time(func, repeats=30):
     times = []
     for _ in range(repeats):
@@ -62,64 +82,118 @@ def median_time(func, repeats=30):
     return float(np.median(times))
 
 
+def trainers(args):
+    """label -> (source tree on sys.path, kernels backend), the first one the baseline."""
+    chosen = {}
+    if args.before:
+        chosen["before (--before)"] = (Path(args.before).resolve(), "auto")
+    if args.blas:
+        chosen["BLAS products"] = (ROOT, "blas")
+    chosen["after (this tree)"] = (ROOT, "auto")
+    return chosen
+
+
+def fit_seconds(tree, backend, data_file, repeat, args):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run(
+        [sys.executable, "-c", FIT, data_file, str(args.n_estimators), str(args.n_jobs),
+         str(repeat), backend],
+        env=env, cwd=tempfile.gettempdir(), check=True, capture_output=True, text=True,
+    )
+    wall, cpu = out.stdout.split()[-2:]
+    return float(wall), float(cpu)
+
+
 def fit_rows(name, X, y, args):
-    """Ensemble fit times under both backends, alternating within each repeat."""
-    times = {label: [] for label in BACKENDS}
-    for repeat in range(args.repeats):
-        order = list(BACKENDS.items())
-        if repeat % 2:
-            order.reverse()  # neither always runs first on a drifting machine
-        for label, backend in order:
-            model = VotingDrosoEnsemble(
-                n_estimators=args.n_estimators, n_jobs=args.n_jobs, random_state=repeat
-            )
-            with kernels.backend(backend):
-                times[label].append(timed_fit(model, X, y))
-        print(f"  {name} repeat {repeat} (load {os.getloadavg()[0]:.1f}): " + ", ".join(
-            f"{label} {times[label][-1]:.2f} s" for label in BACKENDS), flush=True)
-    before, after = (np.array(times[label]) for label in BACKENDS)
+    """Ensemble fit times (wall clock, CPU) of every trainer, alternating within each repeat."""
+    chosen = trainers(args)
+    times = {label: [] for label in chosen}
+    cpu = {label: [] for label in chosen}
+    with tempfile.TemporaryDirectory() as folder:
+        data_file = os.path.join(folder, "rows.npz")
+        np.savez(data_file, X=X, y=y)
+        for repeat in range(args.repeats):
+            order = list(chosen.items())
+            if repeat % 2:
+                order.reverse()  # none always runs first on a drifting machine
+            for label, (tree, backend) in order:
+                wall, seconds = fit_seconds(tree, backend, data_file, repeat, args)
+                times[label].append(wall)
+                cpu[label].append(seconds)
+            print(f"  {name} repeat {repeat} (load {os.getloadavg()[0]:.1f}): " + ", ".join(
+                f"{label} {times[label][-1]:.2f} s ({cpu[label][-1]:.2f} s CPU)"
+                for label in chosen), flush=True)
+    first, first_cpu = (np.array(next(iter(t.values()))) for t in (times, cpu))
     return [{
         "data": name,
         "method": label,
         "fit_s": float(np.median(times[label])),
-        "vs_before": float(np.median(np.array(times[label]) / before)),
+        "vs_first": float(np.median(np.array(times[label]) / first)),
+        "cpu_s": float(np.median(cpu[label])),
+        "cpu_vs_first": float(np.median(np.array(cpu[label]) / first_cpu)),
         "load": os.getloadavg()[0],
-    } for label in BACKENDS], float(np.median(after))
+    } for label in chosen], float(np.median(times["after (this tree)"]))
 
 
 def member_parts(X, y):
-    """Seconds of one member's fit and of one full-batch step's parts, per backend."""
-    rows = []
+    """ms of one member's fit and of its stages (this tree)."""
     model = DrosoNetClassifier(random_state=0)
-    codes = _Codes(model.fit(X, y)._stack().codes(X)[0].astype(np.float32))
-    n_classes = len(np.unique(y))
+    n_samples, n_features = X.shape
+    indices = fly_projection_indices(n_features, model.n_neurons, model.sampling_ratio, 1)
+    projection = kernels.Projection([indices], n_features)
+    k = n_active(model.n_neurons, model.binarize_ratio)
+    codes = _as_codes(fly_encode(X, projection, k))
+    y_index = np.searchsorted(np.unique(y), y)
+    n_classes = int(y_index.max()) + 1
     rng = np.random.RandomState(0)
     W = rng.uniform(-0.07, 0.07, (codes.values.shape[1], n_classes)).astype(np.float32)
     b = np.zeros(n_classes, dtype=np.float32)
-    w = np.ones(len(y), dtype=np.float32)
-    expd, total, _ = _shifted_exp(codes, W, b)
-    row_weight = (w / len(y) / total).astype(np.float32)
-    for label, backend in BACKENDS.items():
-        with kernels.backend(backend), one_blas_thread():
-            optimizer = _Adam([W.copy(), b.copy()], 0.01)
-            grads = [W * 0.01, b + 0.01]
+    w = np.ones(n_samples, dtype=np.float32)
+    target_W, target_b = _target_part(codes.values, y_index, w / n_samples, n_classes)
+    logits = codes.logits(W, b)
+    shifted = logits.copy()
+    kernels.shift_rows(shifted)
+    expd = np.exp(shifted)
+    total = expd.sum(axis=1)
+    grad = codes.gradient(expd, row_weight=(w / n_samples / total).astype(np.float32))
+    optimizer = _Adam([W.copy(), b.copy()], 0.01)
 
-            def softmax_only():
-                # as _softmax_part: the row weights go into the gradient's tables
-                _, t, _ = _shifted_exp(codes, W, b)
-                (w / len(y) / t).astype(np.float32)
+    def row_sums_and_weights():
+        t = expd.sum(axis=1)
+        own = expd[np.arange(n_samples), y_index] / t
+        float(-(w * np.log(own + 1e-12)).sum())
+        (w / n_samples / t).astype(np.float32)
 
-            forward = median_time(lambda: codes.logits(W, b))
-            parts = {
-                "fit_s": median_time(lambda: DrosoNetClassifier(random_state=0).fit(X, y), 3),
-                "encode_s": median_time(lambda: model._stack().codes(X), 3),
-                "forward_s": forward,
-                "softmax_s": median_time(softmax_only) - forward,
-                "gradient_s": median_time(lambda: codes.gradient(expd, row_weight=row_weight)),
-                "adam_s": median_time(lambda: optimizer.step(grads)),
-            }
-        rows.append({"method": label, **{k: 1e3 * v for k, v in parts.items()}})
-    return rows
+    def minus_target():
+        g = grad.copy()
+        g[:-1] -= target_W
+        g[-1] -= target_b
+
+    with one_blas_thread():
+        with kernels.shared_rows(X):
+            projection(X)  # the first member transposes the pixels
+            shared = median_time(lambda: fly_encode(X, projection, k), 5)
+        parts = {
+            "fit": median_time(lambda: DrosoNetClassifier(random_state=0).fit(X, y), 5),
+            "encode": median_time(lambda: fly_encode(X, projection, k), 5),
+            "encode_shared": shared,
+            "forward": median_time(lambda: codes.logits(W, b)),
+            "shift": median_time(lambda: kernels.shift_rows(logits.copy())),
+            "copy": median_time(lambda: logits.copy()),
+            "exp": median_time(lambda: np.exp(shifted, out=logits)),
+            "sums": median_time(row_sums_and_weights),
+            "gradient": median_time(
+                lambda: codes.gradient(expd, row_weight=(w / n_samples / total).astype(np.float32))
+            ),
+            "minus_target": median_time(minus_target) - median_time(grad.copy),
+            "adam": median_time(lambda: optimizer.step([grad[:-1], grad[-1]])),
+        }
+    parts["shift"] -= parts.pop("copy")
+    step = sum(parts[key] for key in
+               ("forward", "shift", "exp", "sums", "gradient", "minus_target", "adam"))
+    parts["steps"] = model.max_iter * step
+    parts["rest"] = parts["fit"] - parts["steps"] - parts["encode"]
+    return {key: 1e3 * value for key, value in parts.items()}
 
 
 def main():
@@ -129,6 +203,9 @@ def main():
                         choices=["random", "nordland"])
     parser.add_argument("--n-estimators", type=int, default=64)
     parser.add_argument("--n-jobs", type=int, default=2)
+    parser.add_argument("--before", help="source tree of an earlier commit, extension built")
+    parser.add_argument("--blas", action="store_true",
+                        help="also time this tree with the trainer's products run by BLAS")
     args = parser.parse_args()
     print(header())
     print(f"- AVX-512 loop of kernels.binary_product: "
@@ -141,25 +218,29 @@ def main():
         X, y = load()
         rows, after = fit_rows(name, X, y, args)
         fits += rows
-        parts += [{"data": name, **row} for row in member_parts(X, y)]
+        parts.append({"data": name, **member_parts(X, y), "load": os.getloadavg()[0]})
         print(f"  {name}: fit {after:.2f} s "
               f"({'at most' if after <= 5 else 'MORE than'} 5 s)", flush=True)
     print(
         f"\n### Fit of VotingDrosoEnsemble(n_estimators={args.n_estimators}, "
         f"n_jobs={args.n_jobs}); median of {args.repeats} repeats (random_state "
-        f"0..{args.repeats - 1}), both trainers alternately in each repeat\n"
+        f"0..{args.repeats - 1}), the trainers alternately in each repeat, each fit in a "
+        "fresh process\n"
     )
     print(markdown_table(fits, [
         ("data", "data", ""), ("method", "trainer", ""), ("fit_s", "fit (s)", ".2f"),
-        ("vs_before", "x before (median of repeats)", ".2f"), ("load", "load after", ".1f"),
+        ("vs_first", "x first", ".2f"), ("cpu_s", "CPU (s)", ".2f"),
+        ("cpu_vs_first", "CPU x first", ".2f"), ("load", "load after", ".1f"),
     ]))
-    print("\n### One member (DrosoNet, 192 neurons, 30 full-batch steps): ms, medians; "
-          "a step's parts on the member's codes\n")
+    print("\n### Where one member's fit goes (DrosoNet, 192 neurons, 30 full-batch steps; "
+          "ms, medians): the fit, its projection, one step's parts, the steps' sum\n")
     print(markdown_table(parts, [
-        ("data", "data", ""), ("method", "trainer", ""), ("fit_s", "fit", ".0f"),
-        ("encode_s", "projection + binarisation", ".1f"), ("forward_s", "O @ W + b", ".2f"),
-        ("softmax_s", "softmax", ".2f"), ("gradient_s", "O.T @ G", ".2f"),
-        ("adam_s", "Adam", ".2f"),
+        ("data", "data", ""), ("fit", "fit", ".0f"),
+        ("encode", "projection", ".1f"), ("encode_shared", "shared pixels", ".1f"),
+        ("forward", "O W + b", ".2f"), ("shift", "shift", ".2f"), ("exp", "exp", ".2f"),
+        ("sums", "sums, loss", ".2f"), ("gradient", "O^T G", ".2f"),
+        ("minus_target", "- O^T Y", ".2f"), ("adam", "Adam", ".2f"),
+        ("steps", "30 steps", ".0f"), ("rest", "rest", ".0f"), ("load", "load", ".1f"),
     ]))
 
 
