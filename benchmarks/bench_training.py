@@ -13,7 +13,8 @@ arithmetic before the subset sums). Reports the median wall-clock and CPU
 time (of the fitting process: both threads) of each, and the medians of the
 per-repeat ratios to the first trainer; on a shared machine the CPU time is
 the steadier of the two, half of it the wall clock of two free cores. Then times where
-one member's fit goes, in this process: one DrosoNet fit, its projection and
+one member's fit goes, in this process (CPU time of the thread, so that a
+busy machine's preemptions are left out): one DrosoNet fit, its projection and
 binarisation (transposing its pixels itself, and with the transposed pixels
 shared as an ensemble's members share them), and one full-batch step's
 parts (medians of 30 calls), their sum over the fit's steps beside the fit.
@@ -74,11 +75,12 @@ def nordland_rows():
 
 
 def median_time(func, repeats=30):
+    """Median CPU seconds of this thread per call (a busy machine's preemptions left out)."""
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.thread_time()
         func()
-        times.append(time.perf_counter() - start)
+        times.append(time.thread_time() - start)
     return float(np.median(times))
 
 
@@ -164,11 +166,6 @@ def member_parts(X, y):
         float(-(w * np.log(own + 1e-12)).sum())
         (w / n_samples / t).astype(np.float32)
 
-    def minus_target():
-        g = grad.copy()
-        g[:-1] -= target_W
-        g[-1] -= target_b
-
     with one_blas_thread():
         with kernels.shared_rows(X):
             projection(X)  # the first member transposes the pixels
@@ -185,12 +182,14 @@ def member_parts(X, y):
             "gradient": median_time(
                 lambda: codes.gradient(expd, row_weight=(w / n_samples / total).astype(np.float32))
             ),
-            "minus_target": median_time(minus_target) - median_time(grad.copy),
-            "adam": median_time(lambda: optimizer.step([grad[:-1], grad[-1]])),
+            # Adam's pass subtracts the target part O^T Y
+            "adam": median_time(
+                lambda: optimizer.step([grad[:-1], grad[-1]], [target_W, target_b])
+            ),
         }
     parts["shift"] -= parts.pop("copy")
     step = sum(parts[key] for key in
-               ("forward", "shift", "exp", "sums", "gradient", "minus_target", "adam"))
+               ("forward", "shift", "exp", "sums", "gradient", "adam"))
     parts["steps"] = model.max_iter * step
     parts["rest"] = parts["fit"] - parts["steps"] - parts["encode"]
     return {key: 1e3 * value for key, value in parts.items()}
@@ -233,13 +232,13 @@ def main():
         ("cpu_vs_first", "CPU x first", ".2f"), ("load", "load after", ".1f"),
     ]))
     print("\n### Where one member's fit goes (DrosoNet, 192 neurons, 30 full-batch steps; "
-          "ms, medians): the fit, its projection, one step's parts, the steps' sum\n")
+          "ms of CPU, medians): the fit, its projection, one step's parts, the steps' sum\n")
     print(markdown_table(parts, [
         ("data", "data", ""), ("fit", "fit", ".0f"),
         ("encode", "projection", ".1f"), ("encode_shared", "shared pixels", ".1f"),
         ("forward", "O W + b", ".2f"), ("shift", "shift", ".2f"), ("exp", "exp", ".2f"),
         ("sums", "sums, loss", ".2f"), ("gradient", "O^T G", ".2f"),
-        ("minus_target", "- O^T Y", ".2f"), ("adam", "Adam", ".2f"),
+        ("adam", "- O^T Y, Adam", ".2f"),
         ("steps", "30 steps", ".0f"), ("rest", "rest", ".0f"), ("load", "load", ".1f"),
     ]))
 

@@ -26,6 +26,12 @@ from skdroso.datasets import load_traversal_pair, make_traversals
 from skdroso.preprocessing import ImagePreprocessor
 
 
+def _net(step):
+    """A schedule's step as ``(gradient of W, gradient of b, loss)``, its target parts subtracted."""
+    grad_W, minus_W, grad_b, minus_b, loss = step
+    return grad_W - minus_W, grad_b - minus_b, loss
+
+
 def _codes(n_samples, n_neurons, seed=0):
     rng = np.random.RandomState(seed)
     return (rng.rand(n_samples, n_neurons) > 0.5).astype(np.float32)
@@ -67,7 +73,7 @@ def test_frozen_mass_gives_the_exact_gradient_of_the_whole_layer():
     O, W_frozen, b_frozen, W, b, y_all, w = _frozen_problem()
     fixed, y = _split(O, W_frozen, b_frozen, y_all)
     steps = _full_batch_steps(O, y, W.shape[1], w, 1024, np.random.RandomState(0), fixed)
-    (grad_W, grad_b, loss), = steps(W, b)
+    (grad_W, grad_b, loss), = map(_net, steps(W, b))
     exact_W, exact_b, exact_loss = _reference_gradient(O, W_frozen, b_frozen, W, b, y_all, w)
     np.testing.assert_allclose(grad_W, exact_W, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(grad_b, exact_b, rtol=1e-4, atol=1e-6)
@@ -81,7 +87,7 @@ def test_frozen_mass_cycled_blocks_average_to_the_exact_gradient():
     O, W_frozen, b_frozen, W, b, y_all, w = _frozen_problem(n=48, seed=1)
     fixed, y = _split(O, W_frozen, b_frozen, y_all)
     steps = _full_batch_steps(O, y, W.shape[1], w, 16, np.random.RandomState(0), fixed)
-    grads = [next(steps(W, b)) for _ in range(3)]  # one pass: 3 blocks of 16 rows
+    grads = [_net(next(steps(W, b))) for _ in range(3)]  # one pass: 3 blocks of 16 rows
     exact_W, exact_b, _ = _reference_gradient(O, W_frozen, b_frozen, W, b, y_all, w)
     np.testing.assert_allclose(sum(g[0] for g in grads) / 3, exact_W, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(sum(g[1] for g in grads) / 3, exact_b, rtol=1e-4, atol=1e-6)
@@ -91,7 +97,7 @@ def test_frozen_mass_mini_batch_of_all_rows_is_exact():
     O, W_frozen, b_frozen, W, b, y_all, w = _frozen_problem(seed=2)
     fixed, y = _split(O, W_frozen, b_frozen, y_all)
     steps = _mini_batch_steps(O, y, w, len(O), np.random.RandomState(0), fixed)
-    (grad_W, grad_b, _), = steps(W, b)
+    (grad_W, grad_b, _), = map(_net, steps(W, b))
     exact_W, exact_b, _ = _reference_gradient(O, W_frozen, b_frozen, W, b, y_all, w)
     np.testing.assert_allclose(grad_W, exact_W, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(grad_b, exact_b, rtol=1e-4, atol=1e-6)

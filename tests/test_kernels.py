@@ -763,18 +763,28 @@ def test_raw_binary_product_checks_buffer_lengths():
 
 
 @settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), size=st.integers(1, 3000), t=st.integers(1, 500))
-def test_adam_update_gives_numpys_bits(seed, size, t):
+@given(seed=st.integers(0, 2**32 - 1), size=st.integers(1, 3000), t=st.integers(1, 500),
+       with_minus=st.booleans())
+def test_adam_update_gives_numpys_bits(seed, size, t, with_minus):
     rng = np.random.default_rng(seed)
     arrays = [rng.standard_normal(size).astype(np.float32) * s for s in (1.0, 0.01, 0.01)]
     arrays.append((rng.random(size) * 1e-4).astype(np.float32))  # v >= 0
+    minus = (rng.standard_normal(size) * 0.01).astype(np.float32) if with_minus else None
     step = 0.01 * np.sqrt(1.0 - 0.999**t) / (1.0 - 0.9**t)  # a numpy float64, as _Adam's
     fast, reference = [a.copy() for a in arrays], [a.copy() for a in arrays]
-    adam_update(*fast, beta1=0.9, beta2=0.999, step=step, eps=1e-8)
-    numpy_reference(lambda: adam_update(*reference, beta1=0.9, beta2=0.999, step=step, eps=1e-8))
+    adam_update(*fast, beta1=0.9, beta2=0.999, step=step, eps=1e-8, minus=minus)
+    numpy_reference(lambda: adam_update(*reference, beta1=0.9, beta2=0.999, step=step, eps=1e-8,
+                                        minus=minus))
     for a, b in zip(fast, reference):
         np.testing.assert_array_equal(_bits(a), _bits(b))
     assert not np.array_equal(fast[0], arrays[0])
+    np.testing.assert_array_equal(fast[1], arrays[1])  # the gradient is read, not written
+    if with_minus:
+        # the same step as on the difference computed first, by numpy
+        explicit = [a.copy() for a in arrays]
+        explicit[1] = arrays[1] - minus
+        adam_update(*explicit, beta1=0.9, beta2=0.999, step=step, eps=1e-8)
+        np.testing.assert_array_equal(_bits(explicit[0]), _bits(fast[0]))
 
 
 def test_adam_update_checks_its_arrays():
@@ -783,6 +793,9 @@ def test_adam_update_checks_its_arrays():
         adam_update(p, np.zeros(3), p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
     with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
         adam_update(p, p[:2], p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1)
+    with pytest.raises(ValueError, match="C-contiguous float32 arrays of one shape"):
+        adam_update(p, p.copy(), p.copy(), p.copy(), beta1=0.9, beta2=0.9, step=1, eps=1,
+                    minus=np.zeros(3))
 
 
 def _awkward_rows(rng, n_rows, n):

@@ -6,6 +6,12 @@ import pytest
 from skdroso._core.training import _full_batch_steps, _mini_batch_steps, train_softmax_layer
 
 
+def _net(step):
+    """A schedule's step as ``(gradient of W, gradient of b, loss)``, its target parts subtracted."""
+    grad_W, minus_W, grad_b, minus_b, loss = step
+    return grad_W - minus_W, grad_b - minus_b, loss
+
+
 def _codes(n_samples, n_neurons, seed=0):
     rng = np.random.RandomState(seed)
     return (rng.rand(n_samples, n_neurons) > 0.5).astype(np.float32)
@@ -38,7 +44,7 @@ def test_full_batch_gradient_is_exact_up_to_softmax_rows(n_samples):
     w = np.random.RandomState(2).rand(n_samples).astype(np.float32)
     W, b = _layer(24, n_samples)
     steps = _full_batch_steps(O, y, n_samples, w, 1024, np.random.RandomState(0))
-    (grad_W, grad_b, _), = steps(W, b)
+    (grad_W, grad_b, _), = map(_net, steps(W, b))
     exact_W, exact_b = _exact_gradient(O, y, n_samples, w, W, b)
     np.testing.assert_allclose(grad_W, exact_W, rtol=1e-4, atol=1e-7)
     np.testing.assert_allclose(grad_b, exact_b, rtol=1e-4, atol=1e-7)
@@ -50,7 +56,8 @@ def test_exact_gradient_over_many_rows_is_computed_in_blocks():
     O, y = _codes(n, 8), np.arange(n)
     w = np.ones(n, dtype=np.float32)
     W, b = _layer(8, n)
-    (grad_W, grad_b, _), = _full_batch_steps(O, y, n, w, n, np.random.RandomState(0))(W, b)
+    steps = _full_batch_steps(O, y, n, w, n, np.random.RandomState(0))
+    (grad_W, grad_b, _), = map(_net, steps(W, b))
     exact_W, exact_b = _exact_gradient(O, y, n, w, W, b)
     np.testing.assert_allclose(grad_W, exact_W, rtol=1e-3, atol=1e-6)
     np.testing.assert_allclose(grad_b, exact_b, rtol=1e-3, atol=1e-6)
@@ -63,7 +70,7 @@ def test_cycled_blocks_of_one_pass_average_to_the_exact_gradient():
     w = np.random.RandomState(3).rand(n).astype(np.float32)
     W, b = _layer(12, n_classes)
     steps = _full_batch_steps(O, y, n_classes, w, rows, np.random.RandomState(0))
-    grads = [next(steps(W, b)) for _ in range(3)]
+    grads = [_net(next(steps(W, b))) for _ in range(3)]
     exact_W, exact_b = _exact_gradient(O, y, n_classes, w, W, b)
     np.testing.assert_allclose(sum(g[0] for g in grads) / 3, exact_W, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(sum(g[1] for g in grads) / 3, exact_b, rtol=1e-4, atol=1e-6)
@@ -75,7 +82,7 @@ def test_mini_batch_steps_follow_the_exact_gradient_of_each_batch():
     O, y = _codes(n, 10), np.arange(n) % n_classes
     w = np.random.RandomState(4).rand(n).astype(np.float32)
     W, b = _layer(10, n_classes)
-    steps = list(_mini_batch_steps(O, y, w, batch, np.random.RandomState(0))(W, b))
+    steps = list(map(_net, _mini_batch_steps(O, y, w, batch, np.random.RandomState(0))(W, b)))
     order = np.random.RandomState(0).permutation(n)  # the same draw as the steps
     assert len(steps) == 3  # batches of 8, 8 and 4
     for k, (grad_W, grad_b, _) in enumerate(steps):

@@ -820,6 +820,8 @@ static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bit
 
 /* One Adam step of n float32 parameters in place, numpy's operations in
  * numpy's order and types (skdroso/_core/kernels.py, _adam_update_numpy):
+ * with `minus` (or NULL), the gradient is first g = g - minus (the trainer's
+ * target part, without a pass of its own); then
  * in float32, m = m * beta1, m = m + c1 * g, v = v * beta2, v = v + c2 * (g * g)
  * and d = sqrt(v) + eps; then, as numpy does with the float64 step, in
  * float64: p = (float)(p - step * m / d). Every operation is correctly
@@ -827,15 +829,17 @@ static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bit
  * ten over the parameters (setup.py compiles with -fno-math-errno, so that
  * sqrtf is one instruction and the loop vectorises). */
 SKD_CLONES_512
-static void adam_update(float *restrict p, const float *restrict g, float *restrict m,
-                        float *restrict v, Py_ssize_t n, float beta1, float c1, float beta2,
-                        float c2, double step, float eps)
+static void adam_update(float *restrict p, const float *restrict g,
+                        const float *restrict minus, float *restrict m, float *restrict v,
+                        Py_ssize_t n, float beta1, float c1, float beta2, float c2,
+                        double step, float eps)
 {
     for (Py_ssize_t i = 0; i < n; i++) {
+        float gi = minus == NULL ? g[i] : g[i] - minus[i];
         float mi = m[i] * beta1;
-        mi = mi + c1 * g[i];
+        mi = mi + c1 * gi;
         float vi = v[i] * beta2;
-        vi = vi + c2 * (g[i] * g[i]);
+        vi = vi + c2 * (gi * gi);
         m[i] = mi;
         v[i] = vi;
         float d = sqrtf(vi) + eps;
@@ -1269,28 +1273,32 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-/* Parse (p, g, m, v, n, beta1, c1, beta2, c2, step, eps) and run adam_update. */
+/* Parse (p, g, minus, has_minus, m, v, n, beta1, c1, beta2, c2, step, eps) and run
+ * adam_update. */
 static PyObject *py_adam_update(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 4};
-    Py_buffer *p = &call.args[0].view, *g = &call.args[1].view, *m = &call.args[2].view,
-              *v = &call.args[3].view;
+    Call call = {.n_args = 5};
+    Py_buffer *p = &call.args[0].view, *g = &call.args[1].view, *minus = &call.args[2].view,
+              *m = &call.args[3].view, *v = &call.args[4].view;
     Py_ssize_t n;
+    int has_minus;
     float beta1, c1, beta2, c2, eps;
     double step;
-    if (!PyArg_ParseTuple(args, "w*y*w*w*nffffdf", p, g, m, v, &n, &beta1, &c1, &beta2, &c2,
-                          &step, &eps)) {
+    if (!PyArg_ParseTuple(args, "w*y*y*pw*w*nffffdf", p, g, minus, &has_minus, m, v, &n,
+                          &beta1, &c1, &beta2, &c2, &step, &eps)) {
         return NULL;
     }
     expect(&call, 0, "p", n, sizeof(float));
     expect(&call, 1, "g", n, sizeof(float));
-    expect(&call, 2, "m", n, sizeof(float));
-    expect(&call, 3, "v", n, sizeof(float));
+    expect(&call, 2, "minus", has_minus ? n : 0, sizeof(float));
+    expect(&call, 3, "m", n, sizeof(float));
+    expect(&call, 4, "v", n, sizeof(float));
     if (prepare(&call, 0) < 0) {
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    adam_update(p->buf, g->buf, m->buf, v->buf, n, beta1, c1, beta2, c2, step, eps);
+    adam_update(p->buf, g->buf, has_minus ? minus->buf : NULL, m->buf, v->buf, n, beta1, c1,
+                beta2, c2, step, eps);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -1360,7 +1368,8 @@ static PyMethodDef methods[] = {
      " accumulate, portable, out): out = B @ (D * row_scale[:, None]) (+ bias; + out with"
      " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
     {"adam_update", py_adam_update, METH_VARARGS,
-     "adam_update(p, g, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam step in place."},
+     "adam_update(p, g, minus, has_minus, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam"
+     " step in place, on the gradient g (- minus)."},
     {"shift_rows_peak", py_shift_rows_peak, METH_VARARGS,
      "shift_rows_peak(A, n_rows, n, floor, has_floor, peak): peak = each row's maximum (at"
      " least floor), subtracted from the row in place."},

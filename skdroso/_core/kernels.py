@@ -1038,25 +1038,29 @@ def _unpacked(packed, n_bits):
     return bits.astype(np.float32)
 
 
-def adam_update(param, grad, m, v, *, beta1, beta2, step, eps):
+def adam_update(param, grad, m, v, *, beta1, beta2, step, eps, minus=None):
     """One Adam step of float32 ``param`` in place, with its moments ``m`` and ``v``.
 
     ``m = beta1 m + (1 - beta1) g``, ``v = beta2 v + (1 - beta2) g^2``,
     ``param -= step * m / (sqrt(v) + eps)``: numpy's operations in numpy's
     order and types (the moments and ``sqrt(v) + eps`` in float32, the update
     in float64 since ``step`` is one), so compiled and numpy give the same
-    bits; compiled, one pass over the arrays instead of ten.
+    bits; compiled, one pass over the arrays instead of ten. The gradient
+    ``g`` is ``grad``, or ``grad - minus`` (one float32 subtraction, in the
+    same pass: the trainer's target part).
 
     Parameters
     ----------
     param, grad, m, v : ndarray, float32, C-contiguous, of one shape
-        ``param``, ``m`` and ``v`` are updated in place.
+        ``param``, ``m`` and ``v`` are updated in place; ``grad`` is not.
     beta1, beta2 : float
         Decay of the moments.
     step : float
         The step size, bias corrections included.
     eps : float
         Added to ``sqrt(v)``.
+    minus : ndarray of the same kind, or None, default=None
+        Subtracted from ``grad`` first.
 
     Examples
     --------
@@ -1068,16 +1072,18 @@ def adam_update(param, grad, m, v, *, beta1, beta2, step, eps):
     >>> p.round(3)
     array([0.684, 1.316], dtype=float32)
     """
-    arrays = (param, grad, m, v)
+    arrays = (param, grad, m, v) + (() if minus is None else (minus,))
     if not all(
         a.dtype == np.float32 and a.flags.c_contiguous and a.shape == param.shape for a in arrays
     ):
         raise ValueError("adam_update needs C-contiguous float32 arrays of one shape.")
     if not compiled() or _backend == "blas":
-        _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps)
+        _adam_update_numpy(param, grad if minus is None else grad - minus, m, v, beta1, beta2,
+                           step, eps)
         return
     _ckernels.adam_update(
-        param, grad, m, v, param.size, beta1, 1.0 - beta1, beta2, 1.0 - beta2, step, eps
+        param, grad, np.empty(0, np.float32) if minus is None else minus, minus is not None,
+        m, v, param.size, beta1, 1.0 - beta1, beta2, 1.0 - beta2, step, eps,
     )
 
 

@@ -26,8 +26,10 @@ number of places when each place is one image. A full-batch step is exact
 :func:`train_softmax_layer` and ``docs/scaling.rst``).
 
 The schedules are closures ``steps(W, b)``: the trainer calls one once per
-epoch with the layer's arrays, and it yields ``(grad_W, grad_b, loss)``, one
-tuple per Adam step. The optimizer updates ``W`` and ``b`` in place between
+epoch with the layer's arrays, and it yields ``(grad_W, minus_W, grad_b,
+minus_b, loss)``, one tuple per Adam step: the gradients are ``grad_W -
+minus_W`` and ``grad_b - minus_b`` (the target parts, which Adam's compiled
+pass subtracts without a pass of its own). The optimizer updates ``W`` and ``b`` in place between
 two yields, so a closure reads them afresh at every step and never keeps a
 copy; what must outlive an epoch (the blocks still to visit in a pass) lives
 in the closure. ``loss`` is the step's share of the epoch's mean loss.
@@ -123,15 +125,17 @@ class _Adam:
         self.v = [np.zeros_like(p) for p in params]
         self.t = 0
 
-    def step(self, grads):
+    def step(self, grads, minus=None):
+        """One step on the gradients ``grads`` (each less its ``minus``, where not None)."""
         self.t += 1
         correction1 = 1.0 - self.beta1**self.t
         correction2 = 1.0 - self.beta2**self.t
         step = self.learning_rate * np.sqrt(correction2) / correction1
-        for p, g, m, v in zip(self.params, grads, self.m, self.v):
+        minus = [None] * len(grads) if minus is None else minus
+        for p, g, d, m, v in zip(self.params, grads, minus, self.m, self.v):
             adam_update(
                 p, np.ascontiguousarray(g, dtype=np.float32), m, v,
-                beta1=self.beta1, beta2=self.beta2, step=step, eps=self.eps,
+                beta1=self.beta1, beta2=self.beta2, step=step, eps=self.eps, minus=d,
             )
 
 
@@ -254,10 +258,15 @@ def train_softmax_layer(
     with one_blas_thread(), np.errstate(over="ignore", invalid="ignore"):
         for _ in range(max_iter):
             epoch_loss = 0.0
-            for grad_W, grad_b, loss in steps(W, b):
+            for grad_W, minus_W, grad_b, minus_b, loss in steps(W, b):
                 if alpha:
+                    # the penalty's gradient after the target part, as it
+                    # always was: a subtraction of its own first
+                    grad_W -= minus_W
                     grad_W += alpha * W
-                optimizer.step([grad_W, grad_b])
+                    minus_W = None
+                # Adam subtracts the target parts in its own pass
+                optimizer.step([grad_W, grad_b], [minus_W, minus_b])
                 epoch_loss += loss
             loss_curve.append(epoch_loss)
     return W, b, loss_curve
@@ -317,10 +326,7 @@ def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, f
         grad_W, grad_b, loss = _blocked_softmax_part(
             blocks, y_index, sample_weight, W, b, 1.0 / n_samples, fixed
         )
-        # in place: the step's own arrays, no temporaries as large as W
-        grad_W -= target_W
-        grad_b -= target_b
-        yield grad_W, grad_b, loss
+        yield grad_W, target_W, grad_b, target_b, loss
 
     def estimated_steps(W, b):
         if not pending:
@@ -337,8 +343,7 @@ def _full_batch_steps(O, y_index, n_classes, sample_weight, softmax_rows, rng, f
             O.values, y_index, own * sample_weight / n_samples, n_classes
         )
         cross_W += own_W
-        cross_W -= target_W
-        yield cross_W, cross_b + own_b - target_b, loss
+        yield cross_W, target_W, cross_b + own_b, target_b, loss
 
     return exact_steps if n_blocks == 1 else estimated_steps
 
@@ -541,9 +546,7 @@ def _mini_batch_steps(O, y_index, sample_weight, batch_size, rng, fixed=None):
             )
             grad_W, grad_b = grad[:-1], grad[-1]
             target_W, target_b = _target_part(O.values[idx], yb, scale * wb, W.shape[1])
-            grad_W -= target_W
-            grad_b -= target_b
-            yield grad_W, grad_b, loss * len(idx) / n_samples
+            yield grad_W, target_W, grad_b, target_b, loss * len(idx) / n_samples
 
     return steps
 
@@ -560,6 +563,7 @@ def _target_part(O_rows, y_rows, weights, n_classes):
     onehot = sp.csr_matrix(
         (weights, (y_rows, np.arange(len(y_rows)))), shape=(n_classes, len(y_rows))
     )
-    target_W = np.asarray((onehot @ O_rows).T, dtype=np.float32)
+    # C order: Adam subtracts it from the gradient in its compiled pass
+    target_W = np.ascontiguousarray((onehot @ O_rows).T, dtype=np.float32)
     target_b = np.bincount(y_rows, weights=weights, minlength=n_classes)
     return target_W, target_b.astype(np.float32)
