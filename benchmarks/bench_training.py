@@ -22,8 +22,13 @@ parts (medians of 30 calls), their sum over the fit's steps beside the fit.
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_training.py \\
         --before /tmp/skdroso-before
 
+Then, the same way, ``VotingDrosoEnsemble(n_estimators=8, n_jobs=1)``: the
+members one after another on one thread, whose CPU time per member a busy
+machine disturbs least.
+
 Options: ``--repeats N`` (default 3), ``--datasets random nordland``,
-``--n-estimators N`` (64), ``--n-jobs N`` (2), ``--before DIR``, ``--blas``.
+``--n-estimators N`` (64), ``--n-jobs N`` (2), ``--before DIR``, ``--blas``,
+``--serial-repeats N`` (5; 0 leaves the one-thread fits out).
 """
 
 import argparse
@@ -44,6 +49,8 @@ from skdroso._core.encoding import fly_encode, fly_projection_indices, n_active
 from skdroso._core.training import _Adam, _as_codes, _target_part
 
 ROOT = Path(__file__).resolve().parents[1]
+# members of the fit on one thread (n_jobs=1), timed in CPU per member
+SERIAL_MEMBERS = 8
 
 # one ensemble fit, in a process of its own: prints its wall-clock and CPU seconds
 FIT = """
@@ -95,18 +102,18 @@ def trainers(args):
     return chosen
 
 
-def fit_seconds(tree, backend, data_file, repeat, args):
+def fit_seconds(tree, backend, data_file, repeat, n_estimators, n_jobs):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]))
     out = subprocess.run(
-        [sys.executable, "-c", FIT, data_file, str(args.n_estimators), str(args.n_jobs),
-         str(repeat), backend],
+        [sys.executable, "-c", FIT, data_file, str(n_estimators), str(n_jobs), str(repeat),
+         backend],
         env=env, cwd=tempfile.gettempdir(), check=True, capture_output=True, text=True,
     )
     wall, cpu = out.stdout.split()[-2:]
     return float(wall), float(cpu)
 
 
-def fit_rows(name, X, y, args):
+def fit_rows(name, X, y, args, n_estimators, n_jobs, repeats):
     """Ensemble fit times (wall clock, CPU) of every trainer, alternating within each repeat."""
     chosen = trainers(args)
     times = {label: [] for label in chosen}
@@ -114,12 +121,13 @@ def fit_rows(name, X, y, args):
     with tempfile.TemporaryDirectory() as folder:
         data_file = os.path.join(folder, "rows.npz")
         np.savez(data_file, X=X, y=y)
-        for repeat in range(args.repeats):
+        for repeat in range(repeats):
             order = list(chosen.items())
             if repeat % 2:
                 order.reverse()  # none always runs first on a drifting machine
             for label, (tree, backend) in order:
-                wall, seconds = fit_seconds(tree, backend, data_file, repeat, args)
+                wall, seconds = fit_seconds(tree, backend, data_file, repeat, n_estimators,
+                                            n_jobs)
                 times[label].append(wall)
                 cpu[label].append(seconds)
             print(f"  {name} repeat {repeat} (load {os.getloadavg()[0]:.1f}): " + ", ".join(
@@ -132,6 +140,7 @@ def fit_rows(name, X, y, args):
         "fit_s": float(np.median(times[label])),
         "vs_first": float(np.median(np.array(times[label]) / first)),
         "cpu_s": float(np.median(cpu[label])),
+        "cpu_member_s": float(np.median(cpu[label])) / n_estimators,
         "cpu_vs_first": float(np.median(np.array(cpu[label]) / first_cpu)),
         "load": os.getloadavg()[0],
     } for label in chosen], float(np.median(times["after (this tree)"]))
@@ -205,18 +214,23 @@ def main():
     parser.add_argument("--before", help="source tree of an earlier commit, extension built")
     parser.add_argument("--blas", action="store_true",
                         help="also time this tree with the trainer's products run by BLAS")
+    parser.add_argument("--serial-repeats", type=int, default=5,
+                        help="repeats of the 8-member fit on one thread (0: none)")
     args = parser.parse_args()
     print(header())
     print(f"- AVX-512 loop of kernels.binary_product: "
           f"{'in use' if kernels.compiled() and kernels._ckernels.AVX512_PRODUCT else 'no'}")
     loaders = {"random": ("1000 random places x 2048 pixels", random_rows),
                "nordland": ("Nordland summer 1000-1999", nordland_rows)}
-    fits, parts = [], []
+    fits, serial, parts = [], [], []
     for key in args.datasets:
         name, load = loaders[key]
         X, y = load()
-        rows, after = fit_rows(name, X, y, args)
+        rows, after = fit_rows(name, X, y, args, args.n_estimators, args.n_jobs, args.repeats)
         fits += rows
+        if args.serial_repeats:
+            # members one after another on one thread: CPU per member, steadier under load
+            serial += fit_rows(name, X, y, args, SERIAL_MEMBERS, 1, args.serial_repeats)[0]
         parts.append({"data": name, **member_parts(X, y), "load": os.getloadavg()[0]})
         print(f"  {name}: fit {after:.2f} s "
               f"({'at most' if after <= 5 else 'MORE than'} 5 s)", flush=True)
@@ -231,6 +245,15 @@ def main():
         ("vs_first", "x first", ".2f"), ("cpu_s", "CPU (s)", ".2f"),
         ("cpu_vs_first", "CPU x first", ".2f"), ("load", "load after", ".1f"),
     ]))
+    if serial:
+        print(f"\n### Fit of VotingDrosoEnsemble(n_estimators={SERIAL_MEMBERS}, n_jobs=1) "
+              f"(members one after another): median of {args.serial_repeats} repeats, CPU "
+              "seconds per member\n")
+        print(markdown_table(serial, [
+            ("data", "data", ""), ("method", "trainer", ""), ("fit_s", "fit (s)", ".2f"),
+            ("cpu_member_s", "CPU per member (s)", ".3f"),
+            ("cpu_vs_first", "CPU x first", ".2f"), ("load", "load after", ".1f"),
+        ]))
     print("\n### Where one member's fit goes (DrosoNet, 192 neurons, 30 full-batch steps; "
           "ms of CPU, medians): the fit, its projection, one step's parts, the steps' sum\n")
     print(markdown_table(parts, [
