@@ -841,6 +841,20 @@ def test_shift_rows_follows_its_definition():
                 np.testing.assert_array_equal(shifted[row], A[row] - np.float32(top))
 
 
+@pytest.mark.parametrize("with_floor", [False, True])
+def test_shift_rows_makes_a_zero_peak_positive(with_floor):
+    # which zero numpy's max returns among -0 and +0 depends on its order of
+    # comparisons: the shift's peak is +0 on both paths, so their bits agree
+    rows = np.array([[-0.0, 0.0, -1.0], [0.0, -0.0, -1.0], [-0.0, -0.0, -2.0],
+                     [-3.0, -0.0, 0.0]], np.float32)
+    floor = np.array([-0.0, 0.0, -0.0, -5.0], np.float32) if with_floor else None
+    for run in (lambda f: f(), numpy_reference):
+        shifted = rows.copy()
+        peak = run(lambda: shift_rows(shifted, floor))
+        np.testing.assert_array_equal(_bits(peak), np.zeros(4, np.uint32))  # +0 each
+        np.testing.assert_array_equal(_bits(shifted), _bits(rows - np.float32(0.0)))
+
+
 def test_shift_rows_takes_the_reference_for_other_layouts():
     # float64 rows and a float64 floor are shifted as numpy does, in their dtype
     A = np.array([[1.0, 3.0], [4.0, 2.0]])

@@ -851,7 +851,8 @@ static void adam_update(float *restrict p, const float *restrict g,
  *
  * peak[row] = max(A[row, :]) (numpy's max: row_max), with `floor` the larger
  * of it and floor[row] as numpy's maximum takes it (a NaN on either side, else
- * the second where neither is larger), then A[row, :] -= peak[row]: the
+ * the second where neither is larger), plus 0 (a zero peak is +0), then
+ * A[row, :] -= peak[row]: the
  * trainer's shift before numpy's exp (skdroso/_core/kernels.py,
  * _shift_rows_numpy), the max and the subtraction of a row while it is in
  * cache, in one call instead of numpy's three passes. */
@@ -866,6 +867,9 @@ static void shift_rows_peak(float *A, Py_ssize_t n_rows, Py_ssize_t n, const flo
             float f = floor[row];
             p = isnan(p) ? p : isnan(f) ? f : p > f ? p : f;
         }
+        /* a zero peak as +0, whichever zero the maxima found (numpy's order
+         * of comparisons decides that, not the values) */
+        p = p + 0.0f;
         peak[row] = p;
         for (Py_ssize_t i = 0; i < n; i++) {
             a[i] -= p;

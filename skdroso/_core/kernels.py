@@ -9,7 +9,9 @@ optional C extension ``skdroso._core._ckernels`` and the row softmax of
 Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
-- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``;
+- :class:`Projection`: a scipy CSR product; ``project_one``, ``project_many``
+  (whose transposed pixels the projections of one batch share inside
+  :func:`shared_rows`);
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
   (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
   AVX-512 VNNI, ``logits_dot`` (int8 dot products);
@@ -1102,10 +1104,13 @@ def shift_rows(A, floor=None):
     """Each row of ``A`` minus its largest value (or ``floor``, where larger), in place.
 
     The shift of the trainer's softmax before ``exp``: ``peak = A.max(axis=1)``,
-    ``np.maximum(peak, floor)`` with a floor, ``A -= peak[:, None]``, numpy's
-    operations (its NaN rules included); compiled, the maximum and the
-    subtraction of a row run while the row is in cache (one call instead of
-    three passes over ``A``), the same bits.
+    ``np.maximum(peak, floor)`` with a floor, ``peak + 0`` (a zero peak is
+    ``+0``: which zero numpy's maximum returns among ``-0`` and ``+0``
+    depends on its order of comparisons, and ``exp`` of the shifted values
+    does not see the difference), ``A -= peak[:, None]``, numpy's operations
+    (its NaN rules included); compiled, the maximum and the subtraction of a
+    row run while the row is in cache (one call instead of three passes over
+    ``A``), the same bits.
 
     Parameters
     ----------
@@ -1152,5 +1157,6 @@ def _shift_rows_numpy(A, floor):
     peak = A.max(axis=1)
     if floor is not None:
         peak = np.maximum(peak, floor)
+    peak += 0  # -0 becomes +0
     A -= peak[:, None]
     return peak
