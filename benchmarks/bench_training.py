@@ -103,7 +103,8 @@ def trainers(args):
 
 
 def fit_seconds(tree, backend, data_file, repeat, n_estimators, n_jobs):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")]))
+    path = os.pathsep.join([str(tree), os.environ.get("PYTHONPATH", "")])
+    env = dict(os.environ, PYTHONPATH=path)
     out = subprocess.run(
         [sys.executable, "-c", FIT, data_file, str(n_estimators), str(n_jobs), str(repeat),
          backend],

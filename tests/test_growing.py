@@ -27,7 +27,7 @@ from skdroso.preprocessing import ImagePreprocessor
 
 
 def _net(step):
-    """A schedule's step as ``(gradient of W, gradient of b, loss)``, its target parts subtracted."""
+    """A schedule's step as ``(gradient of W, gradient of b, loss)``, less its target parts."""
     grad_W, minus_W, grad_b, minus_b, loss = step
     return grad_W - minus_W, grad_b - minus_b, loss
 

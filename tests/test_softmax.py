@@ -7,7 +7,7 @@ from skdroso._core.training import _full_batch_steps, _mini_batch_steps, train_s
 
 
 def _net(step):
-    """A schedule's step as ``(gradient of W, gradient of b, loss)``, its target parts subtracted."""
+    """A schedule's step as ``(gradient of W, gradient of b, loss)``, less its target parts."""
     grad_W, minus_W, grad_b, minus_b, loss = step
     return grad_W - minus_W, grad_b - minus_b, loss
 

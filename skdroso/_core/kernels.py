@@ -373,7 +373,7 @@ def _padded_transpose(X):
 
 
 class _SharedRows:
-    """A batch of rows whose transposed pixels several projections share (see :func:`shared_rows`)."""
+    """Rows whose transposed pixels several projections share (see :func:`shared_rows`)."""
 
     def __init__(self, X):
         self.X = X

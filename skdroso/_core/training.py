@@ -29,10 +29,10 @@ The schedules are closures ``steps(W, b)``: the trainer calls one once per
 epoch with the layer's arrays, and it yields ``(grad_W, minus_W, grad_b,
 minus_b, loss)``, one tuple per Adam step: the gradients are ``grad_W -
 minus_W`` and ``grad_b - minus_b`` (the target parts, which Adam's compiled
-pass subtracts without a pass of its own). The optimizer updates ``W`` and ``b`` in place between
-two yields, so a closure reads them afresh at every step and never keeps a
-copy; what must outlive an epoch (the blocks still to visit in a pass) lives
-in the closure. ``loss`` is the step's share of the epoch's mean loss.
+pass subtracts without a pass of its own). The optimizer updates ``W`` and
+``b`` in place between two yields, so a closure reads them afresh at every
+step and never keeps a copy; what must outlive an epoch (the blocks still to
+visit in a pass) lives in the closure. ``loss`` is the step's share of the epoch's mean loss.
 """
 
 import numpy as np
