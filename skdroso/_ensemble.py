@@ -461,7 +461,9 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
 
     def _validate_fit_input(self, X, y, sample_weight):
         """``X, y, sample_weight`` validated, and the places of ``y``."""
-        X, y = validate_data(self, X, y, dtype=np.float32)
+        # C order, as the members' projections read it: one copy here, not one
+        # per member, and the members share one transposed copy of it
+        X, y = validate_data(self, X, y, dtype=np.float32, order="C")
         if sample_weight is not None:
             sample_weight = _check_sample_weight(
                 sample_weight, X, dtype=np.float32, ensure_non_negative=True

@@ -910,6 +910,12 @@ def test_ensemble_members_share_one_transpose_on_threads(monkeypatch):
     base = DrosoNetClassifier(n_neurons=16, max_iter=1)
     ensemble = VotingDrosoEnsemble(base, n_estimators=3, n_jobs=2, random_state=0).fit(X, y)
     assert len(calls) == (1 if kernels.compiled() else 0)
+    # rows in Fortran order (or float64) are made C-contiguous float32 once, then shared
+    fortran = VotingDrosoEnsemble(base, n_estimators=3, n_jobs=2, random_state=0)
+    fortran.fit(np.asfortranarray(X, dtype=np.float64), y)
+    assert len(calls) == (2 if kernels.compiled() else 0)
+    for a, b in zip(ensemble.estimators_, fortran.estimators_):
+        np.testing.assert_array_equal(a.weights_, b.weights_)
     for member in ensemble.estimators_:
         alone = DrosoNetClassifier(**member.get_params()).fit(X, y)
         np.testing.assert_array_equal(alone.weights_, member.weights_)
