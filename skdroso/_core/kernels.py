@@ -10,7 +10,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 
 - :func:`floyd_indices`: ``_floyd_indices_numpy``; ``floyd_indices``;
 - :class:`Projection`: a scipy CSR product; ``project_one``, ``project_tiles``
-  (batches, ascending indices), ``project_many`` (other batches);
+  (batches, ascending indices), ``project_many`` (other batches); the
+  projections of one batch share its transposed pixels inside
+  :func:`shared_rows`;
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
   (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
   AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
@@ -28,7 +30,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   by :func:`pack_codes`): ``_binary_product_numpy``; ``binary_product``
   (an AVX-512 loop where the processor has it, a portable loop elsewhere);
 - :func:`adam_update` (the trainer's optimizer step): ``_adam_update_numpy``;
-  ``adam_update``.
+  ``adam_update``;
+- :func:`shift_rows` (the trainer's softmax shift, each row minus its peak):
+  ``_shift_rows_numpy``; ``shift_rows_peak``.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
@@ -53,7 +57,8 @@ close values:
 - the pixels are drawn with the same integer arithmetic;
 - the training products add the same subset sums in the same order (their
   definition, :func:`binary_product`), whichever loop runs; Adam makes
-  numpy's float32 and float64 operations in numpy's order.
+  numpy's float32 and float64 operations in numpy's order; the trainer's
+  shift takes numpy's maxima and makes its subtractions.
 
 ``tests/test_kernels.py`` checks this equality on random and tied inputs,
 running the references under :func:`backend` ``("numpy")``.
@@ -387,14 +392,11 @@ class Projection:
             _ckernels.project_one(X, *shape)
         elif self._ascending and _TILES:
             steps, offsets = self._tile_layout()
-            _ckernels.project_tiles(_sample_tiles(X), n_samples, self.n_features, steps,
-                                    offsets, self.n_groups, g0, g1, F)
+            tiles = _shared_operand(X, _sample_tiles)
+            _ckernels.project_tiles(tiles, n_samples, self.n_features, steps, offsets,
+                                    self.n_groups, g0, g1, F)
         else:
-            # the kernel's blocks of samples: rows of XT padded with zeros
-            stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
-            XT = np.zeros((self.n_features, stride), dtype=np.float32)
-            XT[:, :n_samples] = X.T
-            _ckernels.project_many(XT, *shape)
+            _ckernels.project_many(_shared_operand(X, _padded_transpose), *shape)
         return F[:, lo - g0 * LANES : hi - g0 * LANES]
 
     def _tile_layout(self):
@@ -439,6 +441,88 @@ def _sample_tiles(X):
     if rest:
         tiles[n_full, :n_features, :rest] = X[n_full * size :].T
     return tiles
+
+
+def _padded_transpose(X):
+    # the batch projection kernel's operand: X.T, its rows (one per pixel)
+    # padded with zeros to whole blocks of SAMPLE_BLOCK samples
+    n_samples, n_features = X.shape
+    stride = -(-n_samples // _ckernels.SAMPLE_BLOCK) * _ckernels.SAMPLE_BLOCK
+    XT = np.zeros((n_features, stride), dtype=np.float32)
+    XT[:, :n_samples] = X.T
+    return XT
+
+
+class _SharedRows:
+    """Rows whose transposed pixels several projections share (see :func:`shared_rows`)."""
+
+    def __init__(self, X):
+        self.X = X
+        self.holders = 0
+        self.lock = threading.Lock()
+        self.operands = {}  # builder -> its operand of X
+
+    def operand(self, build):
+        with self.lock:  # the first projection builds it, the others wait for it
+            if build not in self.operands:
+                self.operands[build] = build(self.X)
+            return self.operands[build]
+
+
+_shared = {}  # id(X) -> _SharedRows, while a shared_rows(X) block runs
+_shared_lock = threading.Lock()
+
+
+@contextmanager
+def shared_rows(X):
+    """Inside the block, the projections of ``X`` itself share one transposed copy of it.
+
+    The compiled batch projection reads the pixels transposed (one row of
+    samples per pixel); building that copy of 1000 rows of 2048 pixels
+    costs about as much as the projection itself. An ensemble fits every
+    member on the same rows, each through its own :class:`Projection`:
+    inside this block the first of them transposes ``X`` and the others
+    reuse it. Only the very array ``X`` (the same object, float32 and
+    C-contiguous, as the members' validation returns it) is shared, so a
+    member that converts or slices its input projects as usual; the rows
+    must not change inside the block (the caller's guarantee: a fit reads
+    them). Blocks of the same ``X`` nest, and threads may project at once.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import Projection, shared_rows
+    >>> X = np.random.default_rng(0).random((20, 8), dtype=np.float32)
+    >>> projection = Projection([np.array([[0, 1], [2, 7]])], 8)
+    >>> with shared_rows(X):
+    ...     F = projection(X)
+    >>> bool((F == projection(X)).all())
+    True
+    """
+    with _shared_lock:
+        entry = _shared.get(id(X))
+        if entry is None:
+            entry = _shared[id(X)] = _SharedRows(X)
+        entry.holders += 1
+    try:
+        yield
+    finally:
+        with _shared_lock:
+            entry.holders -= 1
+            if entry.holders == 0:
+                del _shared[id(X)]
+
+
+def _shared_operand(X, build):
+    # build(X) (a transposed copy of X), shared inside a shared_rows(X) block
+    entry = _shared.get(id(X))
+    if entry is not None and entry.X is X:
+        return entry.operand(build)
+    return build(X)
 
 
 def _csr_projection(indices_list, n_features):
@@ -1200,25 +1284,29 @@ def _unpacked(packed, n_bits):
     return bits.astype(np.float32)
 
 
-def adam_update(param, grad, m, v, *, beta1, beta2, step, eps):
+def adam_update(param, grad, m, v, *, beta1, beta2, step, eps, minus=None):
     """One Adam step of float32 ``param`` in place, with its moments ``m`` and ``v``.
 
     ``m = beta1 m + (1 - beta1) g``, ``v = beta2 v + (1 - beta2) g^2``,
     ``param -= step * m / (sqrt(v) + eps)``: numpy's operations in numpy's
     order and types (the moments and ``sqrt(v) + eps`` in float32, the update
     in float64 since ``step`` is one), so compiled and numpy give the same
-    bits; compiled, one pass over the arrays instead of ten.
+    bits; compiled, one pass over the arrays instead of ten. The gradient
+    ``g`` is ``grad``, or ``grad - minus`` (one float32 subtraction, in the
+    same pass: the trainer's target part).
 
     Parameters
     ----------
     param, grad, m, v : ndarray, float32, C-contiguous, of one shape
-        ``param``, ``m`` and ``v`` are updated in place.
+        ``param``, ``m`` and ``v`` are updated in place; ``grad`` is not.
     beta1, beta2 : float
         Decay of the moments.
     step : float
         The step size, bias corrections included.
     eps : float
         Added to ``sqrt(v)``.
+    minus : ndarray of the same kind, or None, default=None
+        Subtracted from ``grad`` first.
 
     Examples
     --------
@@ -1230,16 +1318,18 @@ def adam_update(param, grad, m, v, *, beta1, beta2, step, eps):
     >>> p.round(3)
     array([0.684, 1.316], dtype=float32)
     """
-    arrays = (param, grad, m, v)
+    arrays = (param, grad, m, v) + (() if minus is None else (minus,))
     if not all(
         a.dtype == np.float32 and a.flags.c_contiguous and a.shape == param.shape for a in arrays
     ):
         raise ValueError("adam_update needs C-contiguous float32 arrays of one shape.")
     if not compiled() or _backend == "blas":
-        _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps)
+        _adam_update_numpy(param, grad if minus is None else grad - minus, m, v, beta1, beta2,
+                           step, eps)
         return
     _ckernels.adam_update(
-        param, grad, m, v, param.size, beta1, 1.0 - beta1, beta2, 1.0 - beta2, step, eps
+        param, grad, np.empty(0, np.float32) if minus is None else minus, minus is not None,
+        m, v, param.size, beta1, 1.0 - beta1, beta2, 1.0 - beta2, step, eps,
     )
 
 
@@ -1252,3 +1342,65 @@ def _adam_update_numpy(param, grad, m, v, beta1, beta2, step, eps):
     v *= beta2
     v += (1.0 - beta2) * (grad * grad)
     param -= step * m / (np.sqrt(v) + eps)
+
+
+def shift_rows(A, floor=None):
+    """Each row of ``A`` minus its largest value (or ``floor``, where larger), in place.
+
+    The shift of the trainer's softmax before ``exp``: ``peak = A.max(axis=1)``,
+    ``np.maximum(peak, floor)`` with a floor, ``peak + 0`` (a zero peak is
+    ``+0``: which zero numpy's maximum returns among ``-0`` and ``+0``
+    depends on its order of comparisons, and ``exp`` of the shifted values
+    does not see the difference), ``A -= peak[:, None]``, numpy's operations
+    (its NaN rules included); compiled, the maximum and the subtraction of a
+    row run while the row is in cache (one call instead of three passes over
+    ``A``), the same bits.
+
+    Parameters
+    ----------
+    A : ndarray of shape (n_rows, n)
+        Overwritten with the shifted values (the compiled path needs float32
+        C-contiguous rows of at least one value and a float32 ``floor``;
+        others take the reference).
+    floor : ndarray of shape (n_rows,) or None, default=None
+        A lower bound of each row's peak (the trainer's frozen log-mass).
+
+    Returns
+    -------
+    peak : ndarray of shape (n_rows,)
+        What was subtracted from each row.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import shift_rows
+    >>> A = np.array([[1.0, 3.0], [2.0, 0.0]], dtype=np.float32)
+    >>> shift_rows(A, floor=np.array([0.0, 5.0], dtype=np.float32))
+    array([3., 5.], dtype=float32)
+    >>> A
+    array([[-2.,  0.],
+           [-3., -5.]], dtype=float32)
+    """
+    n_rows, n = A.shape
+    if not (
+        compiled() and A.dtype == np.float32 and A.flags.c_contiguous and n > 0
+        and (floor is None or (floor.dtype == np.float32 and floor.shape == (n_rows,)))
+    ):
+        return _shift_rows_numpy(A, floor)
+    peak = np.empty(n_rows, dtype=np.float32)
+    none = np.empty(0, dtype=np.float32)
+    _ckernels.shift_rows_peak(
+        A, n_rows, n, none if floor is None else np.ascontiguousarray(floor), floor is not None,
+        peak,
+    )
+    return peak
+
+
+def _shift_rows_numpy(A, floor):
+    # the reference of shift_rows
+    peak = A.max(axis=1)
+    if floor is not None:
+        peak = np.maximum(peak, floor)
+    peak += 0  # -0 becomes +0
+    A -= peak[:, None]
+    return peak
