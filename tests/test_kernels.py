@@ -803,6 +803,13 @@ def _subset_sum_loops(B, D, bias):
     return out
 
 
+def _product_loops():
+    """The compiled loops of binary_product to compare beside the best one."""
+    from skdroso._core import _ckernels
+
+    return ["portable"] + (["avx2"] if _ckernels.AVX2_PRODUCT else [])
+
+
 def _binary_case(rng, n_rows, n_bits, n_out, kind):
     if kind == "random":
         B = rng.random((n_rows, n_bits)) < 0.5
@@ -824,8 +831,8 @@ def _binary_case(rng, n_rows, n_bits, n_out, kind):
 @given(
     seed=st.integers(0, 2**32 - 1),
     n_rows=st.integers(1, 70),  # blocks of 4 rows
-    n_bits=st.integers(1, 300),  # groups of 4 bits, chunks of 32 groups
-    n_out=st.integers(1, 40),  # vectors of 16 columns
+    n_bits=st.integers(1, 300),  # groups of 4 bits, chunks of 16 and 32 groups
+    n_out=st.integers(1, 40),  # 16 columns a table row, vectors of 8 and 16
     kind=st.sampled_from(["random", "zeros", "ones", "tied"]),
     with_bias=st.booleans(),
 )
@@ -835,32 +842,35 @@ def test_binary_product_gives_the_references_bits(seed, n_rows, n_bits, n_out, k
     bias = rng.standard_normal(n_out).astype(np.float32) if with_bias else None
     packed = pack_codes(B)
     fast = binary_product(packed, n_bits, D, bias)
-    portable = _binary_product_compiled(packed, n_bits, D, bias, None, None, portable=True)
     reference = numpy_reference(binary_product, packed, n_bits, D, bias)
     assert fast.shape == (n_rows, n_out) and fast.dtype == np.float32
     np.testing.assert_array_equal(_bits(fast), _bits(reference))
-    np.testing.assert_array_equal(_bits(portable), _bits(reference))
+    # each loop where the best one would run (AVX-512, AVX2): the portable
+    # loop, and the AVX2 one where the processor has AVX2
+    for loop in _product_loops():
+        twin = _binary_product_compiled(packed, n_bits, D, bias, None, None, loop)
+        np.testing.assert_array_equal(_bits(twin), _bits(reference))
     exact = B.astype(np.float64) @ D + (0 if bias is None else bias)
     np.testing.assert_allclose(fast, exact, rtol=1e-5, atol=1e-4)
     # continuing partial sums (the trainer's blocks of rows), -0 included
     partial = rng.standard_normal((n_rows, n_out)).astype(np.float32)
     partial[:, 0] = -0.0
-    results = [
-        binary_product(packed, n_bits, D, bias, out=partial.copy()),
-        _binary_product_compiled(packed, n_bits, D, bias, partial.copy(), None, portable=True),
-        numpy_reference(lambda: binary_product(packed, n_bits, D, bias, out=partial.copy())),
+    expected = numpy_reference(lambda: binary_product(packed, n_bits, D, bias, out=partial.copy()))
+    results = [binary_product(packed, n_bits, D, bias, out=partial.copy())] + [
+        _binary_product_compiled(packed, n_bits, D, bias, partial.copy(), None, loop)
+        for loop in _product_loops()
     ]
-    for result in results[:2]:
-        np.testing.assert_array_equal(_bits(result), _bits(results[2]))
+    for result in results:
+        np.testing.assert_array_equal(_bits(result), _bits(expected))
     np.testing.assert_allclose(results[0], exact + partial, rtol=1e-5, atol=1e-4)
     # rows of D weighted while the tables are built: the bits of weighting first
     scale = rng.uniform(-2, 2, n_bits).astype(np.float32)
     weighted = numpy_reference(binary_product, packed, n_bits, D * scale[:, None], bias)
-    for result in (
+    for result in [
         binary_product(packed, n_bits, D, bias, row_scale=scale),
-        _binary_product_compiled(packed, n_bits, D, bias, None, scale, portable=True),
         numpy_reference(lambda: binary_product(packed, n_bits, D, bias, row_scale=scale)),
-    ):
+    ] + [_binary_product_compiled(packed, n_bits, D, bias, None, scale, loop)
+         for loop in _product_loops()]:
         np.testing.assert_array_equal(_bits(result), _bits(weighted))
 
 
@@ -927,6 +937,11 @@ def test_raw_binary_product_checks_buffer_lengths():
     with pytest.raises(ValueError, match="n_bits >= 1"):
         _ckernels.binary_product(B, 1, 0, D[:0], none, False, 3, none, False, False, False,
                                  out[0])
+    with pytest.raises(ValueError, match="loop 3 is not one this machine runs"):
+        _ckernels.binary_product(B, 1, 9, D, none, False, 3, none, False, False, 3, out[0])
+    if not _ckernels.AVX2_PRODUCT:
+        with pytest.raises(ValueError, match="loop 2 is not one"):
+            _ckernels.binary_product(B, 1, 9, D, none, False, 3, none, False, False, 2, out[0])
 
 
 @settings(max_examples=30, deadline=None)

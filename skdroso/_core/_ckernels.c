@@ -1085,12 +1085,13 @@ static void floyd_indices(const SplitMix64 *k, const uint64_t *seeds, Py_ssize_t
 
 /* The lookups of rows i = ROW_WAYS q + s (s < ROW_WAYS) in group g:
  * offsets[(q * n_groups + g) * ROW_WAYS + s] = the byte offset of the table row
- * ((g % GROUP_CHUNK) * GROUP_VALUES + nibble g of row i) * LANES16 floats
- * (0 for the rows past n_rows of the last block). */
+ * ((g % chunk) * GROUP_VALUES + nibble g of row i) * LANES16 floats
+ * (0 for the rows past n_rows of the last block); `chunk` is the groups
+ * whose tables a loop holds at once (GROUP_CHUNK, or AVX2_GROUP_CHUNK). */
 #define TABLE_ROW_BYTES ((uint32_t)(LANES16 * sizeof(float)))
 
 static void nibble_offsets(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bytes,
-                           Py_ssize_t n_groups, uint32_t *offsets)
+                           Py_ssize_t n_groups, Py_ssize_t chunk, uint32_t *offsets)
 {
     Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
     for (Py_ssize_t q = 0; q < n_blocks; q++) {
@@ -1099,7 +1100,7 @@ static void nibble_offsets(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_byt
                 Py_ssize_t i = q * ROW_WAYS + s;
                 uint32_t nibble = i < n_rows ? (B[i * n_bytes + g / 2] >> (4 * (g % 2))) & 15 : 0;
                 offsets[(q * n_groups + g) * ROW_WAYS + s] =
-                    ((uint32_t)(g % GROUP_CHUNK) * GROUP_VALUES + nibble) * TABLE_ROW_BYTES;
+                    ((uint32_t)(g % chunk) * GROUP_VALUES + nibble) * TABLE_ROW_BYTES;
             }
         }
     }
@@ -1205,6 +1206,103 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
         }
     }
 }
+
+/* The same additions with AVX2: a table row's 16 columns in two vectors of
+ * 8 (masked at the last columns), ROW_WAYS rows side by side (8 sums in
+ * flight), the tables of AVX2_GROUP_CHUNK groups at a time (16 KB: half of
+ * an AVX2 core's L1, beside the rows' partial sums and the offsets). */
+#define SKD_AVX2_PRODUCT 1
+#define AVX2_GROUP_CHUNK 16
+
+__attribute__((target("avx2")))
+static void binary_product_avx2(const uint32_t *offsets, Py_ssize_t n_rows,
+                                Py_ssize_t n_groups, const float *D, const float *row_scale,
+                                Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
+                                int accumulate, float *tables, float *out)
+{
+    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    const char *base = (const char *)tables;
+    const __m256i index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256 zero = _mm256_setzero_ps();
+    for (Py_ssize_t c0 = 0; c0 < n_out; c0 += LANES16) {
+        Py_ssize_t left = n_out - c0;
+        int full = left >= LANES16;
+        /* lanes of the two halves inside the columns (all ones: kept) */
+        __m256i lanes_lo = _mm256_cmpgt_epi32(_mm256_set1_epi32((int)(left > 8 ? 8 : left)),
+                                              index);
+        __m256i lanes_hi = _mm256_cmpgt_epi32(
+            _mm256_set1_epi32((int)(left > LANES16 ? 8 : left > 8 ? left - 8 : 0)), index);
+        __m256 b_lo = bias == NULL ? zero : _mm256_maskload_ps(bias + c0, lanes_lo);
+        __m256 b_hi = bias == NULL ? zero : _mm256_maskload_ps(bias + c0 + 8, lanes_hi);
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += AVX2_GROUP_CHUNK) {
+            Py_ssize_t g1 = g0 + AVX2_GROUP_CHUNK < n_groups ? g0 + AVX2_GROUP_CHUNK : n_groups;
+            int first = g0 == 0, last = g1 == n_groups;
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                float *T = tables + (g - g0) * GROUP_VALUES * LANES16;
+                _mm256_storeu_ps(T, zero);
+                _mm256_storeu_ps(T + 8, zero);
+                for (int t = 0; t < GROUP_BITS; t++) {
+                    Py_ssize_t k = g * GROUP_BITS + t;
+                    __m256 w_lo = zero, w_hi = zero;
+                    if (k < n_bits) {
+                        const float *d = D + k * n_out + c0;
+                        w_lo = full ? _mm256_loadu_ps(d) : _mm256_maskload_ps(d, lanes_lo);
+                        w_hi = full ? _mm256_loadu_ps(d + 8)
+                                    : _mm256_maskload_ps(d + 8, lanes_hi);
+                        if (row_scale != NULL) {
+                            __m256 scale = _mm256_set1_ps(row_scale[k]);
+                            w_lo = _mm256_mul_ps(w_lo, scale);
+                            w_hi = _mm256_mul_ps(w_hi, scale);
+                        }
+                    }
+                    for (int v = 1 << t; v < 2 << t; v++) {
+                        const float *from = T + (v - (1 << t)) * LANES16;
+                        _mm256_storeu_ps(T + v * LANES16,
+                                         _mm256_add_ps(_mm256_loadu_ps(from), w_lo));
+                        _mm256_storeu_ps(T + v * LANES16 + 8,
+                                         _mm256_add_ps(_mm256_loadu_ps(from + 8), w_hi));
+                    }
+                }
+            }
+            for (Py_ssize_t q = 0; q < n_blocks; q++) {
+                Py_ssize_t rows = n_rows - q * ROW_WAYS < ROW_WAYS ? n_rows - q * ROW_WAYS
+                                                                   : ROW_WAYS;
+                float *z = out + q * ROW_WAYS * n_out + c0;
+                __m256 lo[ROW_WAYS], hi[ROW_WAYS];
+                for (int s = 0; s < ROW_WAYS; s++) {
+                    if ((first && !accumulate) || s >= rows) {
+                        lo[s] = zero;
+                        hi[s] = zero;
+                    } else {
+                        lo[s] = _mm256_maskload_ps(z + s * n_out, lanes_lo);
+                        hi[s] = _mm256_maskload_ps(z + s * n_out + 8, lanes_hi);
+                        if (first) { /* accumulate: the sums start from 0 + out */
+                            lo[s] = _mm256_add_ps(zero, lo[s]);
+                            hi[s] = _mm256_add_ps(zero, hi[s]);
+                        }
+                    }
+                }
+                const uint32_t *o = offsets + (q * n_groups + g0) * ROW_WAYS;
+                for (Py_ssize_t g = g0; g < g1; g++) {
+                    for (int s = 0; s < ROW_WAYS; s++) {
+                        const float *row = (const float *)(base + o[s]);
+                        lo[s] = _mm256_add_ps(lo[s], _mm256_loadu_ps(row));
+                        hi[s] = _mm256_add_ps(hi[s], _mm256_loadu_ps(row + 8));
+                    }
+                    o += ROW_WAYS;
+                }
+                for (int s = 0; s < rows; s++) {
+                    if (last && bias != NULL) {
+                        lo[s] = _mm256_add_ps(lo[s], b_lo);
+                        hi[s] = _mm256_add_ps(hi[s], b_hi);
+                    }
+                    _mm256_maskstore_ps(z + s * n_out, lanes_lo, lo[s]);
+                    _mm256_maskstore_ps(z + s * n_out + 8, lanes_hi, hi[s]);
+                }
+            }
+        }
+    }
+}
 #endif
 
 /* whether binary_product runs its AVX-512 loop on this machine */
@@ -1217,6 +1315,24 @@ static int binary_product_avx512_used(void)
 #endif
 }
 
+/* whether this machine can run the AVX2 loop of binary_product (which runs
+ * where the AVX-512 one does not) */
+static int binary_product_avx2_available(void)
+{
+#ifdef SKD_AVX2_PRODUCT
+    return __builtin_cpu_supports("avx2") != 0;
+#else
+    return 0;
+#endif
+}
+
+/* The loops binary_product can be asked for (`loop`): the best this machine
+ * runs (AVX-512, else AVX2, else portable), the portable one, or the AVX2 one
+ * (the tests compare them; the caller checks that the AVX2 one is available). */
+#define PRODUCT_BEST 0
+#define PRODUCT_PORTABLE 1
+#define PRODUCT_AVX2 2
+
 /* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias,
  * or with `accumulate` the sums continue from 0 + out (the partial sums of an
  * earlier call: a product over blocks of the bits); with `row_scale` (n_bits
@@ -1226,18 +1342,27 @@ static int binary_product_avx512_used(void)
  * LANES16 floats) are scratch */
 static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
                            const float *D, const float *row_scale, Py_ssize_t n_out,
-                           const float *bias, int accumulate, int portable, uint32_t *offsets,
+                           const float *bias, int accumulate, int loop, uint32_t *offsets,
                            float *tables, float *out)
 {
     Py_ssize_t n_bytes = (n_bits + 7) / 8, n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
-    nibble_offsets(B, n_rows, n_bytes, n_groups, offsets);
 #ifdef SKD_AVX512_PRODUCT
-    if (!portable && binary_product_avx512_used()) {
+    if (loop == PRODUCT_BEST && binary_product_avx512_used()) {
+        nibble_offsets(B, n_rows, n_bytes, n_groups, GROUP_CHUNK, offsets);
         binary_product_avx512(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
                               accumulate, tables, out);
         return;
     }
 #endif
+#ifdef SKD_AVX2_PRODUCT
+    if (loop == PRODUCT_AVX2 || (loop == PRODUCT_BEST && binary_product_avx2_available())) {
+        nibble_offsets(B, n_rows, n_bytes, n_groups, AVX2_GROUP_CHUNK, offsets);
+        binary_product_avx2(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+                            accumulate, tables, out);
+        return;
+    }
+#endif
+    nibble_offsets(B, n_rows, n_bytes, n_groups, GROUP_CHUNK, offsets);
     binary_product_portable(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
                             accumulate, tables, out);
 }
@@ -1765,17 +1890,17 @@ static PyObject *py_floyd_indices(PyObject *self, PyObject *args)
 /* ---- wrappers of the training products ---- */
 
 /* Parse (B, n_rows, n_bits, D, row_scale, has_scale, n_out, bias, has_bias,
- * accumulate, portable, out) and run binary_product; `portable` forces the
- * portable loop (for the tests). */
+ * accumulate, loop, out) and run binary_product; `loop` 1 forces the portable
+ * loop, 2 the AVX2 one (for the tests; ValueError where it cannot run). */
 static PyObject *py_binary_product(PyObject *self, PyObject *args)
 {
     Call call = {.n_args = 5};
     Py_buffer *B = &call.args[0].view, *D = &call.args[1].view, *scale = &call.args[2].view,
               *bias = &call.args[3].view, *out = &call.args[4].view;
     Py_ssize_t n_rows, n_bits, n_out;
-    int portable, has_bias, has_scale, accumulate;
-    if (!PyArg_ParseTuple(args, "y*nny*y*pny*pppw*", B, &n_rows, &n_bits, D, scale, &has_scale,
-                          &n_out, bias, &has_bias, &accumulate, &portable, out)) {
+    int loop, has_bias, has_scale, accumulate;
+    if (!PyArg_ParseTuple(args, "y*nny*y*pny*ppiw*", B, &n_rows, &n_bits, D, scale, &has_scale,
+                          &n_out, bias, &has_bias, &accumulate, &loop, out)) {
         return NULL;
     }
     expect(&call, 0, "B", n_rows * ((n_bits + 7) / 8), 1);
@@ -1785,6 +1910,11 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     expect(&call, 4, "out", n_rows * n_out, sizeof(float));
     if (n_rows < 0 || n_bits < 1 || n_out < 0) {
         PyErr_SetString(PyExc_ValueError, "need n_rows >= 0, n_bits >= 1 and n_out >= 0");
+        return finish(&call, 0);
+    }
+    if (loop < PRODUCT_BEST || loop > PRODUCT_AVX2 ||
+        (loop == PRODUCT_AVX2 && !binary_product_avx2_available())) {
+        PyErr_Format(PyExc_ValueError, "loop %d is not one this machine runs", loop);
         return finish(&call, 0);
     }
     Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
@@ -1798,7 +1928,7 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     float *tables = (float *)((char *)call.scratch + offset_bytes);
     Py_BEGIN_ALLOW_THREADS
     binary_product(B->buf, n_rows, n_bits, D->buf, has_scale ? scale->buf : NULL, n_out,
-                   has_bias ? bias->buf : NULL, accumulate, portable, offsets, tables,
+                   has_bias ? bias->buf : NULL, accumulate, loop, offsets, tables,
                    out->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
@@ -2028,8 +2158,9 @@ static PyMethodDef methods[] = {
      " indices; splitmix64 holds (increment, multiplier 1, multiplier 2, shift 1, 2, 3)."},
     {"binary_product", py_binary_product, METH_VARARGS,
      "binary_product(B, n_rows, n_bits, D, row_scale, has_scale, n_out, bias, has_bias,"
-     " accumulate, portable, out): out = B @ (D * row_scale[:, None]) (+ bias; + out with"
-     " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows."},
+     " accumulate, loop, out): out = B @ (D * row_scale[:, None]) (+ bias; + out with"
+     " accumulate) for B binary, packed 8 bits a byte, by subset sums of D's rows; loop 0"
+     " the best this machine runs, 1 the portable one, 2 the AVX2 one."},
     {"adam_update", py_adam_update, METH_VARARGS,
      "adam_update(p, g, minus, has_minus, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam"
      " step in place, on the gradient g (- minus)."},
@@ -2059,7 +2190,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
-                      PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {
+                      PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0 ||
+                      PyModule_AddIntConstant(m, "AVX2_PRODUCT", binary_product_avx2_available()) < 0)) {
         Py_DECREF(m);
         return NULL;
     }

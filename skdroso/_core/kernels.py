@@ -1145,8 +1145,8 @@ def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
     one table row per group, the groups in order, starting from 0 (from
     ``0 + out`` when ``out`` is given), then ``bias``: 48 row additions instead
     of 192 multiply-adds for 192 columns.
-    Compiled (AVX-512 where the processor has it, a portable loop elsewhere)
-    and numpy make these float32 additions in this order: the same bits on
+    Compiled (AVX-512 where the processor has it, else AVX2, a portable loop
+    elsewhere) and numpy make these float32 additions in this order: the same bits on
     every machine and for any number of threads.
 
     The trainer's two products: the logits ``O @ W + b`` are
@@ -1220,11 +1220,16 @@ def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
         if row_scale is not None:
             D = D * row_scale[:, None]
         return _binary_product_numpy(packed, n_bits, D, bias, out)
-    return _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable=False)
+    return _binary_product_compiled(packed, n_bits, D, bias, out, row_scale)
 
 
-def _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable):
-    # portable=True runs the portable C loop where the AVX-512 one would (tests)
+# the compiled loops of binary_product that _binary_product_compiled can be
+# asked for (the tests compare them): the best the machine runs (AVX-512, else
+# AVX2, else portable), the portable one, the AVX2 one (where the CPU has AVX2)
+_PRODUCT_LOOPS = {"best": 0, "portable": 1, "avx2": 2}
+
+
+def _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, loop="best"):
     accumulate = out is not None
     if out is None:
         out = np.empty((len(packed), D.shape[1]), dtype=np.float32)
@@ -1232,7 +1237,7 @@ def _binary_product_compiled(packed, n_bits, D, bias, out, row_scale, portable):
     _ckernels.binary_product(
         np.ascontiguousarray(packed), len(packed), n_bits, D,
         none if row_scale is None else row_scale, row_scale is not None, D.shape[1],
-        none if bias is None else bias, bias is not None, accumulate, portable, out,
+        none if bias is None else bias, bias is not None, accumulate, _PRODUCT_LOOPS[loop], out,
     )
     return out
 
