@@ -1207,13 +1207,21 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
     }
 }
 
-/* The same additions with AVX2: a table row's 16 columns in two vectors of
- * 8 (masked at the last columns), ROW_WAYS rows side by side (8 sums in
- * flight), the tables of AVX2_GROUP_CHUNK groups at a time (16 KB: half of
- * an AVX2 core's L1, beside the rows' partial sums and the offsets). */
 #define SKD_AVX2_PRODUCT 1
-#define AVX2_GROUP_CHUNK 16
-
+#endif
+#ifndef AVX2_GROUP_CHUNK /* (a -D for experiments) */
+#define AVX2_GROUP_CHUNK 32
+#endif
+/* the groups whose tables the scratch of binary_product holds */
+#define TABLE_GROUPS (GROUP_CHUNK > AVX2_GROUP_CHUNK ? GROUP_CHUNK : AVX2_GROUP_CHUNK)
+#if defined(SKD_AVX2_PRODUCT)
+/* The same additions with AVX2: a table row's 16 columns in two vectors of
+ * 8 (masked at the last columns only: masked stores are slow on AMD's
+ * cores), ROW_WAYS rows side by side (8 sums in flight), the tables of
+ * AVX2_GROUP_CHUNK groups at a time. On the AMD EPYC (Zen 3) of
+ * docs/results.rst, chunks of 32 groups (32 KB of tables) measured 0.85
+ * times the gradient's time of chunks of 16, 48 and 64 the same as 32, 8
+ * slower; the logits the same from 16 to 64. */
 __attribute__((target("avx2")))
 static void binary_product_avx2(const uint32_t *offsets, Py_ssize_t n_rows,
                                 Py_ssize_t n_groups, const float *D, const float *row_scale,
@@ -1273,13 +1281,16 @@ static void binary_product_avx2(const uint32_t *offsets, Py_ssize_t n_rows,
                     if ((first && !accumulate) || s >= rows) {
                         lo[s] = zero;
                         hi[s] = zero;
+                    } else if (full) {
+                        lo[s] = _mm256_loadu_ps(z + s * n_out);
+                        hi[s] = _mm256_loadu_ps(z + s * n_out + 8);
                     } else {
                         lo[s] = _mm256_maskload_ps(z + s * n_out, lanes_lo);
                         hi[s] = _mm256_maskload_ps(z + s * n_out + 8, lanes_hi);
-                        if (first) { /* accumulate: the sums start from 0 + out */
-                            lo[s] = _mm256_add_ps(zero, lo[s]);
-                            hi[s] = _mm256_add_ps(zero, hi[s]);
-                        }
+                    }
+                    if (first && accumulate && s < rows) { /* the sums start from 0 + out */
+                        lo[s] = _mm256_add_ps(zero, lo[s]);
+                        hi[s] = _mm256_add_ps(zero, hi[s]);
                     }
                 }
                 const uint32_t *o = offsets + (q * n_groups + g0) * ROW_WAYS;
@@ -1296,8 +1307,14 @@ static void binary_product_avx2(const uint32_t *offsets, Py_ssize_t n_rows,
                         lo[s] = _mm256_add_ps(lo[s], b_lo);
                         hi[s] = _mm256_add_ps(hi[s], b_hi);
                     }
-                    _mm256_maskstore_ps(z + s * n_out, lanes_lo, lo[s]);
-                    _mm256_maskstore_ps(z + s * n_out + 8, lanes_hi, hi[s]);
+                    /* masked stores only at the last columns (slow on some cores) */
+                    if (full) {
+                        _mm256_storeu_ps(z + s * n_out, lo[s]);
+                        _mm256_storeu_ps(z + s * n_out + 8, hi[s]);
+                    } else {
+                        _mm256_maskstore_ps(z + s * n_out, lanes_lo, lo[s]);
+                        _mm256_maskstore_ps(z + s * n_out + 8, lanes_hi, hi[s]);
+                    }
                 }
             }
         }
@@ -1338,7 +1355,7 @@ static int binary_product_avx2_available(void)
  * earlier call: a product over blocks of the bits); with `row_scale` (n_bits
  * floats, or NULL) row k of D is D[k] * row_scale[k], rounded to float32,
  * multiplied as the tables are built;
- * `offsets` (see nibble_offsets) and `tables` (GROUP_CHUNK * GROUP_VALUES *
+ * `offsets` (see nibble_offsets) and `tables` (TABLE_GROUPS * GROUP_VALUES *
  * LANES16 floats) are scratch */
 static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
                            const float *D, const float *row_scale, Py_ssize_t n_out,
@@ -1920,7 +1937,7 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
     Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
     Py_ssize_t offset_bytes = n_blocks * ROW_WAYS * n_groups * (Py_ssize_t)sizeof(uint32_t);
-    Py_ssize_t table_bytes = GROUP_CHUNK * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
+    Py_ssize_t table_bytes = TABLE_GROUPS * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
     if (prepare(&call, offset_bytes + table_bytes) < 0) {
         return finish(&call, 0);
     }
