@@ -1218,12 +1218,18 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 /* The same additions with AVX2: a table row's 16 columns in two vectors of
  * 8 (masked at the last columns only: masked stores are slow on AMD's
  * cores), ROW_WAYS rows side by side (8 sums in flight), the tables of
- * AVX2_GROUP_CHUNK groups at a time. On the AMD EPYC (Zen 3) of
- * docs/results.rst, chunks of 32 groups (32 KB of tables) measured 0.85
- * times the gradient's time of chunks of 16, 48 and 64 the same as 32, 8
- * slower; the logits the same from 16 to 64. */
+ * AVX2_GROUP_CHUNK groups at a time; each row's nibbles are shifted out of
+ * 64-bit words of its packed codes (rows_B: the rows padded with zeros to
+ * `stride` bytes, a multiple of 8, and to whole blocks of ROW_WAYS rows)
+ * instead of read as offsets. On the AMD EPYC (Zen 3) of docs/results.rst,
+ * chunks of 32 groups (32 KB of tables) measured 0.85 times the gradient's
+ * time of chunks of 16 (48 and 64 the same as 32, 8 slower; the logits the
+ * same from 16 to 64), and the shifted nibbles 0.9 times the offsets. */
+#if AVX2_GROUP_CHUNK % 16 != 0
+#error "the AVX2 loop reads the nibbles of 16 groups a word: chunks of whole words"
+#endif
 __attribute__((target("avx2")))
-static void binary_product_avx2(const uint32_t *offsets, Py_ssize_t n_rows,
+static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssize_t n_rows,
                                 Py_ssize_t n_groups, const float *D, const float *row_scale,
                                 Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
                                 int accumulate, float *tables, float *out)
@@ -1293,14 +1299,25 @@ static void binary_product_avx2(const uint32_t *offsets, Py_ssize_t n_rows,
                         hi[s] = _mm256_add_ps(zero, hi[s]);
                     }
                 }
-                const uint32_t *o = offsets + (q * n_groups + g0) * ROW_WAYS;
-                for (Py_ssize_t g = g0; g < g1; g++) {
+                /* the nibbles of 16 groups in a 64-bit word of each row, shifted out */
+                const uint8_t *codes = rows_B + q * ROW_WAYS * stride + g0 / 2;
+                for (Py_ssize_t w0 = g0; w0 < g1; w0 += 16) {
+                    uint64_t word[ROW_WAYS];
                     for (int s = 0; s < ROW_WAYS; s++) {
-                        const float *row = (const float *)(base + o[s]);
-                        lo[s] = _mm256_add_ps(lo[s], _mm256_loadu_ps(row));
-                        hi[s] = _mm256_add_ps(hi[s], _mm256_loadu_ps(row + 8));
+                        memcpy(&word[s], codes + s * stride + (w0 - g0) / 2, sizeof(uint64_t));
                     }
-                    o += ROW_WAYS;
+                    Py_ssize_t w1 = w0 + 16 < g1 ? w0 + 16 : g1;
+                    const char *T = base + (w0 - g0) * GROUP_VALUES * TABLE_ROW_BYTES;
+                    for (Py_ssize_t g = w0; g < w1; g++) {
+                        for (int s = 0; s < ROW_WAYS; s++) {
+                            const float *row =
+                                (const float *)(T + (word[s] & 15) * TABLE_ROW_BYTES);
+                            word[s] >>= 4;
+                            lo[s] = _mm256_add_ps(lo[s], _mm256_loadu_ps(row));
+                            hi[s] = _mm256_add_ps(hi[s], _mm256_loadu_ps(row + 8));
+                        }
+                        T += GROUP_VALUES * TABLE_ROW_BYTES;
+                    }
                 }
                 for (int s = 0; s < rows; s++) {
                     if (last && bias != NULL) {
@@ -1355,8 +1372,8 @@ static int binary_product_avx2_available(void)
  * earlier call: a product over blocks of the bits); with `row_scale` (n_bits
  * floats, or NULL) row k of D is D[k] * row_scale[k], rounded to float32,
  * multiplied as the tables are built;
- * `offsets` (see nibble_offsets) and `tables` (TABLE_GROUPS * GROUP_VALUES *
- * LANES16 floats) are scratch */
+ * `offsets` (see nibble_offsets; the AVX2 loop's padded copy of B instead)
+ * and `tables` (TABLE_GROUPS * GROUP_VALUES * LANES16 floats) are scratch */
 static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
                            const float *D, const float *row_scale, Py_ssize_t n_out,
                            const float *bias, int accumulate, int loop, uint32_t *offsets,
@@ -1373,8 +1390,16 @@ static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bit
 #endif
 #ifdef SKD_AVX2_PRODUCT
     if (loop == PRODUCT_AVX2 || (loop == PRODUCT_BEST && binary_product_avx2_available())) {
-        nibble_offsets(B, n_rows, n_bytes, n_groups, AVX2_GROUP_CHUNK, offsets);
-        binary_product_avx2(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+        /* the packed rows, each padded with zeros to whole 64-bit words, and
+         * zero rows to whole blocks of ROW_WAYS */
+        Py_ssize_t stride = (n_bytes + 7) / 8 * 8;
+        Py_ssize_t n_padded = (n_rows + ROW_WAYS - 1) / ROW_WAYS * ROW_WAYS;
+        uint8_t *rows_B = (uint8_t *)offsets;
+        memset(rows_B, 0, (size_t)(n_padded * stride));
+        for (Py_ssize_t i = 0; i < n_rows; i++) {
+            memcpy(rows_B + i * stride, B + i * n_bytes, (size_t)n_bytes);
+        }
+        binary_product_avx2(rows_B, stride, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
                             accumulate, tables, out);
         return;
     }
@@ -1936,7 +1961,12 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     }
     Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
     Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    /* the offsets of the portable and AVX-512 loops, or the AVX2 loop's
+     * padded rows (whole blocks of ROW_WAYS rows of whole 64-bit words) */
     Py_ssize_t offset_bytes = n_blocks * ROW_WAYS * n_groups * (Py_ssize_t)sizeof(uint32_t);
+    Py_ssize_t padded_bytes = n_blocks * ROW_WAYS * ((n_bits + 63) / 64 * 8);
+    offset_bytes = (offset_bytes > padded_bytes ? offset_bytes : padded_bytes) + 63;
+    offset_bytes -= offset_bytes % 64;
     Py_ssize_t table_bytes = TABLE_GROUPS * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
     if (prepare(&call, offset_bytes + table_bytes) < 0) {
         return finish(&call, 0);
