@@ -221,6 +221,9 @@ def main():
     print(header())
     print(f"- AVX-512 loop of kernels.binary_product: "
           f"{'in use' if kernels.compiled() and kernels._ckernels.AVX512_PRODUCT else 'no'}")
+    avx2 = kernels.compiled() and getattr(kernels._ckernels, "AVX2_PRODUCT", 0)
+    print(f"- AVX2 loop of kernels.binary_product: "
+          f"{'available' if avx2 else 'no'} (runs where the AVX-512 one does not)")
     loaders = {"random": ("1000 random places x 2048 pixels", random_rows),
                "nordland": ("Nordland summer 1000-1999", nordland_rows)}
     fits, serial, parts = [], [], []

@@ -1209,22 +1209,33 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 
 #define SKD_AVX2_PRODUCT 1
 #endif
-#ifndef AVX2_GROUP_CHUNK /* (a -D for experiments) */
+#ifndef AVX2_GROUP_CHUNK /* (-D for experiments) */
 #define AVX2_GROUP_CHUNK 32
 #endif
+#ifndef AVX2_VECTORS /* vectors of 8 columns in a table row of the AVX2 loop */
+#define AVX2_VECTORS 2
+#endif
+#ifndef AVX2_ROWS /* rows whose sums the AVX2 loop advances side by side */
+#define AVX2_ROWS 4
+#endif
+#define AVX2_COLUMNS (8 * AVX2_VECTORS)
+#define AVX2_ROW_BYTES ((uint32_t)(AVX2_COLUMNS * sizeof(float)))
 /* the groups whose tables the scratch of binary_product holds */
-#define TABLE_GROUPS (GROUP_CHUNK > AVX2_GROUP_CHUNK ? GROUP_CHUNK : AVX2_GROUP_CHUNK)
+#define TABLE_GROUPS (GROUP_CHUNK > AVX2_GROUP_CHUNK * AVX2_VECTORS / 2 ? GROUP_CHUNK \
+                      : AVX2_GROUP_CHUNK * AVX2_VECTORS / 2)
 #if defined(SKD_AVX2_PRODUCT)
-/* The same additions with AVX2: a table row's 16 columns in two vectors of
- * 8 (masked at the last columns only: masked stores are slow on AMD's
- * cores), ROW_WAYS rows side by side (8 sums in flight), the tables of
- * AVX2_GROUP_CHUNK groups at a time; each row's nibbles are shifted out of
- * 64-bit words of its packed codes (rows_B: the rows padded with zeros to
- * `stride` bytes, a multiple of 8, and to whole blocks of ROW_WAYS rows)
- * instead of read as offsets. On the AMD EPYC (Zen 3) of docs/results.rst,
- * chunks of 32 groups (32 KB of tables) measured 0.85 times the gradient's
- * time of chunks of 16 (48 and 64 the same as 32, 8 slower; the logits the
- * same from 16 to 64), and the shifted nibbles 0.9 times the offsets. */
+/* The same additions with AVX2: a table row's AVX2_COLUMNS (16) columns in
+ * AVX2_VECTORS vectors of 8 (masked at the last columns only: masked stores
+ * are slow on AMD's cores), AVX2_ROWS rows side by side (8 sums in flight),
+ * the tables of AVX2_GROUP_CHUNK groups at a time; each row's nibbles are
+ * shifted out of 64-bit words of its packed codes (rows_B: the rows padded
+ * with zeros to `stride` bytes, a multiple of 8, and to whole blocks of
+ * AVX2_ROWS rows). On the AMD EPYC (Zen 3) of docs/results.rst, the plain
+ * stores halved the time; chunks of 32 groups (32 KB of tables) measured
+ * 0.85 times the gradient's time of chunks of 16 (64 the same as 32, 8
+ * slower); 32 columns a table row on 2 or 3 rows, the nibbles read as
+ * offsets (the other loops' layout) measured the same or slower, alternating
+ * in one process. */
 #if AVX2_GROUP_CHUNK % 16 != 0
 #error "the AVX2 loop reads the nibbles of 16 groups a word: chunks of whole words"
 #endif
@@ -1234,103 +1245,98 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
                                 Py_ssize_t n_bits, Py_ssize_t n_out, const float *bias,
                                 int accumulate, float *tables, float *out)
 {
-    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
+    Py_ssize_t n_blocks = (n_rows + AVX2_ROWS - 1) / AVX2_ROWS;
     const char *base = (const char *)tables;
     const __m256i index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256 zero = _mm256_setzero_ps();
-    for (Py_ssize_t c0 = 0; c0 < n_out; c0 += LANES16) {
+    for (Py_ssize_t c0 = 0; c0 < n_out; c0 += AVX2_COLUMNS) {
         Py_ssize_t left = n_out - c0;
-        int full = left >= LANES16;
-        /* lanes of the two halves inside the columns (all ones: kept) */
-        __m256i lanes_lo = _mm256_cmpgt_epi32(_mm256_set1_epi32((int)(left > 8 ? 8 : left)),
-                                              index);
-        __m256i lanes_hi = _mm256_cmpgt_epi32(
-            _mm256_set1_epi32((int)(left > LANES16 ? 8 : left > 8 ? left - 8 : 0)), index);
-        __m256 b_lo = bias == NULL ? zero : _mm256_maskload_ps(bias + c0, lanes_lo);
-        __m256 b_hi = bias == NULL ? zero : _mm256_maskload_ps(bias + c0 + 8, lanes_hi);
+        int full = left >= AVX2_COLUMNS;
+        /* the lanes of each vector inside the columns (all ones: kept) */
+        __m256i lanes[AVX2_VECTORS];
+        __m256 b[AVX2_VECTORS];
+        for (int u = 0; u < AVX2_VECTORS; u++) {
+            Py_ssize_t in = left - 8 * u;
+            lanes[u] = _mm256_cmpgt_epi32(_mm256_set1_epi32((int)(in > 8 ? 8 : in < 0 ? 0 : in)),
+                                          index);
+            b[u] = bias == NULL ? zero : _mm256_maskload_ps(bias + c0 + 8 * u, lanes[u]);
+        }
         for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += AVX2_GROUP_CHUNK) {
             Py_ssize_t g1 = g0 + AVX2_GROUP_CHUNK < n_groups ? g0 + AVX2_GROUP_CHUNK : n_groups;
             int first = g0 == 0, last = g1 == n_groups;
             for (Py_ssize_t g = g0; g < g1; g++) {
-                float *T = tables + (g - g0) * GROUP_VALUES * LANES16;
-                _mm256_storeu_ps(T, zero);
-                _mm256_storeu_ps(T + 8, zero);
+                float *T = tables + (g - g0) * GROUP_VALUES * AVX2_COLUMNS;
+                for (int u = 0; u < AVX2_VECTORS; u++) {
+                    _mm256_storeu_ps(T + 8 * u, zero);
+                }
                 for (int t = 0; t < GROUP_BITS; t++) {
                     Py_ssize_t k = g * GROUP_BITS + t;
-                    __m256 w_lo = zero, w_hi = zero;
-                    if (k < n_bits) {
-                        const float *d = D + k * n_out + c0;
-                        w_lo = full ? _mm256_loadu_ps(d) : _mm256_maskload_ps(d, lanes_lo);
-                        w_hi = full ? _mm256_loadu_ps(d + 8)
-                                    : _mm256_maskload_ps(d + 8, lanes_hi);
-                        if (row_scale != NULL) {
-                            __m256 scale = _mm256_set1_ps(row_scale[k]);
-                            w_lo = _mm256_mul_ps(w_lo, scale);
-                            w_hi = _mm256_mul_ps(w_hi, scale);
+                    __m256 w[AVX2_VECTORS];
+                    for (int u = 0; u < AVX2_VECTORS; u++) {
+                        const float *d = D + k * n_out + c0 + 8 * u;
+                        w[u] = k >= n_bits ? zero
+                               : full      ? _mm256_loadu_ps(d)
+                                           : _mm256_maskload_ps(d, lanes[u]);
+                        if (row_scale != NULL && k < n_bits) {
+                            w[u] = _mm256_mul_ps(w[u], _mm256_set1_ps(row_scale[k]));
                         }
                     }
                     for (int v = 1 << t; v < 2 << t; v++) {
-                        const float *from = T + (v - (1 << t)) * LANES16;
-                        _mm256_storeu_ps(T + v * LANES16,
-                                         _mm256_add_ps(_mm256_loadu_ps(from), w_lo));
-                        _mm256_storeu_ps(T + v * LANES16 + 8,
-                                         _mm256_add_ps(_mm256_loadu_ps(from + 8), w_hi));
+                        const float *from = T + (v - (1 << t)) * AVX2_COLUMNS;
+                        for (int u = 0; u < AVX2_VECTORS; u++) {
+                            _mm256_storeu_ps(T + v * AVX2_COLUMNS + 8 * u,
+                                             _mm256_add_ps(_mm256_loadu_ps(from + 8 * u), w[u]));
+                        }
                     }
                 }
             }
             for (Py_ssize_t q = 0; q < n_blocks; q++) {
-                Py_ssize_t rows = n_rows - q * ROW_WAYS < ROW_WAYS ? n_rows - q * ROW_WAYS
-                                                                   : ROW_WAYS;
-                float *z = out + q * ROW_WAYS * n_out + c0;
-                __m256 lo[ROW_WAYS], hi[ROW_WAYS];
-                for (int s = 0; s < ROW_WAYS; s++) {
-                    if ((first && !accumulate) || s >= rows) {
-                        lo[s] = zero;
-                        hi[s] = zero;
-                    } else if (full) {
-                        lo[s] = _mm256_loadu_ps(z + s * n_out);
-                        hi[s] = _mm256_loadu_ps(z + s * n_out + 8);
-                    } else {
-                        lo[s] = _mm256_maskload_ps(z + s * n_out, lanes_lo);
-                        hi[s] = _mm256_maskload_ps(z + s * n_out + 8, lanes_hi);
-                    }
-                    if (first && accumulate && s < rows) { /* the sums start from 0 + out */
-                        lo[s] = _mm256_add_ps(zero, lo[s]);
-                        hi[s] = _mm256_add_ps(zero, hi[s]);
+                Py_ssize_t rows = n_rows - q * AVX2_ROWS < AVX2_ROWS ? n_rows - q * AVX2_ROWS
+                                                                     : AVX2_ROWS;
+                float *z = out + q * AVX2_ROWS * n_out + c0;
+                __m256 acc[AVX2_ROWS][AVX2_VECTORS];
+                for (int s = 0; s < AVX2_ROWS; s++) {
+                    for (int u = 0; u < AVX2_VECTORS; u++) {
+                        const float *zu = z + s * n_out + 8 * u;
+                        acc[s][u] = (first && !accumulate) || s >= rows ? zero
+                                    : full ? _mm256_loadu_ps(zu)
+                                           : _mm256_maskload_ps(zu, lanes[u]);
+                        if (first && accumulate && s < rows) { /* from 0 + out */
+                            acc[s][u] = _mm256_add_ps(zero, acc[s][u]);
+                        }
                     }
                 }
                 /* the nibbles of 16 groups in a 64-bit word of each row, shifted out */
-                const uint8_t *codes = rows_B + q * ROW_WAYS * stride + g0 / 2;
+                const uint8_t *codes = rows_B + q * AVX2_ROWS * stride + g0 / 2;
                 for (Py_ssize_t w0 = g0; w0 < g1; w0 += 16) {
-                    uint64_t word[ROW_WAYS];
-                    for (int s = 0; s < ROW_WAYS; s++) {
+                    uint64_t word[AVX2_ROWS];
+                    for (int s = 0; s < AVX2_ROWS; s++) {
                         memcpy(&word[s], codes + s * stride + (w0 - g0) / 2, sizeof(uint64_t));
                     }
                     Py_ssize_t w1 = w0 + 16 < g1 ? w0 + 16 : g1;
-                    const char *T = base + (w0 - g0) * GROUP_VALUES * TABLE_ROW_BYTES;
+                    const char *T = base + (w0 - g0) * GROUP_VALUES * AVX2_ROW_BYTES;
                     for (Py_ssize_t g = w0; g < w1; g++) {
-                        for (int s = 0; s < ROW_WAYS; s++) {
+                        for (int s = 0; s < AVX2_ROWS; s++) {
                             const float *row =
-                                (const float *)(T + (word[s] & 15) * TABLE_ROW_BYTES);
+                                (const float *)(T + (word[s] & 15) * AVX2_ROW_BYTES);
                             word[s] >>= 4;
-                            lo[s] = _mm256_add_ps(lo[s], _mm256_loadu_ps(row));
-                            hi[s] = _mm256_add_ps(hi[s], _mm256_loadu_ps(row + 8));
+                            for (int u = 0; u < AVX2_VECTORS; u++) {
+                                acc[s][u] = _mm256_add_ps(acc[s][u], _mm256_loadu_ps(row + 8 * u));
+                            }
                         }
-                        T += GROUP_VALUES * TABLE_ROW_BYTES;
+                        T += GROUP_VALUES * AVX2_ROW_BYTES;
                     }
                 }
                 for (int s = 0; s < rows; s++) {
-                    if (last && bias != NULL) {
-                        lo[s] = _mm256_add_ps(lo[s], b_lo);
-                        hi[s] = _mm256_add_ps(hi[s], b_hi);
-                    }
-                    /* masked stores only at the last columns (slow on some cores) */
-                    if (full) {
-                        _mm256_storeu_ps(z + s * n_out, lo[s]);
-                        _mm256_storeu_ps(z + s * n_out + 8, hi[s]);
-                    } else {
-                        _mm256_maskstore_ps(z + s * n_out, lanes_lo, lo[s]);
-                        _mm256_maskstore_ps(z + s * n_out + 8, lanes_hi, hi[s]);
+                    for (int u = 0; u < AVX2_VECTORS; u++) {
+                        __m256 sum = last && bias != NULL ? _mm256_add_ps(acc[s][u], b[u])
+                                                          : acc[s][u];
+                        /* masked stores only at the last columns (slow on AMD's cores) */
+                        if (full) {
+                            _mm256_storeu_ps(z + s * n_out + 8 * u, sum);
+                        } else {
+                            _mm256_maskstore_ps(z + s * n_out + 8 * u, lanes[u], sum);
+                        }
                     }
                 }
             }
@@ -1393,7 +1399,7 @@ static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bit
         /* the packed rows, each padded with zeros to whole 64-bit words, and
          * zero rows to whole blocks of ROW_WAYS */
         Py_ssize_t stride = (n_bytes + 7) / 8 * 8;
-        Py_ssize_t n_padded = (n_rows + ROW_WAYS - 1) / ROW_WAYS * ROW_WAYS;
+        Py_ssize_t n_padded = (n_rows + AVX2_ROWS - 1) / AVX2_ROWS * AVX2_ROWS;
         uint8_t *rows_B = (uint8_t *)offsets;
         memset(rows_B, 0, (size_t)(n_padded * stride));
         for (Py_ssize_t i = 0; i < n_rows; i++) {
@@ -1964,7 +1970,8 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     /* the offsets of the portable and AVX-512 loops, or the AVX2 loop's
      * padded rows (whole blocks of ROW_WAYS rows of whole 64-bit words) */
     Py_ssize_t offset_bytes = n_blocks * ROW_WAYS * n_groups * (Py_ssize_t)sizeof(uint32_t);
-    Py_ssize_t padded_bytes = n_blocks * ROW_WAYS * ((n_bits + 63) / 64 * 8);
+    Py_ssize_t padded_bytes = (n_rows + AVX2_ROWS - 1) / AVX2_ROWS * AVX2_ROWS *
+                              ((n_bits + 63) / 64 * 8);
     offset_bytes = (offset_bytes > padded_bytes ? offset_bytes : padded_bytes) + 63;
     offset_bytes -= offset_bytes % 64;
     Py_ssize_t table_bytes = TABLE_GROUPS * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
