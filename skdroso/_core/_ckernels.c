@@ -1368,40 +1368,68 @@ static int binary_product_avx2_available(void)
 
 /* The loops binary_product can be asked for (`loop`): the best this machine
  * runs (AVX-512, else AVX2, else portable), the portable one, or the AVX2 one
- * (the tests compare them; the caller checks that the AVX2 one is available). */
+ * (the tests compare them; the caller checks that the AVX2 one is available).
+ * PRODUCT_AVX512 is only what product_loop resolves the best one to. */
 #define PRODUCT_BEST 0
 #define PRODUCT_PORTABLE 1
 #define PRODUCT_AVX2 2
+#define PRODUCT_AVX512 3
+
+/* the loop that runs for `loop` on this machine */
+static int product_loop(int loop)
+{
+    if (loop != PRODUCT_BEST) {
+        return loop;
+    }
+    return binary_product_avx512_used()   ? PRODUCT_AVX512
+           : binary_product_avx2_available() ? PRODUCT_AVX2
+                                             : PRODUCT_PORTABLE;
+}
+
+/* Bytes of the first scratch area of the loop `chosen` (see product_loop):
+ * the offsets of the portable and AVX-512 loops (see nibble_offsets), or the
+ * AVX2 loop's copy of B, its rows padded to whole 64-bit words and to whole
+ * blocks of AVX2_ROWS rows; a multiple of 64. */
+static Py_ssize_t code_scratch_bytes(int chosen, Py_ssize_t n_rows, Py_ssize_t n_bits)
+{
+    Py_ssize_t bytes;
+    if (chosen == PRODUCT_AVX2) {
+        bytes = (n_rows + AVX2_ROWS - 1) / AVX2_ROWS * AVX2_ROWS * ((n_bits + 63) / 64 * 8);
+    } else {
+        Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
+        bytes = (n_rows + ROW_WAYS - 1) / ROW_WAYS * ROW_WAYS * n_groups *
+                (Py_ssize_t)sizeof(uint32_t);
+    }
+    return (bytes + 63) / 64 * 64;
+}
 
 /* out (n_rows x n_out) = B (n_rows x n_bits, packed) @ D (n_bits x n_out) + bias,
  * or with `accumulate` the sums continue from 0 + out (the partial sums of an
  * earlier call: a product over blocks of the bits); with `row_scale` (n_bits
  * floats, or NULL) row k of D is D[k] * row_scale[k], rounded to float32,
- * multiplied as the tables are built;
- * `offsets` (see nibble_offsets; the AVX2 loop's padded copy of B instead)
- * and `tables` (TABLE_GROUPS * GROUP_VALUES * LANES16 floats) are scratch */
+ * multiplied as the tables are built; `chosen` is the loop (product_loop's);
+ * `codes` (code_scratch_bytes) and `tables` (TABLE_GROUPS * GROUP_VALUES *
+ * LANES16 floats) are scratch */
 static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bits,
                            const float *D, const float *row_scale, Py_ssize_t n_out,
-                           const float *bias, int accumulate, int loop, uint32_t *offsets,
+                           const float *bias, int accumulate, int chosen, void *codes,
                            float *tables, float *out)
 {
     Py_ssize_t n_bytes = (n_bits + 7) / 8, n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
 #ifdef SKD_AVX512_PRODUCT
-    if (loop == PRODUCT_BEST && binary_product_avx512_used()) {
-        nibble_offsets(B, n_rows, n_bytes, n_groups, GROUP_CHUNK, offsets);
-        binary_product_avx512(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+    if (chosen == PRODUCT_AVX512) {
+        nibble_offsets(B, n_rows, n_bytes, n_groups, GROUP_CHUNK, codes);
+        binary_product_avx512(codes, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
                               accumulate, tables, out);
         return;
     }
 #endif
 #ifdef SKD_AVX2_PRODUCT
-    if (loop == PRODUCT_AVX2 || (loop == PRODUCT_BEST && binary_product_avx2_available())) {
+    if (chosen == PRODUCT_AVX2) {
         /* the packed rows, each padded with zeros to whole 64-bit words, and
-         * zero rows to whole blocks of ROW_WAYS */
+         * zero rows to whole blocks of AVX2_ROWS (the scratch is zeroed) */
         Py_ssize_t stride = (n_bytes + 7) / 8 * 8;
-        Py_ssize_t n_padded = (n_rows + AVX2_ROWS - 1) / AVX2_ROWS * AVX2_ROWS;
-        uint8_t *rows_B = (uint8_t *)offsets;
-        memset(rows_B, 0, (size_t)(n_padded * stride));
+        uint8_t *rows_B = codes;
         for (Py_ssize_t i = 0; i < n_rows; i++) {
             memcpy(rows_B + i * stride, B + i * n_bytes, (size_t)n_bytes);
         }
@@ -1410,8 +1438,8 @@ static void binary_product(const uint8_t *B, Py_ssize_t n_rows, Py_ssize_t n_bit
         return;
     }
 #endif
-    nibble_offsets(B, n_rows, n_bytes, n_groups, GROUP_CHUNK, offsets);
-    binary_product_portable(offsets, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
+    nibble_offsets(B, n_rows, n_bytes, n_groups, GROUP_CHUNK, codes);
+    binary_product_portable(codes, n_rows, n_groups, D, row_scale, n_bits, n_out, bias,
                             accumulate, tables, out);
 }
 
@@ -1965,24 +1993,17 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
         PyErr_Format(PyExc_ValueError, "loop %d is not one this machine runs", loop);
         return finish(&call, 0);
     }
-    Py_ssize_t n_groups = (n_bits + GROUP_BITS - 1) / GROUP_BITS;
-    Py_ssize_t n_blocks = (n_rows + ROW_WAYS - 1) / ROW_WAYS;
-    /* the offsets of the portable and AVX-512 loops, or the AVX2 loop's
-     * padded rows (whole blocks of ROW_WAYS rows of whole 64-bit words) */
-    Py_ssize_t offset_bytes = n_blocks * ROW_WAYS * n_groups * (Py_ssize_t)sizeof(uint32_t);
-    Py_ssize_t padded_bytes = (n_rows + AVX2_ROWS - 1) / AVX2_ROWS * AVX2_ROWS *
-                              ((n_bits + 63) / 64 * 8);
-    offset_bytes = (offset_bytes > padded_bytes ? offset_bytes : padded_bytes) + 63;
-    offset_bytes -= offset_bytes % 64;
+    int chosen = product_loop(loop);
+    Py_ssize_t code_bytes = code_scratch_bytes(chosen, n_rows, n_bits);
     Py_ssize_t table_bytes = TABLE_GROUPS * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
-    if (prepare(&call, offset_bytes + table_bytes) < 0) {
+    if (prepare(&call, code_bytes + table_bytes) < 0) {
         return finish(&call, 0);
     }
-    uint32_t *offsets = call.scratch;
-    float *tables = (float *)((char *)call.scratch + offset_bytes);
+    void *codes = call.scratch;
+    float *tables = (float *)((char *)call.scratch + code_bytes);
     Py_BEGIN_ALLOW_THREADS
     binary_product(B->buf, n_rows, n_bits, D->buf, has_scale ? scale->buf : NULL, n_out,
-                   has_bias ? bias->buf : NULL, accumulate, loop, offsets, tables,
+                   has_bias ? bias->buf : NULL, accumulate, chosen, codes, tables,
                    out->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
