@@ -210,6 +210,37 @@ def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
 
 
 @needs_kernels
+@pytest.mark.parametrize("n_neurons", [5, 32, 57, 72])  # whole blocks of 4 groups and the rest
+@pytest.mark.parametrize("values", ["uniform", "signed zeros", "wide"])
+def test_frame_projection_loops_give_the_same_bits(n_neurons, values):
+    # each loop of project_one, whichever this CPU runs: the portable loop,
+    # AVX2 gathers and AVX2 loads (where the CPU has AVX2) against the
+    # sparse product, signed zeros and sums that cancel included
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(n_neurons)
+    parts = list(fly_projection_indices(300, n_neurons, 0.2, [7, 8]))
+    if values == "uniform":
+        X = rng.random((3, 300), dtype=np.float32)
+    elif values == "signed zeros":
+        X = rng.choice(np.array([-0.0, 0.0, 1.0, -1.0, 0.5], np.float32), (3, 300))
+    else:
+        X = (rng.standard_normal((3, 300)) * 10.0 ** rng.integers(-30, 30)).astype(np.float32)
+    projection = Projection(parts, 300)
+    with np.errstate(over="ignore"):
+        expected = np.asarray(numpy_reference(Projection, parts, 300)(X))
+    n_groups = projection.n_groups
+    assert _ckernels.FRAME_PATH in (1, 2, 3)
+    for path in (0, 1, 2, 3):
+        F = np.empty((3, n_groups * _ckernels.LANES), np.float32)
+        _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, path)
+        np.testing.assert_array_equal(F[:, : 2 * n_neurons], expected)
+        np.testing.assert_array_equal(np.signbit(F[:, : 2 * n_neurons]), np.signbit(expected))
+    with pytest.raises(ValueError, match="path must be 0 to 3"):
+        _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, 4)
+
+
+@needs_kernels
 @settings(max_examples=80, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -299,24 +330,27 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
 
 @contextmanager
 def logits_kernel(name):
-    """Int8Layers' compiled logits from the row sums, the dot products or AMX tiles."""
+    """Int8Layers' compiled logits: the row sums, the dot products, AMX tiles or AVX2's madd."""
     from skdroso._core import _ckernels
 
     if name in ("dot", "amx") and not _ckernels.DOT:
         pytest.skip("this CPU has no AVX-512 VNNI: the dot-product kernels never run here")
     if name == "amx" and not _ckernels.amx():
         pytest.skip("this CPU (or its kernel) has no AMX-INT8 tiles: logits_amx never runs here")
-    saved = kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS
-    kernels._DOT_MIN_ROWS = 2**62 if name == "rows" else 0
+    if name == "madd" and not _ckernels.MADD:
+        pytest.skip("this CPU has no AVX2: logits_madd's AVX2 loop never runs here")
+    saved = kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS
+    kernels._DOT_MIN_ROWS = 0 if name in ("dot", "amx") else 2**62
     kernels._AMX_MIN_ROWS = 0 if name == "amx" else 2**62
+    kernels._MADD_MIN_ROWS = 0 if name == "madd" else 2**62
     try:
         yield
     finally:
-        kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS = saved
+        kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS = saved
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot", "amx"])
+@pytest.mark.parametrize("kernel", ["rows", "dot", "amx", "madd"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -351,7 +385,7 @@ def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot", "amx"])
+@pytest.mark.parametrize("kernel", ["rows", "dot", "amx", "madd"])
 def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
     # a thread's or a fused part's members: the same bits as all members' logits
     rng = np.random.default_rng(1)
@@ -387,6 +421,40 @@ def test_amx_tiles_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
         expected = Int8Layers(weights, scale, bias)(codes)
     with logits_kernel("amx"):
         np.testing.assert_array_equal(Int8Layers(weights, scale, bias)(codes), expected)
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_neurons", [1, 5, 192, 508, 509, 700])  # one and two int16 chunks
+@pytest.mark.parametrize("n_samples, n_classes", [(1, 7), (4, 16), (7, 33), (13, 1000)])
+def test_madd_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
+    # logits_madd's AVX2 loop (blocks of 4 codes x 16 classes, int16 pairs
+    # added over at most 127 quads, then int32) and its portable twin
+    # against the row sums, with the extreme weights -128 and 127 in every
+    # code's rows, so that an int16 overflow would show
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(n_neurons + 3 * n_samples)
+    weights = rng.choice(np.array([-128, 127, -127, 5], np.int8), (3, n_neurons, n_classes),
+                         p=[0.45, 0.45, 0.05, 0.05])
+    weights[1] = -128  # the most negative sums
+    codes = rng.random((n_samples, 3, n_neurons)) < 0.9
+    codes[0, 1] = True
+    scale = rng.uniform(1e-4, 1, 3).astype(np.float32)
+    bias = rng.standard_normal((3, n_classes)).astype(np.float32)
+    sums = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
+    expected = sums.astype(np.float32) * scale[:, None, None] + bias[:, None, :]
+    layers = Int8Layers(weights, scale, bias)
+    with logits_kernel("rows"):
+        np.testing.assert_array_equal(layers(codes[:, :, :]), expected)
+    stride = layers._padded.shape[2]
+    raw = np.ascontiguousarray(codes).view(np.uint8)
+    for portable in (True, False):
+        if not portable and not _ckernels.MADD:
+            continue
+        out = np.empty(expected.shape, np.float32)
+        _ckernels.logits_madd(layers._quads(), 3, n_neurons, n_classes, stride, raw, n_samples,
+                              scale, bias, out, portable)
+        np.testing.assert_array_equal(out, expected)
 
 
 @needs_kernels
@@ -1041,15 +1109,23 @@ def test_raw_shift_rows_checks_buffer_lengths():
         kernels._ckernels.shift_rows_peak(A[:, :0], 2, 0, none, False, peak)
 
 
+def _count_transposes(monkeypatch):
+    # the rows given to either builder of the batch projection's transposed
+    # copy (project_many's, or the tiles' where the CPU runs them)
+    calls = []
+    for name in ("_padded_transpose", "_sample_tiles"):
+        build = getattr(kernels, name)
+        monkeypatch.setattr(kernels, name, lambda A, build=build: calls.append(A) or build(A))
+    return calls
+
+
 def test_shared_rows_transposes_once_and_gives_the_same_bits(monkeypatch):
     rng = np.random.default_rng(5)
     X = rng.random((40, 60), dtype=np.float32)
     indices = fly_projection_indices(60, 16, 0.2, [1, 2])
     projections = [Projection([ix], 60) for ix in indices]
     alone = [p(X) for p in projections]
-    calls = []
-    transpose = kernels._padded_transpose
-    monkeypatch.setattr(kernels, "_padded_transpose", lambda A: calls.append(A) or transpose(A))
+    calls = _count_transposes(monkeypatch)
     with shared_rows(X), shared_rows(X):  # blocks of one X nest
         shared = [p(X) for p in projections]
         copied = projections[0](X.copy())  # another array: projected as usual
@@ -1071,9 +1147,7 @@ def test_ensemble_members_share_one_transpose_on_threads(monkeypatch):
     rng = np.random.default_rng(6)
     X = rng.random((1000, 520), dtype=np.float32)
     y = np.arange(1000)
-    calls = []
-    transpose = kernels._padded_transpose
-    monkeypatch.setattr(kernels, "_padded_transpose", lambda A: calls.append(A) or transpose(A))
+    calls = _count_transposes(monkeypatch)
     base = DrosoNetClassifier(n_neurons=16, max_iter=1)
     ensemble = VotingDrosoEnsemble(base, n_estimators=3, n_jobs=2, random_state=0).fit(X, y)
     assert len(calls) == (1 if kernels.compiled() else 0)

@@ -59,6 +59,12 @@
 #define SKD_CLONES_512
 #endif
 
+#if defined(__GNUC__)
+#define SKD_INLINE static inline __attribute__((always_inline))
+#else
+#define SKD_INLINE static inline
+#endif
+
 /* Groups of LANES neurons whose sums the frame-by-frame projection runs side
  * by side: one group's LANES sums form one chain of dependent additions, and
  * the loads of several groups' pixels overlap (measured on this project's
@@ -98,50 +104,103 @@ static void project_groups(const float *restrict x, const uint16_t *restrict lan
 /* x86-64 loops written with intrinsics, each behind a run-time check of the
  * CPU and beside the portable loop that runs elsewhere */
 #define SKD_X86 1
-/* project_groups for whole blocks of GROUPS groups with AVX2 gathers: the
- * compiler does not interleave the groups' gathers by itself. The same
- * additions in the same order (one IEEE single addition a pixel). */
-__attribute__((target("avx2")))
-static Py_ssize_t project_groups_avx2(const float *x, const uint16_t *lanes, Py_ssize_t c,
-                                      Py_ssize_t n_groups, float *f)
+/* The pixels of one step of a group (LANES uint16 indices), gathered. */
+__attribute__((target("avx2"))) SKD_INLINE __m256 gathered(const float *x, const uint16_t *step)
 {
-    Py_ssize_t g = 0;
-    for (; g + GROUPS <= n_groups; g += GROUPS) {
-        const uint16_t *ix = lanes + g * c * LANES;
-        __m256 acc[GROUPS];
-        for (int u = 0; u < GROUPS; u++) {
-            acc[u] = _mm256_setzero_ps();
-        }
-        for (Py_ssize_t j = 0; j < c; j++) {
-            for (int u = 0; u < GROUPS; u++) {
-                __m128i pixels = _mm_loadu_si128((const __m128i *)(ix + (u * c + j) * LANES));
-                __m256 values = _mm256_i32gather_ps(x, _mm256_cvtepu16_epi32(pixels), 4);
-                acc[u] = _mm256_add_ps(acc[u], values);
-            }
-        }
-        for (int u = 0; u < GROUPS; u++) {
-            _mm256_storeu_ps(f + (g + u) * LANES, acc[u]);
-        }
-    }
-    return g; /* the groups done */
+    __m128i pixels = _mm_loadu_si128((const __m128i *)step);
+    return _mm256_i32gather_ps(x, _mm256_cvtepu16_epi32(pixels), 4);
 }
+
+/* The same pixels loaded one by one into the vector (vinsertps from
+ * memory): on AMD's Zen 3 (AVX2) a vgatherdps of 8 pixels costs more than 8
+ * loads. The indices come in two 64-bit loads and are taken apart in
+ * registers, so that the load ports serve the pixels only. */
+__attribute__((target("avx2"))) SKD_INLINE __m256 loaded(const float *x, const uint16_t *step)
+{
+    uint64_t lo, hi;
+    memcpy(&lo, step, sizeof lo);
+    memcpy(&hi, step + 4, sizeof hi);
+    __m128 a = _mm_load_ss(x + (lo & 0xffff));
+    __m128 b = _mm_load_ss(x + (hi & 0xffff));
+    a = _mm_insert_ps(a, _mm_load_ss(x + (lo >> 16 & 0xffff)), 0x10);
+    b = _mm_insert_ps(b, _mm_load_ss(x + (hi >> 16 & 0xffff)), 0x10);
+    a = _mm_insert_ps(a, _mm_load_ss(x + (lo >> 32 & 0xffff)), 0x20);
+    b = _mm_insert_ps(b, _mm_load_ss(x + (hi >> 32 & 0xffff)), 0x20);
+    a = _mm_insert_ps(a, _mm_load_ss(x + (lo >> 48)), 0x30);
+    b = _mm_insert_ps(b, _mm_load_ss(x + (hi >> 48)), 0x30);
+    return _mm256_set_m128(b, a);
+}
+
+/* project_groups for whole blocks of GROUPS groups with AVX2, each step's
+ * pixels by PIXELS (gathered or loaded): the compiler does not interleave the
+ * groups' gathers by itself. The same additions in the same order (one IEEE
+ * single addition a pixel). Returns the groups done. */
+#define DEFINE_PROJECT_GROUPS(NAME, PIXELS)                                                     \
+    __attribute__((target("avx2"))) static Py_ssize_t NAME(                                     \
+        const float *x, const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups, float *f)     \
+    {                                                                                           \
+        Py_ssize_t g = 0;                                                                       \
+        for (; g + GROUPS <= n_groups; g += GROUPS) {                                           \
+            const uint16_t *ix = lanes + g * c * LANES;                                         \
+            __m256 acc[GROUPS];                                                                 \
+            for (int u = 0; u < GROUPS; u++) {                                                  \
+                acc[u] = _mm256_setzero_ps();                                                   \
+            }                                                                                   \
+            for (Py_ssize_t j = 0; j < c; j++) {                                                \
+                for (int u = 0; u < GROUPS; u++) {                                              \
+                    acc[u] = _mm256_add_ps(acc[u], PIXELS(x, ix + (u * c + j) * LANES));        \
+                }                                                                               \
+            }                                                                                   \
+            for (int u = 0; u < GROUPS; u++) {                                                  \
+                _mm256_storeu_ps(f + (g + u) * LANES, acc[u]);                                  \
+            }                                                                                   \
+        }                                                                                       \
+        return g;                                                                               \
+    }
+
+DEFINE_PROJECT_GROUPS(project_groups_avx2, gathered)
+DEFINE_PROJECT_GROUPS(project_groups_loads, loaded)
 #endif
 
-/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]] */
-static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_t n_features,
-                        const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
-                        float *restrict F)
+/* The loops of project_one: the CPU's choice, or one forced (tests). */
+enum { FRAME_AUTO, FRAME_PORTABLE, FRAME_GATHERS, FRAME_LOADS };
+
+/* The frame loop this CPU runs: AVX2 gathers where the CPU has AVX2 (on the
+ * Xeon they beat the portable loop, 0.45 against 0.55 ms a frame; see
+ * GROUPS), but on AMD's the pixels loaded one by one (Zen 3: 1.77 times
+ * faster than the gathers, 1.37 times than the portable loop, a frame of the
+ * benchmark model, paired), the portable loop elsewhere. */
+static int frame_path(void)
 {
 #if defined(SKD_X86)
-    int gathers = __builtin_cpu_supports("avx2");
+    if (__builtin_cpu_supports("avx2")) {
+        return __builtin_cpu_is("amd") ? FRAME_LOADS : FRAME_GATHERS;
+    }
+#endif
+    return FRAME_PORTABLE;
+}
+
+/* F[s, g * LANES + l] = sum_j X[s, lanes[g, j, l]]; `path` one of the above
+ * (a path that needs AVX2 runs the portable loop on a CPU without it) */
+static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_t n_features,
+                        const uint16_t *restrict lanes, Py_ssize_t c, Py_ssize_t n_groups,
+                        int path, float *restrict F)
+{
+    path = path == FRAME_AUTO ? frame_path() : path;
+#if defined(SKD_X86)
+    if (!__builtin_cpu_supports("avx2")) {
+        path = FRAME_PORTABLE;
+    }
 #endif
     for (Py_ssize_t s = 0; s < n_samples; s++) {
         const float *x = X + s * n_features;
         float *f = F + s * n_groups * LANES;
         Py_ssize_t done = 0;
 #if defined(SKD_X86)
-        if (gathers) {
+        if (path == FRAME_GATHERS) {
             done = project_groups_avx2(x, lanes, c, n_groups, f);
+        } else if (path == FRAME_LOADS) {
+            done = project_groups_loads(x, lanes, c, n_groups, f);
         }
 #endif
         project_groups(x, lanes, c, done, n_groups, f);
@@ -308,12 +367,6 @@ static void tile_layout(const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups
     }
 }
 
-#if defined(__GNUC__)
-#define SKD_INLINE static inline __attribute__((always_inline))
-#else
-#define SKD_INLINE static inline
-#endif
-
 /* Classes whose sums one call of a block function keeps in registers: WIDE
  * blocks while they fill the row, then NARROW ones; rows of W are padded to a
  * multiple of NARROW bytes (the padding is never written out). */
@@ -472,6 +525,183 @@ static void logits_dot(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neur
 }
 #endif
 
+/* The dot products' logits on CPUs with AVX2 but no VNNI (logits_madd):
+ * logits_dot's layout (Wp[m, j / 4, k, j % 4], rows of `stride` classes, a
+ * multiple of NARROW), a vector of 8 classes x 4 neurons. vpmaddubsw
+ * multiplies the codes' bytes (0 or 1, unsigned) by the weights (signed)
+ * and adds pairs into int16: at most 2 * 128 in size, so it never
+ * saturates; the int16 pairs of up to MADD_QUADS quads are added (at most
+ * MADD_QUADS * 256 < 2**15: exact), then vpmaddwd with ones adds each
+ * class's two pairs into int32 sums, which vpaddd continues over the next
+ * quads. Exact integers, as the row sums' and logits_dot's; the scaling is
+ * theirs (one rounded multiplication, then one rounded addition). Each
+ * member's codes are first copied as 0/1 bytes into `quads` (n_samples
+ * rounded up to MADD_SAMPLES rows of n4 * 4 bytes, zero-padded); then for
+ * each block of MADD_VECTORS vectors of classes (the block's weights, n4 *
+ * 32 * MADD_VECTORS bytes, stay in L1) every MADD_SAMPLES samples at a time.
+ * logits_madd_portable makes the same integer sums one class at a time
+ * (the twin that the tests compare with, and the loop where AVX2 is
+ * missing). */
+#ifndef MADD_SAMPLES
+#define MADD_SAMPLES 4
+#endif
+#ifndef MADD_VECTORS
+#define MADD_VECTORS 2
+#endif
+#define MADD_QUADS 127
+
+/* The 0/1 codes of member m of the samples 0..n_samples-1 in `quads`, in
+ * blocks of `ways` samples (n_rows samples in all, a multiple of `ways`, the
+ * rest zeros): code j of sample q is byte ((q / ways * n4 + j / 4) * ways +
+ * q % ways) * 4 + j % 4, so that the 4-byte quads of a block's samples lie
+ * side by side; past n_neurons, zeros. */
+static void copy_quads(const uint8_t *codes, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                       Py_ssize_t n_samples, Py_ssize_t m, Py_ssize_t n4, Py_ssize_t n_rows,
+                       int ways, uint8_t *quads)
+{
+    memset(quads, 0, (size_t)(n_rows * n4 * 4));
+    for (Py_ssize_t q = 0; q < n_samples; q++) {
+        const uint8_t *code = codes + (q * n_members + m) * n_neurons;
+        uint8_t *block = quads + (q / ways * n4 * ways + q % ways) * 4;
+        for (Py_ssize_t j = 0; j < n_neurons; j++) {
+            block[(j / 4) * ways * 4 + j % 4] = code[j] != 0;
+        }
+    }
+}
+
+static void logits_madd_portable(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                                 Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                                 Py_ssize_t n_samples, const float *scale, const float *bias,
+                                 uint8_t *quads, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        copy_quads(codes, n_members, n_neurons, n_samples, m, n4, n_samples, 1, quads);
+        for (Py_ssize_t s = 0; s < n_samples; s++) {
+            const uint8_t *a = quads + s * n4 * 4;
+            float *o = out + (m * n_samples + s) * n_classes;
+            for (Py_ssize_t k = 0; k < n_classes; k++) {
+                int32_t acc = 0;
+                for (Py_ssize_t j4 = 0; j4 < n4; j4++) {
+                    const int8_t *w = Wm + (j4 * stride + k) * 4;
+                    for (int i = 0; i < 4; i++) {
+                        acc += (int32_t)a[j4 * 4 + i] * (int32_t)w[i];
+                    }
+                }
+                float scaled = (float)acc * scale[m];
+                o[k] = scaled + bm[k];
+            }
+        }
+    }
+}
+
+#if defined(SKD_X86)
+__attribute__((target("avx2")))
+static void logits_madd_avx2(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                             Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                             Py_ssize_t n_samples, const float *scale, const float *bias,
+                             uint8_t *quads, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    Py_ssize_t n_rows = (n_samples + MADD_SAMPLES - 1) / MADD_SAMPLES * MADD_SAMPLES;
+    const __m256i ones = _mm256_set1_epi16(1);
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = Wp + m * n4 * stride * 4;
+        const float *bm = bias + m * n_classes;
+        const __m256 sc = _mm256_set1_ps(scale[m]);
+        copy_quads(codes, n_members, n_neurons, n_samples, m, n4, n_rows, MADD_SAMPLES, quads);
+        for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += 8 * MADD_VECTORS) {
+            for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += MADD_SAMPLES) {
+                const uint8_t *a = quads + s0 * n4 * 4; /* the block's quads, side by side */
+                __m256i sums[MADD_SAMPLES][MADD_VECTORS];
+                for (int q = 0; q < MADD_SAMPLES; q++) {
+                    for (int t = 0; t < MADD_VECTORS; t++) {
+                        sums[q][t] = _mm256_setzero_si256();
+                    }
+                }
+                for (Py_ssize_t c0 = 0; c0 < n4; c0 += MADD_QUADS) {
+                    Py_ssize_t c1 = c0 + MADD_QUADS < n4 ? c0 + MADD_QUADS : n4;
+                    __m256i acc[MADD_SAMPLES][MADD_VECTORS];
+                    for (int q = 0; q < MADD_SAMPLES; q++) {
+                        for (int t = 0; t < MADD_VECTORS; t++) {
+                            acc[q][t] = _mm256_setzero_si256();
+                        }
+                    }
+                    for (Py_ssize_t j4 = c0; j4 < c1; j4++) {
+                        const int8_t *w = Wm + (j4 * stride + k0) * 4;
+                        __m256i b[MADD_VECTORS];
+                        for (int t = 0; t < MADD_VECTORS; t++) {
+                            b[t] = _mm256_loadu_si256((const __m256i *)(w + 32 * t));
+                        }
+                        for (int q = 0; q < MADD_SAMPLES; q++) {
+                            int32_t four;
+                            memcpy(&four, a + (j4 * MADD_SAMPLES + q) * 4, sizeof four);
+                            __m256i x = _mm256_set1_epi32(four);
+                            for (int t = 0; t < MADD_VECTORS; t++) {
+                                acc[q][t] = _mm256_add_epi16(acc[q][t],
+                                                             _mm256_maddubs_epi16(x, b[t]));
+                            }
+                        }
+                    }
+                    for (int q = 0; q < MADD_SAMPLES; q++) {
+                        for (int t = 0; t < MADD_VECTORS; t++) {
+                            sums[q][t] = _mm256_add_epi32(sums[q][t],
+                                                          _mm256_madd_epi16(acc[q][t], ones));
+                        }
+                    }
+                }
+                int n_out = n_samples - s0 < MADD_SAMPLES ? (int)(n_samples - s0) : MADD_SAMPLES;
+                for (int t = 0; t < MADD_VECTORS; t++) {
+                    Py_ssize_t k = k0 + 8 * t;
+                    if (k >= n_classes) {
+                        break;
+                    }
+                    int n = n_classes - k < 8 ? (int)(n_classes - k) : 8;
+                    /* lanes below n: all ones */
+                    __m256i keep = _mm256_cmpgt_epi32(_mm256_set1_epi32(n),
+                                                      _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+                    __m256 shift = _mm256_maskload_ps(bm + k, keep);
+                    for (int q = 0; q < n_out; q++) {
+                        __m256 scaled = _mm256_mul_ps(_mm256_cvtepi32_ps(sums[q][t]), sc);
+                        _mm256_maskstore_ps(out + (m * n_samples + s0 + q) * n_classes + k, keep,
+                                            _mm256_add_ps(scaled, shift));
+                    }
+                }
+            }
+        }
+    }
+}
+#endif
+
+/* Whether logits_madd runs its AVX2 loop here. */
+static int has_madd(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx2") != 0;
+#else
+    return 0;
+#endif
+}
+
+static void logits_madd(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                        Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                        Py_ssize_t n_samples, const float *scale, const float *bias,
+                        int portable, uint8_t *quads, float *out)
+{
+#if defined(SKD_X86)
+    if (!portable && has_madd()) {
+        logits_madd_avx2(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+                         bias, quads, out);
+        return;
+    }
+#endif
+    (void)portable;
+    logits_madd_portable(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+                         bias, quads, out);
+}
+
 /* Codes a tile of logits_amx holds. */
 #define AMX_ROWS 16
 
@@ -597,12 +827,15 @@ static int has_amx(void)
 #endif
 
 /* Whether project_tiles is the faster batch projection here: measured on
- * AVX-512 (32 vector registers hold a group's 16 sums); with 16 registers
- * (AVX2, NEON) its sums would spill, and project_many stays. */
+ * AVX-512 (32 vector registers hold a group's 16 sums) and on AMD's Zen 3
+ * with AVX2 (16 registers: the sums go through L1 between pixels, and the
+ * tiles still beat project_many, 1.3 to 1.65 times, paired; tiles of 16 or 8
+ * samples, whose sums would fit in registers, measured 5 to 7 times slower,
+ * not pursued); on NEON (unmeasured) project_many stays. */
 static int has_tiles(void)
 {
 #if defined(SKD_X86)
-    return __builtin_cpu_supports("avx512f");
+    return __builtin_cpu_supports("avx512f") || __builtin_cpu_supports("avx2");
 #else
     return 0;
 #endif
@@ -1384,8 +1617,13 @@ static PyObject *run_projection(PyObject *args, int many)
     Call call = {.n_args = 3};
     Py_buffer *X = &call.args[0].view, *lanes = &call.args[1].view, *F = &call.args[2].view;
     Py_ssize_t n_samples, n_features, c, n_groups;
-    if (!PyArg_ParseTuple(args, "y*nny*nnw*", X, &n_samples, &n_features, lanes, &c, &n_groups,
-                          F)) {
+    int path = FRAME_AUTO;
+    if (!PyArg_ParseTuple(args, many ? "y*nny*nnw*" : "y*nny*nnw*|i", X, &n_samples,
+                          &n_features, lanes, &c, &n_groups, F, &path)) {
+        return NULL;
+    }
+    if (path < FRAME_AUTO || path > FRAME_LOADS) {
+        PyErr_Format(PyExc_ValueError, "path must be 0 to %d, got %d", FRAME_LOADS, path);
         return NULL;
     }
     Py_ssize_t stride = (n_samples + SAMPLE_BLOCK - 1) / SAMPLE_BLOCK * SAMPLE_BLOCK;
@@ -1400,7 +1638,7 @@ static PyObject *run_projection(PyObject *args, int many)
     if (many) {
         project_many(X->buf, n_samples, stride, lanes->buf, c, n_groups, F->buf);
     } else {
-        project_one(X->buf, n_samples, n_features, lanes->buf, c, n_groups, F->buf);
+        project_one(X->buf, n_samples, n_features, lanes->buf, c, n_groups, path, F->buf);
     }
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
@@ -1491,14 +1729,18 @@ typedef struct {
 /* Parse (W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
  * bias, out) into call->args and z, and check them; W has rows of `stride`
  * classes for every neuron, or (quads) for every neuron of ceil(n_neurons / 4)
- * quads, 4 bytes a class. 0, or -1 with the exception set (call to finish). */
-static int parse_logits(PyObject *args, Call *call, LogitsShape *z, int quads)
+ * quads, 4 bytes a class; with `portable` (or NULL), an optional last
+ * argument: whether to force the portable loop. 0, or -1 with the exception
+ * set (call to finish). */
+static int parse_logits(PyObject *args, Call *call, LogitsShape *z, int quads, int *portable)
 {
     Arg *a = call->args;
     call->n_args = 0;
-    if (!PyArg_ParseTuple(args, "y*nnnny*ny*y*w*", &a[0].view, &z->n_members, &z->n_neurons,
-                          &z->n_classes, &z->stride, &a[1].view, &z->n_samples, &a[2].view,
-                          &a[3].view, &a[4].view)) {
+    int ignored = 0;
+    if (!PyArg_ParseTuple(args, portable ? "y*nnnny*ny*y*w*|p" : "y*nnnny*ny*y*w*", &a[0].view,
+                          &z->n_members, &z->n_neurons, &z->n_classes, &z->stride, &a[1].view,
+                          &z->n_samples, &a[2].view, &a[3].view, &a[4].view,
+                          portable ? portable : &ignored)) {
         return -1;
     }
     call->n_args = 5;
@@ -1520,7 +1762,7 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
 {
     Call call = {.n_args = 0};
     LogitsShape z;
-    if (parse_logits(args, &call, &z, 0) < 0) {
+    if (parse_logits(args, &call, &z, 0, NULL) < 0) {
         return call.n_args ? finish(&call, 0) : NULL;
     }
     Py_buffer *W = &call.args[0].view, *codes = &call.args[1].view, *scale = &call.args[2].view,
@@ -1559,7 +1801,7 @@ static PyObject *run_dot(PyObject *args, int tiles)
 {
     Call call = {.n_args = 0};
     LogitsShape z;
-    if (parse_logits(args, &call, &z, 1) < 0) {
+    if (parse_logits(args, &call, &z, 1, NULL) < 0) {
         return call.n_args ? finish(&call, 0) : NULL;
     }
     if (!(tiles ? has_amx() : has_dot())) {
@@ -1605,6 +1847,29 @@ static PyObject *py_logits_dot(PyObject *self, PyObject *args)
 static PyObject *py_logits_amx(PyObject *self, PyObject *args)
 {
     return run_dot(args, 1);
+}
+
+/* Parse the arguments of logits_dot (and `portable`) and run logits_madd. */
+static PyObject *py_logits_madd(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    int portable = 0;
+    if (parse_logits(args, &call, &z, 1, &portable) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
+    Py_ssize_t n_rows = (z.n_samples + MADD_SAMPLES - 1) / MADD_SAMPLES * MADD_SAMPLES;
+    if (prepare(&call, n_rows * 4 * ((z.n_neurons + 3) / 4)) < 0) {
+        return finish(&call, 0);
+    }
+    const void *W = call.args[0].view.buf, *codes = call.args[1].view.buf;
+    const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
+    float *out = call.args[4].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    logits_madd(W, z.n_members, z.n_neurons, z.n_classes, z.stride, codes, z.n_samples, scale,
+                bias, portable, call.scratch, out);
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
 }
 
 static PyObject *py_amx(PyObject *self, PyObject *args)
@@ -1984,7 +2249,9 @@ static PyObject *py_candidate_votes(PyObject *self, PyObject *args)
 
 static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
-     "project_one(X, n_samples, n_features, lanes, c, n_groups, F): activations, frame by frame."},
+     "project_one(X, n_samples, n_features, lanes, c, n_groups, F, path=0): activations, frame"
+     " by frame; path 0 this CPU's loop, 1 the portable loop, 2 AVX2 gathers, 3 AVX2 loads"
+     " (1 where the CPU has no AVX2; for the tests)."},
     {"project_many", py_project_many, METH_VARARGS,
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
      " from its transposed pixels, rows padded to a multiple of SAMPLE_BLOCK samples."},
@@ -2005,6 +2272,10 @@ static PyMethodDef methods[] = {
     {"logits_amx", py_logits_amx, METH_VARARGS,
      "logits_amx(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
      " out): the logits of logits_dot from AMX tiles (its layout)."},
+    {"logits_madd", py_logits_madd, METH_VARARGS,
+     "logits_madd(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out, portable=False): the logits of logits_dot (its layout) from AVX2's vpmaddubsw and"
+     " vpmaddwd; portable forces the portable loop (tests; the loop where AVX2 is missing)."},
     {"amx", py_amx, METH_NOARGS,
      "amx(): whether logits_amx runs here (asks Linux for the tiles' state once)."},
     {"vote_members", py_vote_members, METH_VARARGS,
@@ -2058,6 +2329,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "TILES", has_tiles()) < 0 ||
                       PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
+                      PyModule_AddIntConstant(m, "MADD", has_madd()) < 0 ||
+                      PyModule_AddIntConstant(m, "FRAME_PATH", frame_path()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0)) {
         Py_DECREF(m);

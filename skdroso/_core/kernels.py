@@ -17,7 +17,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
   AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
   ``_AMX_MIN_ROWS`` codes where the CPU has AMX-INT8, ``logits_amx`` (the
-  same dot products in tiles);
+  same dot products in tiles); on CPUs with AVX2 but no VNNI, from
+  ``_MADD_MIN_ROWS`` codes, ``logits_madd`` (the dot products from
+  ``vpmaddubsw`` and ``vpmaddwd``, a portable twin beside it);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
 - :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
@@ -116,11 +118,23 @@ _DOT_MIN_ROWS = 4
 # 8 codes 0.094 / 0.091, 16 codes 0.074 / 0.049, 128 codes 0.12 / 0.045
 # (Int8Layers' kernels alone, best of repeats, load 4 on 2 cores).
 _AMX_MIN_ROWS = 4
+# Integer logits of this many codes and more on CPUs with AVX2 but no VNNI
+# (AMD EPYC, Zen 3, 2 cores): the same dot products from vpmaddubsw and
+# vpmaddwd (logits_madd), 4 codes by 16 classes a block. 64 members of 192
+# neurons, 1000 classes, 96 ones a code, ms a code, row sums / logits_madd,
+# median and best of paired calls at load 7 (other engineers' runs: read the
+# ratios): 1 code 7.4 / 17 (best 1.25 / 2.5), 2 codes 7.1 / 9.4 (1.05 /
+# 1.33), 4 codes 2.8 / 2.7 (0.72 / 0.61, paired ratio 1.05), 8 codes 1.5 /
+# 1.3 (0.52 / 0.31, 1.26), 128 codes 0.96 / 0.78 (0.82 / 0.68, 1.24).
+_MADD_MIN_ROWS = 4
 # Batches over L1 tiles (project_tiles) where the CPU has 32 vector registers
 # for a group's 16 sums (AVX-512): ms a query in chunks of 128 against
 # project_many, best of 40 paired calls, 0.115 / 0.190 at load 3.1 and
-# 0.131 / 0.255 at load 7 (medians 1.6 and 1.8 times less); elsewhere (AVX2,
-# NEON: 16 registers, unmeasured) project_many stays. Tests set it.
+# 0.131 / 0.255 at load 7 (medians 1.6 and 1.8 times less). With AVX2 too
+# (16 registers; AMD EPYC, Zen 3, 2 cores, load 12, median and best of
+# paired calls): 128 rows 0.92 / 1.14 (best 0.69 / 0.90, paired ratio
+# 1.29), 500 rows 0.70 / 1.18 (0.61 / 1.13, 1.65). Elsewhere (NEON,
+# unmeasured) project_many stays. Tests set it.
 _TILES = bool(_ckernels is not None and _ckernels.TILES)
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
@@ -309,7 +323,7 @@ class Projection:
     ``j``-th pixel of neuron ``g * LANES + l`` (uint16, 2 bytes a connection;
     the last group padded with neurons on pixel 0, computed and dropped).
     Batches of more than ``_ONE_MAX_ROWS`` rows, where every neuron's indices
-    ascend (Floyd's draws do) and the CPU has AVX-512 (``_TILES``), run over
+    ascend (Floyd's draws do) and the CPU has AVX-512 or AVX2 (``_TILES``), run over
     tiles that stay in L1: the pixels in
     blocks of ``PIXEL_BLOCK``, each group's neurons adding their pixels of a
     block side by side, the neurons with fewer pixels there adding a row of
@@ -617,6 +631,9 @@ class Int8Layers:
             dot = _ckernels.logits_amx if tiles else _ckernels.logits_dot
             dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride, codes, n_samples,
                 scale, bias, out)
+        elif _ckernels.MADD and n_samples >= _MADD_MIN_ROWS:
+            _ckernels.logits_madd(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
+                                  codes, n_samples, scale, bias, out)
         else:
             _ckernels.logits(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes,
                              n_samples, scale, bias, out)
