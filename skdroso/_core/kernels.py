@@ -125,7 +125,9 @@ _AMX_MIN_ROWS = 4
 # median and best of paired calls at load 7 (other engineers' runs: read the
 # ratios): 1 code 7.4 / 17 (best 1.25 / 2.5), 2 codes 7.1 / 9.4 (1.05 /
 # 1.33), 4 codes 2.8 / 2.7 (0.72 / 0.61, paired ratio 1.05), 8 codes 1.5 /
-# 1.3 (0.52 / 0.31, 1.26), 128 codes 0.96 / 0.78 (0.82 / 0.68, 1.24).
+# 1.3 (0.52 / 0.31, 1.26), 128 codes 0.96 / 0.78 (0.82 / 0.68, 1.24);
+# benchmarks/bench_kernel_paths.py at load 10.6, paired ratios: 1 code 0.47,
+# 4 codes 1.21, 8 codes 2.18, 128 codes 1.21.
 _MADD_MIN_ROWS = 4
 # Batches over L1 tiles (project_tiles) where the CPU has 32 vector registers
 # for a group's 16 sums (AVX-512): ms a query in chunks of 128 against
@@ -555,7 +557,9 @@ class Int8Layers:
     Compiled: each row of classes padded with zeros to a multiple of
     ``ROW_ALIGN`` (64) bytes, so that the kernel's blocks of classes are
     whole vectors; one pass adds the int8 rows a code selects (a block of
-    classes at a time, in registers), then scales and shifts the sums.
+    classes at a time, in registers), then scales and shifts the sums; for
+    batches, int8 dot products over every neuron instead (AVX-512 VNNI, AMX
+    or AVX2, in quads of neurons, built on first use), the same integers.
     Reference: numpy gathers of the selected rows for a few codes, one BLAS
     product per member on the integer-valued float32 weights for more, then
     ``acc *= scale; acc += bias``. The sums are exact integers on both paths
