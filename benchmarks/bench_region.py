@@ -57,6 +57,18 @@ see the same load of a shared machine), all with each ``n_jobs`` of
 and the time ratio the median of each frame's ratio to the 64-member
 ensemble's on the same frame.
 
+``--votes``: other ways of voting with the default members (issue 18's
+margin): the weights of each member's candidates, other normalisations of
+the regions' votes before they are added (``REGION_NORMS``), other member
+counts per band and weights per band; every row votes over the same fitted
+members (``--per-region`` first value per band, 48 for every count listed;
+member ``k`` of a larger fit is member ``k`` of a smaller one, so a band's
+first 32 are the defaults' members), on the seeds
+``--seeds``; ``--cache DIR`` keeps the member fits between runs. The
+candidates' windows are the numpy reference of the vote
+(``_candidate_votes_numpy``) with the weights of the row; the defaults'
+row gives the library's figures.
+
 ``--stages``: where a region frame's time goes, stage by stage, for
 ``RegionDrosoEnsemble()`` and ``VIEWS_CANDIDATE`` fitted as for
 ``--resources``: the members' scores (``FlyStacks.proba``: projection,
@@ -72,6 +84,7 @@ medians of ``--frames`` frames.
     python benchmarks/bench_region.py --final --seeds 0 1 2 3 4
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --resources --repeats 2
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_region.py --stages
+    python benchmarks/bench_region.py --votes --data corridor --seeds 0 1 2 3 4 --per-region 48
 """
 
 import argparse
@@ -89,6 +102,7 @@ from skdroso._region import region_boxes
 from skdroso._bench import model_size
 from skdroso.datasets import make_traversals
 from skdroso.datasets._synthetic import CONDITION_PRESETS
+from skdroso.metrics import recall_at_1, sequential_pr_auc
 from skdroso.preprocessing import ImagePreprocessor
 
 #: name -> (regions, overlap); "none" is the whole image (the paper's members)
@@ -448,6 +462,115 @@ def stages(args):
     ]))
 
 
+#: --votes: label -> weights w_2, w_3, ... of a member's second, third, ...
+#: best places (the first has weight 1); "1/j, 3" is the defaults'
+CANDIDATE_WEIGHTS = {
+    "1/j, 3": (1 / 2, 1 / 3), "1 (paper)": (), "1/j, 2": (1 / 2,),
+    "1/j, 5": (1 / 2, 1 / 3, 1 / 4, 1 / 5), "1/j, 10": tuple(1 / np.arange(2, 11)),
+    "1/j^2, 3": (1 / 4, 1 / 9), "1/j^2, 5": (1 / 4, 1 / 9, 1 / 16, 1 / 25),
+    "2^(1-j), 3": (0.5, 0.25), "2^(1-j), 5": (0.5, 0.25, 0.125, 0.0625),
+    "1, 1, 1": (1.0, 1.0), "1, 0.25, 0.25": (0.25, 0.25), "1, 0.75, 0.5": (0.75, 0.5),
+}
+
+
+def _standardise(f, centre, spread):
+    f = f.astype(np.float64)
+    c, d = centre(f), spread(f)
+    return np.divide(f - c, d, out=np.zeros_like(f), where=d > 0)
+
+
+#: --votes: label -> the sum of the regions' votes (each (n_queries, n_places))
+#: with weights per region; "zscore" is region_norm="zscore" (standardised_sum)
+REGION_NORMS = {
+    "zscore": lambda f: _standardise(f, lambda f: f.mean(1, keepdims=True),
+                                     lambda f: f.std(1, keepdims=True)),
+    "none": lambda f: f.astype(np.float64),
+    "log, zscore": lambda f: _standardise(np.log(f.astype(np.float64) + 1e-6),
+                                          lambda f: f.mean(1, keepdims=True),
+                                          lambda f: f.std(1, keepdims=True)),
+    "median, MAD": lambda f: _standardise(
+        f, lambda f: np.median(f, 1, keepdims=True),
+        lambda f: np.median(np.abs(f - np.median(f, 1, keepdims=True)), 1, keepdims=True)),
+    "mean, max - mean": lambda f: _standardise(
+        f, lambda f: f.mean(1, keepdims=True),
+        lambda f: f.max(1, keepdims=True) - f.mean(1, keepdims=True)),
+    "over its sum": lambda f: f.astype(np.float64) / f.sum(1, keepdims=True),
+}
+#: the standardised sums, shifted to start at 0 (the others are sums of votes)
+SHIFTED = {"zscore", "log, zscore", "median, MAD", "mean, max - mean"}
+#: --votes: members per band (top, middle, bottom), voted with the defaults' vote
+BAND_COUNTS = [(32, 32, 32), (24, 32, 32), (16, 32, 32), (32, 32, 24), (32, 32, 16),
+               (32, 24, 32), (40, 32, 24), (24, 32, 40), (32, 24, 40), (40, 24, 32),
+               (32, 32, 48), (48, 32, 32), (32, 48, 32), (40, 32, 40), (48, 24, 48),
+               (48, 16, 48), (40, 40, 40), (48, 32, 48)]
+#: --votes: weights of the bands' standardised votes (top, middle, bottom)
+BAND_WEIGHTS = [(1, 1, 1), (1.5, 1, 1), (1, 1, 1.5), (1, 1.5, 1), (1.5, 1, 1.5),
+                (0.5, 1, 1), (1, 1, 0.5), (1, 0.5, 1)]
+
+
+def _weighted_vote(scores, r, weights):
+    """candidate_vote with other weights: the range vote, then the numpy reference."""
+    f = kernels.range_vote(scores, r)
+    if not weights:
+        return f
+    return kernels._candidate_votes_numpy(
+        scores, min(r, scores.shape[2]), np.asarray(weights, scores.dtype), f)
+
+
+def _vote_figures(model, f, y_q, tolerance):
+    best = np.argmax(f, axis=1)
+    y_pred, confidence = model.classes_[best], f[np.arange(len(f)), best]
+    return {"recall_at_1": recall_at_1(y_q, y_pred, tolerance=tolerance),
+            "pr_auc_matches": sequential_pr_auc(y_q, y_pred, confidence, tolerance=tolerance,
+                                                recall="matches")}
+
+
+def votes(args, memory):
+    per_region = args.per_region[0]
+    rows = [("counts", counts, "1/j, 3", "zscore", (1, 1, 1)) for counts in BAND_COUNTS]
+    rows += [("weights", (32, 32, 32), w, norm, (1, 1, 1))
+             for norm in REGION_NORMS for w in CANDIDATE_WEIGHTS]
+    rows += [("band weights", (32, 32, 32), "1/j, 3", "zscore", bw) for bw in BAND_WEIGHTS]
+    rows = [row for row in dict.fromkeys(rows) if max(row[1]) <= per_region]
+    for name, data in datasets(args.data):
+        print(f"\n### {name}: votes of the default members, seeds {args.seeds}\n", flush=True)
+        X_ref, y_ref, X_q, y_q, tolerance = data
+        runs = {row: [] for row in rows}
+        for seed in args.seeds:
+            model = RegionDrosoEnsemble(n_estimators_per_region=per_region, random_state=seed,
+                                        n_jobs=2, memory=memory).fit(X_ref, y_ref)
+            scores = model._member_scores(X_q)
+            bands = [np.flatnonzero(model.member_regions_ == g) for g in range(3)]
+            cache = {}
+            for row in rows:
+                _, counts, weights, norm, band_weights = row
+                if (counts, weights) not in cache:
+                    cache[counts, weights] = [
+                        _weighted_vote(scores[band[:n]], model.vote_range_,
+                                       CANDIDATE_WEIGHTS[weights])
+                        for band, n in zip(bands, counts)]
+                total = sum(w * REGION_NORMS[norm](f)
+                            for w, f in zip(band_weights, cache[counts, weights]))
+                if norm in SHIFTED:  # as standardised_sum: the lowest place at 0
+                    total -= total.min(axis=1, keepdims=True)
+                runs[row].append(_vote_figures(model, total, y_q, tolerance))
+            default = runs[("counts", (32, 32, 32), "1/j, 3", "zscore", (1, 1, 1))][-1]
+            check = evaluate(RegionDrosoEnsemble(random_state=seed, n_jobs=2, memory=memory),
+                             *data)[0]
+            print(f"  seed {seed}: the defaults' row {default['recall_at_1']:.3f} /"
+                  f" {default['pr_auc_matches']:.3f}, RegionDrosoEnsemble()"
+                  f" {check['recall_at_1']:.3f} / {check['pr_auc_matches']:.3f}", flush=True)
+        table = [{"what": row[0], "counts": "/".join(map(str, row[1])), "weights": row[2],
+                  "norm": row[3], "bw": "/".join(f"{w:g}" for w in row[4]),
+                  **median_rows(runs[row], KEYS[:2])} for row in rows]
+        print()
+        print(markdown_table(table, [
+            ("what", "varied", ""), ("counts", "members per band", ""),
+            ("weights", "candidate weights", ""), ("norm", "regions' votes", ""),
+            ("bw", "band weights", ""), *MEDIAN_COLUMNS[:2],
+        ]))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group(required=True)
@@ -458,6 +581,7 @@ def main():
     mode.add_argument("--views", action="store_true")
     mode.add_argument("--overlaps", action="store_true")
     mode.add_argument("--stages", action="store_true")
+    mode.add_argument("--votes", action="store_true")
     parser.add_argument("--data", nargs="+", default=["nordland", "corridor", "synthetic"],
                         choices=["nordland", "corridor", "synthetic"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
@@ -477,6 +601,8 @@ def main():
                         help="--resources: the n_jobs settings timed (both models alike)")
     parser.add_argument("--defaults", action="store_true",
                         help="--lateral: also the library defaults of both ensembles")
+    parser.add_argument("--cache", default=None,
+                        help="--votes: folder of the member fits' cache (a temporary one by default)")
     args = parser.parse_args()
     print(header())
     if args.sweep:
@@ -485,6 +611,12 @@ def main():
         stages(args)
     elif args.overlaps:
         overlaps(args)
+    elif args.votes:
+        if args.cache:
+            votes(args, Memory(args.cache, verbose=0))
+        else:
+            with tempfile.TemporaryDirectory(prefix="skdroso-region-") as tmp:
+                votes(args, Memory(tmp, verbose=0))
     elif args.final or args.lateral or args.views:
         with tempfile.TemporaryDirectory(prefix="skdroso-region-") as tmp:
             if args.final:
