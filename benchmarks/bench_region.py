@@ -505,7 +505,8 @@ BAND_COUNTS = [(32, 32, 32), (24, 32, 32), (16, 32, 32), (32, 32, 24), (32, 32, 
                (48, 16, 48), (40, 40, 40), (48, 32, 48)]
 #: --votes: weights of the bands' standardised votes (top, middle, bottom)
 BAND_WEIGHTS = [(1, 1, 1), (1.5, 1, 1), (1, 1, 1.5), (1, 1.5, 1), (1.5, 1, 1.5),
-                (0.5, 1, 1), (1, 1, 0.5), (1, 0.5, 1)]
+                (0.5, 1, 1), (1, 1, 0.5), (1, 0.5, 1), (1.25, 1, 1), (1, 1, 0.75),
+                (1.5, 1.5, 1), (1.25, 1.25, 1), (1.5, 1.25, 1), (1.25, 1.5, 1)]
 
 
 def _weighted_vote(scores, r, weights):
@@ -525,13 +526,20 @@ def _vote_figures(model, f, y_q, tolerance):
                                                 recall="matches")}
 
 
+def cache_default(model, scores, bands):
+    """The defaults' vote from the first 32 members of each band (their standardised sum)."""
+    return standardised_sum([candidate_vote(scores[band[:32]], model.vote_range_, 3)
+                             for band in bands])
+
+
 def votes(args, memory):
     per_region = args.per_region[0]
     rows = [("counts", counts, "1/j, 3", "zscore", (1, 1, 1)) for counts in BAND_COUNTS]
     rows += [("weights", (32, 32, 32), w, norm, (1, 1, 1))
              for norm in REGION_NORMS for w in CANDIDATE_WEIGHTS]
     rows += [("band weights", (32, 32, 32), "1/j, 3", "zscore", bw) for bw in BAND_WEIGHTS]
-    rows = [row for row in dict.fromkeys(rows) if max(row[1]) <= per_region]
+    rows = [row for row in dict.fromkeys(rows) if max(row[1]) <= per_region
+            and (not args.rows or row[0] in args.rows)]
     for name, data in datasets(args.data):
         print(f"\n### {name}: votes of the default members, seeds {args.seeds}\n", flush=True)
         X_ref, y_ref, X_q, y_q, tolerance = data
@@ -554,7 +562,7 @@ def votes(args, memory):
                 if norm in SHIFTED:  # as standardised_sum: the lowest place at 0
                     total -= total.min(axis=1, keepdims=True)
                 runs[row].append(_vote_figures(model, total, y_q, tolerance))
-            default = runs[("counts", (32, 32, 32), "1/j, 3", "zscore", (1, 1, 1))][-1]
+            default = _vote_figures(model, cache_default(model, scores, bands), y_q, tolerance)
             check = evaluate(RegionDrosoEnsemble(random_state=seed, n_jobs=2, memory=memory),
                              *data)[0]
             print(f"  seed {seed}: the defaults' row {default['recall_at_1']:.3f} /"
@@ -589,7 +597,8 @@ def main():
     parser.add_argument("--nordland-places", type=int, default=300,
                         help="--sweep, --views: the first places of Nordland 1000-1999 used")
     parser.add_argument("--rows", nargs="+", default=None,
-                        help="--overlaps: the labels of the rows to run (all by default)")
+                        help="--overlaps: the labels of the rows to run (all by default);"
+                        " --votes: what is varied (counts, weights, band weights)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--frames", type=int, default=300,
                         help="--resources, --stages: frames timed per model and repeat")
