@@ -508,6 +508,10 @@ BAND_WEIGHTS = [(1, 1, 1), (1.5, 1, 1), (1, 1, 1.5), (1, 1.5, 1), (1.5, 1, 1.5),
                 (0.5, 1, 1), (1, 1, 0.5), (1, 0.5, 1), (1.25, 1, 1), (1, 1, 0.75),
                 (1.5, 1.5, 1), (1.25, 1.25, 1), (1.5, 1.25, 1), (1.25, 1.5, 1)]
 
+#: --votes: the band weights whose row is printed seed by seed and checked
+#: against RegionDrosoEnsemble(region_weights=...)
+CHECKED_BAND_WEIGHTS = (1.5, 1.5, 1)
+
 
 def _weighted_vote(scores, r, weights):
     """candidate_vote with other weights: the range vote, then the numpy reference."""
@@ -568,6 +572,18 @@ def votes(args, memory):
             print(f"  seed {seed}: the defaults' row {default['recall_at_1']:.3f} /"
                   f" {default['pr_auc_matches']:.3f}, RegionDrosoEnsemble()"
                   f" {check['recall_at_1']:.3f} / {check['pr_auc_matches']:.3f}", flush=True)
+            for row in rows:
+                if row[0] == "band weights" and row[4] == CHECKED_BAND_WEIGHTS:
+                    # the library's region_weights against the row's own sum
+                    weighted = evaluate(RegionDrosoEnsemble(
+                        region_weights=row[4], random_state=seed, n_jobs=2, memory=memory),
+                        *data)[0]
+                    print(f"  seed {seed}: band weights {'/'.join(f'{w:g}' for w in row[4])}"
+                          f" row {runs[row][-1]['recall_at_1']:.3f} /"
+                          f" {runs[row][-1]['pr_auc_matches']:.3f},"
+                          f" RegionDrosoEnsemble(region_weights={row[4]})"
+                          f" {weighted['recall_at_1']:.3f} / {weighted['pr_auc_matches']:.3f}",
+                          flush=True)
         table = [{"what": row[0], "counts": "/".join(map(str, row[1])), "weights": row[2],
                   "norm": row[3], "bw": "/".join(f"{w:g}" for w in row[4]),
                   **median_rows(runs[row], KEYS[:2])} for row in rows]

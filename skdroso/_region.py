@@ -282,6 +282,19 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         candidate, its bits). Either way a query's scores depend on that
         query alone.
 
+    region_weights : tuple or list of float, or None, default=None
+        Weight of each region's standardised vote in the sum (``region_norm=
+        "zscore"`` only), one positive finite weight per region in the order
+        of ``regions_`` (for the default bands: top, middle, bottom).
+        ``None`` weights them equally (the bits of weights of 1). Only the
+        ratios count for ``predict``: weights scaled all alike give the same
+        places, and ``decision_function`` divides by their sum. On the
+        AMD EPYC (AVX2 only), ``(1.5, 1.5, 1)`` (the ground band at two
+        thirds of the others' weight) raised recall@1 on Nordland and the
+        synthetic lateral traversal and kept Corridor's median; see
+        :doc:`/results` ("Other votes of the same members"). Changing it
+        needs no refit of the members (``memory`` reuses them).
+
     query_shifts : tuple of int, default=(0,)
         Horizontal offsets, in pixels, at which every member also reads its
         region of the query (the image moved left by the offset, its edge
@@ -378,6 +391,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
     ``z^g = (f^g - mean(f^g)) / std(f^g)`` over the places (0 for a flat
     vote), ``f = sum_g z^g - min_i sum_g z^g_i``; ``decision_function`` is
     ``f / n_regions`` (the mean standardised vote above the query's lowest),
+    with ``region_weights`` ``w``, ``f = sum_g w_g z^g - min_i sum_g w_g
+    z^g_i`` and ``decision_function`` is ``f / sum_g w_g``;
     ``predict_proba`` is ``f`` normalised to sum to 1 and ``predict`` its
     argmax.
 
@@ -423,6 +438,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         "overlap": [Interval(Real, 0, 1, closed="both")],
         "n_estimators_per_region": [Interval(Integral, 1, None, closed="left")],
         "region_norm": [StrOptions({"zscore"}), None],
+        "region_weights": [tuple, list, None],
         "query_shifts": [tuple, list],
         "train_shifts": [tuple, list],
         "shift_horizon": [Interval(Real, 0, 1, closed="both"), None],
@@ -437,6 +453,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         n_estimators_per_region=32,
         n_candidates=3,
         region_norm="zscore",
+        region_weights=None,
         query_shifts=(0,),
         train_shifts=(0,),
         shift_horizon=None,
@@ -453,6 +470,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         self.n_estimators_per_region = n_estimators_per_region
         self.n_candidates = n_candidates
         self.region_norm = region_norm
+        self.region_weights = region_weights
         self.query_shifts = query_shifts
         self.train_shifts = train_shifts
         self.shift_horizon = shift_horizon
@@ -488,7 +506,33 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         boxes = region_boxes(self.regions, shape, self.overlap)
         for name in ("query_shifts", "train_shifts"):
             _check_shifts(name, getattr(self, name), shape[1])
+        self._checked_region_weights(len(boxes))
         return shape, boxes
+
+    def _checked_region_weights(self, n_regions):
+        """``region_weights`` as a tuple of floats, checked against ``n_regions``, or None."""
+        weights = self.region_weights
+        if weights is None:
+            return None
+        if self.region_norm is None:
+            raise ValueError(
+                "region_weights weights the regions' standardised votes, so it needs"
+                " region_norm='zscore'; got region_norm=None (one vote of all members)."
+                " Pass region_weights=None or region_norm='zscore'."
+            )
+        if len(weights) != n_regions or not all(
+            isinstance(w, Real) and not isinstance(w, bool) for w in weights
+        ):
+            raise ValueError(
+                f"region_weights must hold one number per region ({n_regions} regions);"
+                f" got {weights!r}."
+            )
+        values = tuple(float(w) for w in weights)
+        if not all(np.isfinite(w) and w > 0 for w in values):
+            raise ValueError(
+                f"region_weights must be positive and finite; got {weights!r}."
+            )
+        return values
 
     @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y, sample_weight=None):
@@ -639,7 +683,8 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
             return candidate_vote(scores, r, n)
         regions = np.tile(self.member_regions_, len(self.query_shifts))
         return standardised_sum(
-            [candidate_vote(scores[regions == g], r, n) for g in range(len(self.regions_))]
+            [candidate_vote(scores[regions == g], r, n) for g in range(len(self.regions_))],
+            self._checked_region_weights(len(self.regions_)),
         )
 
     def _vote_row_bytes(self):
@@ -655,4 +700,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
     def _vote_scale(self):
         if self.region_norm is None:
             return super()._vote_scale() * len(self.query_shifts)
-        return float(len(self.regions_))  # decision_function: the mean standardised vote
+        weights = self._checked_region_weights(len(self.regions_))
+        if weights is None:
+            return float(len(self.regions_))  # decision_function: the mean standardised vote
+        return float(sum(weights))  # the weighted mean

@@ -220,6 +220,9 @@ def test_refusals(rows, tmp_path):
     ).fit(X, y)
     with pytest.raises(ValueError, match="RegionDrosoEnsemble cannot be exported"):
         to_onnx(region)
+    # weighted regions too: the graph neither slices regions nor weights their votes
+    with pytest.raises(ValueError, match="RegionDrosoEnsemble cannot be exported"):
+        to_onnx(region.set_params(region_weights=(1.5, 1.0)))
     late = make_pipeline(MinMaxScaler(), ImagePreprocessor())
     late.steps[1][1].fit()
     late.steps[0][1].fit(X)

@@ -12,6 +12,7 @@ from test_ensemble import CountingDrosoNet, n_fits
 from test_vote import reference_candidate_vote
 
 from skdroso import DrosoNetClassifier, RegionDrosoEnsemble, VotingDrosoEnsemble, io
+from skdroso._core.vote import candidate_vote
 from skdroso._region import region_boxes, region_pixels, shifted_view_columns
 from skdroso.preprocessing import ImagePreprocessor
 
@@ -99,14 +100,15 @@ def test_stacked_path_equals_members_on_their_own_columns(ensemble, route):
     np.testing.assert_allclose(plain.decision_function(query), f / (12 * 1.5), rtol=1e-5)
 
 
-def reference_standardised_vote(ens, scores):
+def reference_standardised_vote(ens, scores, weights=None):
     """The region-normalised vote, one region, query and place at a time.
 
     Region g's vote f^g (the candidate vote of its members); z^g_i = (f^g_i -
-    mean f^g) / std f^g over the places (0 for a flat vote); f = sum_g z^g
-    less its minimum; decision_function = f / n_regions.
+    mean f^g) / std f^g over the places (0 for a flat vote); f = sum_g w_g z^g
+    less its minimum (w_g = 1 without weights); decision_function = f / sum_g w_g.
     """
     n_regions, (n_voters, n_queries, n_places) = len(ens.regions_), scores.shape
+    weights = [1.0] * n_regions if weights is None else list(weights)
     regions = np.tile(ens.member_regions_, n_voters // len(ens.estimators_))
     z = np.zeros((n_queries, n_places))
     for g in range(n_regions):
@@ -116,8 +118,8 @@ def reference_standardised_vote(ens, scores):
             mean = sum(f[q]) / n_places
             std = (sum((v - mean) ** 2 for v in f[q]) / n_places) ** 0.5
             for i in range(n_places):
-                z[q, i] += (f[q, i] - mean) / std if std > 0 else 0.0
-    return (z - z.min(axis=1, keepdims=True)) / n_regions
+                z[q, i] += weights[g] * ((f[q, i] - mean) / std if std > 0 else 0.0)
+    return (z - z.min(axis=1, keepdims=True)) / sum(weights)
 
 
 @pytest.mark.parametrize("shifts", [(0,), (-2, 0, 3)])
@@ -132,6 +134,100 @@ def test_region_normalised_vote_equals_the_reference(ensemble, route, shifts):
     proba = model.predict_proba(query)
     np.testing.assert_allclose(proba.sum(axis=1), 1, rtol=1e-6)
     assert np.all(proba >= 0)
+
+
+@pytest.mark.parametrize("shifts", [(0,), (-2, 0, 3)])
+def test_region_weights_weight_the_standardised_votes_as_the_reference(ensemble, route, shifts):
+    X, y, query = route
+    weights = (1.5, 0.25, 1.0, 3.0, 0.5, 2.0)  # one per region of make(): 1 + 3 + 2
+    model = clone(ensemble).set_params(query_shifts=shifts, region_weights=weights).fit(X, y)
+    scores = model._member_scores(query)
+    expected = reference_standardised_vote(model, scores, weights)
+    np.testing.assert_allclose(model.decision_function(query), expected, rtol=1e-4, atol=1e-5)
+    np.testing.assert_array_equal(model.predict(query), model.classes_[np.argmax(expected, 1)])
+    plain = clone(ensemble).set_params(query_shifts=shifts).fit(X, y)
+    assert not np.allclose(model.decision_function(query), plain.decision_function(query))
+    proba = model.predict_proba(query)
+    np.testing.assert_allclose(proba.sum(axis=1), 1, rtol=1e-6)
+    assert np.all(proba >= 0)
+
+
+def test_no_region_weights_are_todays_vote_bit_for_bit(ensemble, route):
+    X, y, query = route
+    assert ensemble.region_weights is None
+    n_regions = len(ensemble.regions_)
+    scores = ensemble._member_scores(query)
+    votes = [candidate_vote(scores[ensemble.member_regions_ == g], ensemble.vote_range_,
+                            ensemble.n_candidates) for g in range(n_regions)]
+    # the sum before region_weights existed: the standardised votes added as they are
+    total = np.zeros(votes[0].shape)
+    for f in votes:
+        f = f.astype(np.float64)
+        mean, std = f.mean(axis=1, keepdims=True), f.std(axis=1, keepdims=True)
+        total += np.divide(f - mean, std, out=np.zeros_like(f), where=std > 0)
+    total -= total.min(axis=1, keepdims=True)
+    total[~total.any(axis=1)] = 1.0
+    np.testing.assert_array_equal(ensemble._vote_rows(query), total.astype(np.float32))
+    np.testing.assert_array_equal(
+        ensemble.decision_function(query), total.astype(np.float32) / np.float32(n_regions))
+    ones = clone(ensemble).set_params(region_weights=[1] * n_regions).fit(X, y)
+    np.testing.assert_array_equal(ones.predict_proba(query), ensemble.predict_proba(query))
+    np.testing.assert_array_equal(ones.decision_function(query), ensemble.decision_function(query))
+
+
+def test_weights_scaled_all_alike_change_nothing_in_predict(ensemble, route):
+    X, y, query = route
+    weights = (1.5, 1.5, 1.0, 0.75, 1.25, 1.0)
+    model = clone(ensemble).set_params(region_weights=weights).fit(X, y)
+    scaled = clone(ensemble).set_params(region_weights=[4 * w for w in weights]).fit(X, y)
+    np.testing.assert_array_equal(scaled.predict(query), model.predict(query))
+    np.testing.assert_allclose(scaled.decision_function(query), model.decision_function(query),
+                               rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "weights, message",
+    [
+        ((1.0, 1.0), r"one number per region \(6 regions\)"),
+        ((1.0,) * 7, r"one number per region \(6 regions\)"),
+        ((1.0, 1.0, "a", 1.0, 1.0, 1.0), "one number per region"),
+        ((1.0, 1.0, True, 1.0, 1.0, 1.0), "one number per region"),
+        ((1.0, 0.0, 1.0, 1.0, 1.0, 1.0), "positive and finite"),
+        ((1.0, -1.0, 1.0, 1.0, 1.0, 1.0), "positive and finite"),
+        ((1.0, np.nan, 1.0, 1.0, 1.0, 1.0), "positive and finite"),
+        ((1.0, np.inf, 1.0, 1.0, 1.0, 1.0), "positive and finite"),
+    ],
+)
+def test_bad_region_weights_are_clear_errors(weights, message, route):
+    X, y, _ = route
+    ens = make(region_weights=weights)
+    with pytest.raises(ValueError, match=message):
+        ens.fit(X, y)
+    assert not [key for key in vars(ens) if key.endswith("_")]  # nothing half-fitted
+
+
+def test_region_weights_need_the_standardised_vote(route):
+    X, y, _ = route
+    with pytest.raises(ValueError, match="region_weights .* needs region_norm='zscore'"):
+        make(region_weights=(1.0,) * 6, region_norm=None).fit(X, y)
+    with pytest.raises(InvalidParameterError, match="'region_weights' parameter"):
+        make(region_weights=2.0).fit(X, y)
+
+
+def test_region_weights_set_after_fit_are_checked_when_voting(ensemble, route):
+    X, y, query = route
+    model = clone(ensemble).fit(X, y).set_params(region_weights=(1.0, 2.0))
+    with pytest.raises(ValueError, match="one number per region"):
+        model.predict(query)
+
+
+def test_region_weights_survive_the_model_file(ensemble, route, tmp_path):
+    X, y, query = route
+    model = clone(ensemble).set_params(region_weights=(1.5, 1.5, 1, 1, 2, 0.5)).fit(X, y)
+    io.save(model, tmp_path / "weighted.skdroso")
+    loaded = io.load(tmp_path / "weighted.skdroso")
+    assert tuple(loaded.region_weights) == (1.5, 1.5, 1, 1, 2, 0.5)
+    np.testing.assert_array_equal(loaded.predict_proba(query), model.predict_proba(query))
 
 
 def reference_moved(rows, shape, shift, horizon=None):

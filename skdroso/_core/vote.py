@@ -91,7 +91,7 @@ def candidate_vote_bytes(n_members, n_places, n_candidates=1, itemsize=4):
     return itemsize * (n_members + 1) * n_places + temporaries
 
 
-def standardised_sum(votes):
+def standardised_sum(votes, weights=None):
     """Sum of several votes, each standardised over the places, shifted to start at 0.
 
     Every vote ``f^g`` (a region's, say) becomes ``z^g = (f^g - mean(f^g)) /
@@ -100,10 +100,16 @@ def standardised_sum(votes):
     sum ``z = sum_g z^g`` is returned less its minimum over the places, so it
     is non-negative with the same argmax. A query whose every vote is flat
     gets ones: no place is preferred. Each query uses its own votes only.
+    With ``weights``, the sum is ``z = sum_g w_g z^g`` (in float64, vote by
+    vote in order); ``None`` adds the standardised votes as they are.
 
     Parameters
     ----------
     votes : list of ndarray of shape (n_queries, n_places)
+
+    weights : sequence of float or None, default=None
+        One weight per vote, multiplying its standardised vote; the caller
+        checks them (see ``RegionDrosoEnsemble(region_weights=...)``).
 
     Returns
     -------
@@ -117,11 +123,12 @@ def standardised_sum(votes):
     array([[0.       , 1.2247449, 4.5708103]], dtype=float32)
     """
     total = np.zeros(votes[0].shape, dtype=np.float64)
-    for f in votes:
+    for g, f in enumerate(votes):
         f = f.astype(np.float64)
         mean = f.mean(axis=1, keepdims=True)
         std = f.std(axis=1, keepdims=True)
-        total += np.divide(f - mean, std, out=np.zeros_like(f), where=std > 0)
+        z = np.divide(f - mean, std, out=np.zeros_like(f), where=std > 0)
+        total += z if weights is None else float(weights[g]) * z
     total -= total.min(axis=1, keepdims=True)
     total[~total.any(axis=1)] = 1.0
     return total.astype(np.float32)
