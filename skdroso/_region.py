@@ -283,17 +283,20 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         query alone.
 
     region_weights : tuple or list of float, or None, default=None
-        Weight of each region's standardised vote in the sum (``region_norm=
-        "zscore"`` only), one positive finite weight per region in the order
-        of ``regions_`` (for the default bands: top, middle, bottom).
-        ``None`` weights them equally (the bits of weights of 1). Only the
-        ratios count for ``predict``: weights scaled all alike give the same
-        places, and ``decision_function`` divides by their sum. On the
-        AMD EPYC (AVX2 only), ``(1.5, 1.5, 1)`` (the ground band at two
-        thirds of the others' weight) raised recall@1 on Nordland and the
-        synthetic lateral traversal and kept Corridor's median; see
-        :doc:`/results` ("Other votes of the same members"). Changing it
-        needs no refit of the members (``memory`` reuses them).
+        Weight of each region's standardised vote in the sum (with
+        ``region_norm="zscore"`` only), one positive finite weight per
+        region in the order of ``regions_`` (for the default bands: top,
+        middle, bottom). ``None`` adds them as they are (the bits of the
+        vote without weights). Only the ratios count for ``predict``:
+        weights scaled all alike give the same places, and
+        ``decision_function`` divides by their sum. Measured on the AMD EPYC
+        (AVX2 only), ``(1.5, 1.5, 1)`` (the ground band at two thirds of the
+        others' weight) raised recall@1 on Nordland from 0.251 to 0.268
+        (five seeds) and on the synthetic lateral traversal from 0.380 to
+        0.390, and lowered Corridor's from 0.419 to 0.405 (ten seeds), so it
+        is not the default; see :doc:`/results` ("Other votes of the same
+        members"). Changing it needs no refit of the members (``memory``
+        reuses them).
 
     query_shifts : tuple of int, default=(0,)
         Horizontal offsets, in pixels, at which every member also reads its
@@ -337,7 +340,7 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         Cache of member fits, keyed by the member's parameters (its seed and
         the pixels of its training views included) and the data: refitting
         with other ``vote_range``, ``n_candidates``, ``region_norm``,
-        ``query_shifts`` (and ``shift_horizon`` where ``train_shifts`` is
+        ``region_weights``, ``query_shifts`` (and ``shift_horizon`` where ``train_shifts`` is
         ``(0,)``) or fewer ``n_estimators_per_region`` reuses the members
         already trained.
 
