@@ -67,7 +67,9 @@ first 32 are the defaults' members), on the seeds
 ``--seeds``; ``--cache DIR`` keeps the member fits between runs. The
 candidates' windows are the numpy reference of the vote
 (``_candidate_votes_numpy``) with the weights of the row; the defaults'
-row gives the library's figures.
+row gives the library's figures. The band weights ``CHECKED_BAND_WEIGHTS``
+(1.5/1.5/1) are printed seed by seed beside a fitted
+``RegionDrosoEnsemble(region_weights=...)`` (the same sum, in the library).
 
 ``--stages``: where a region frame's time goes, stage by stage, for
 ``RegionDrosoEnsemble()`` and ``VIEWS_CANDIDATE`` fitted as for

@@ -11,6 +11,7 @@ from skdroso._core.vote import (
     candidate_vote_bytes,
     range_vote,
     resolve_vote_range,
+    standardised_sum,
     top_candidates,
 )
 
@@ -214,3 +215,17 @@ def test_candidate_vote_holds_no_copy_of_the_scores(n_candidates):
     counted = n_queries * candidate_vote_bytes(n_members, n_places, n_candidates)
     assert peak <= counted - scores.nbytes + 2**17
     assert peak < 0.4 * scores.nbytes
+
+
+def test_standardised_sum_weights_each_standardised_vote():
+    rng = np.random.RandomState(0)
+    votes = [rng.rand(4, 7), rng.rand(4, 7), np.ones((4, 7))]  # the last one flat
+    weights = (1.5, 0.5, 2.0)
+    expected = np.zeros((4, 7))
+    for w, f in zip(weights, votes):
+        for q in range(4):
+            mean, std = f[q].mean(), f[q].std()
+            expected[q] += w * ((f[q] - mean) / std if std > 0 else 0.0)
+    expected -= expected.min(axis=1, keepdims=True)
+    np.testing.assert_allclose(standardised_sum(votes, weights), expected, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(standardised_sum(votes, (1, 1, 1)), standardised_sum(votes))
