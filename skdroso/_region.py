@@ -340,9 +340,9 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
         Cache of member fits, keyed by the member's parameters (its seed and
         the pixels of its training views included) and the data: refitting
         with other ``vote_range``, ``n_candidates``, ``region_norm``,
-        ``region_weights``, ``query_shifts`` (and ``shift_horizon`` where ``train_shifts`` is
-        ``(0,)``) or fewer ``n_estimators_per_region`` reuses the members
-        already trained.
+        ``region_weights``, ``query_shifts`` (and ``shift_horizon`` where
+        ``train_shifts`` is ``(0,)``) or fewer ``n_estimators_per_region``
+        reuses the members already trained.
 
     {n_jobs}
         As for :class:`VotingDrosoEnsemble`, two or more let a large model
@@ -393,10 +393,10 @@ class RegionDrosoEnsemble(VotingDrosoEnsemble):
     ``query_shifts``). With ``"zscore"``, region ``g``'s vote ``f^g`` becomes
     ``z^g = (f^g - mean(f^g)) / std(f^g)`` over the places (0 for a flat
     vote), ``f = sum_g z^g - min_i sum_g z^g_i``; ``decision_function`` is
-    ``f / n_regions`` (the mean standardised vote above the query's lowest),
+    ``f / n_regions`` (the mean standardised vote above the query's lowest;
     with ``region_weights`` ``w``, ``f = sum_g w_g z^g - min_i sum_g w_g
-    z^g_i`` and ``decision_function`` is ``f / sum_g w_g``;
-    ``predict_proba`` is ``f`` normalised to sum to 1 and ``predict`` its
+    z^g_i`` and ``decision_function`` is ``f / sum_g w_g``, the weighted
+    mean); ``predict_proba`` is ``f`` normalised to sum to 1 and ``predict`` its
     argmax.
 
     A region member's neurons each sum ``sampling_ratio`` of its region's
