@@ -3,14 +3,17 @@
 The benchmark model's layouts (64 members of 192 neurons, 205 of 2048
 pixels each, as ``bench_resources.py``'s ensemble; 1000 places, int8
 weights, codes of 96 ones), without a fit: the frame projection's loops
-(``project_one``: the portable loop, AVX2 gathers, AVX2 loads), the batch
-projection's (``project_many`` against the tiles, ``project_tiles``) and
-the logits' (the row sums, ``logits``, against AVX2's dot products,
-``logits_madd``, and AVX-512 VNNI's, ``logits_dot``, where the CPU has
-them). The calls alternate, so that both see the same load; each pair is
-checked to give the same bits. ms a row, medians and the fastest call,
-and the median of the paired ratios (the first loop's time over each
-other's)::
+(``project_one``: the portable loop, AVX2 gathers, AVX2 loads, scalar
+additions), the batch projection's (``project_many`` against the tiles,
+``project_tiles``) and the logits' (the row sums, ``logits``, against the
+selected rows read whole, ``logits_stream``, its portable loop, AVX2's dot
+products, ``logits_madd``, and AVX-512 VNNI's, ``logits_dot``, where the CPU
+has them). The calls alternate, so that both see the same load; each pair
+is checked to give the same bits. Every call of the logits takes other
+codes (64 sets in turn), so that, as in a stream of frames, the rows it
+selects are not those the last call left in cache. ms a row, medians and
+the fastest call, and the median of the paired ratios (the first loop's
+time over each other's)::
 
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_kernel_paths.py
 """
@@ -71,6 +74,7 @@ def main():
     paths = [("portable", 1)]
     if _ckernels.MADD:  # AVX2
         paths += [("AVX2 gathers", 2), ("AVX2 loads", 3)]
+    paths.append(("scalar", 4))
     for n_rows in (1, 8):
         x = X[:n_rows]
         outputs = [np.empty((n_rows, n_groups * kernels.LANES), np.float32) for _ in paths]
@@ -103,19 +107,26 @@ def main():
 
     stride = layers._padded.shape[2]
     scale, bias = layers.scale, layers.bias
-    loops = [("row sums", lambda *a: _ckernels.logits(layers._padded, *a))]
+    loops = [("row sums", lambda *a: _ckernels.logits(layers._padded, *a)),
+             ("rows read whole", lambda *a: _ckernels.logits_stream(layers._padded, *a)),
+             ("rows read whole, portable",
+              lambda *a: _ckernels.logits_stream(layers._padded, *a, True))]
     if _ckernels.MADD:
         loops.append(("AVX2 madd", lambda *a: _ckernels.logits_madd(layers._quads(), *a)))
     if _ckernels.DOT:
         loops.append(("AVX-512 VNNI", lambda *a: _ckernels.logits_dot(layers._quads(), *a)))
-    for n_rows in (1, 4, 8, 128):
-        F = rng.random((n_rows, N_MEMBERS, N_NEURONS))
-        codes = np.ascontiguousarray(
-            F >= np.sort(F, axis=2)[:, :, N_NEURONS - N_ACTIVE, None]).view(np.uint8)
+    for n_rows in (1, 2, 3, 4, 8, 128):
+        F = rng.random((64, n_rows, N_MEMBERS, N_NEURONS))
+        code_sets = np.ascontiguousarray(
+            F >= np.sort(F, axis=3)[..., N_NEURONS - N_ACTIVE, None]).view(np.uint8)
         outputs = [np.empty((N_MEMBERS, n_rows, N_PLACES), np.float32) for _ in loops]
-        calls = [(name, lambda loop=loop, out=out, codes=codes, n_rows=n_rows: loop(
-            N_MEMBERS, N_NEURONS, N_PLACES, stride, codes, n_rows, scale, bias, out))
-            for (name, loop), out in zip(loops, outputs)]
+        # each loop's calls take the code sets in turn; the outputs compared
+        # are those of the set each loop's last call took: the same set
+        turns = [iter(range(10**9)) for _ in loops]
+        calls = [(name, lambda loop=loop, out=out, turn=turn, n_rows=n_rows: loop(
+            N_MEMBERS, N_NEURONS, N_PLACES, stride, code_sets[next(turn) % 64], n_rows, scale,
+            bias, out))
+            for (name, loop), out, turn in zip(loops, outputs, turns)]
         for _, call in calls:
             call()
         rows += _rows("logits", n_rows, calls, outputs, max(10, args.repeats * 8 // n_rows))

@@ -214,8 +214,8 @@ def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
 @pytest.mark.parametrize("values", ["uniform", "signed zeros", "wide"])
 def test_frame_projection_loops_give_the_same_bits(n_neurons, values):
     # each loop of project_one, whichever this CPU runs: the portable loop,
-    # AVX2 gathers and AVX2 loads (where the CPU has AVX2) against the
-    # sparse product, signed zeros and sums that cancel included
+    # AVX2 gathers and AVX2 loads (where the CPU has AVX2), the scalar loop,
+    # against the sparse product, signed zeros and sums that cancel included
     from skdroso._core import _ckernels
 
     rng = np.random.default_rng(n_neurons)
@@ -230,14 +230,14 @@ def test_frame_projection_loops_give_the_same_bits(n_neurons, values):
     with np.errstate(over="ignore"):
         expected = np.asarray(numpy_reference(Projection, parts, 300)(X))
     n_groups = projection.n_groups
-    assert _ckernels.FRAME_PATH in (1, 2, 3)
-    for path in (0, 1, 2, 3):
+    assert _ckernels.FRAME_PATH in (1, 2, 4)
+    for path in (0, 1, 2, 3, 4):
         F = np.empty((3, n_groups * _ckernels.LANES), np.float32)
         _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, path)
         np.testing.assert_array_equal(F[:, : 2 * n_neurons], expected)
         np.testing.assert_array_equal(np.signbit(F[:, : 2 * n_neurons]), np.signbit(expected))
-    with pytest.raises(ValueError, match="path must be 0 to 3"):
-        _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, 4)
+    with pytest.raises(ValueError, match="path must be 0 to 4"):
+        _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, 5)
 
 
 @needs_kernels
@@ -306,13 +306,14 @@ def _unit_layers(weights):
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_active", [1, 258, 259, 600])
+@pytest.mark.parametrize("n_active", [1, 255, 256, 257, 600])
 def test_int8_layers_exact_in_int16_and_int32(n_active):
-    # above 258 ones, int16 could overflow: the kernel switches to int32
+    # above 255 ones, int16 could overflow (257 weights of -128 sum to
+    # -2**15 - 128): the kernels switch to int32
     rng = np.random.default_rng(n_active)
     n_neurons = 600
     weights = np.full((2, n_neurons, 3), 127, dtype=np.int8)
-    weights[1] = -127
+    weights[1] = -128
     codes = np.zeros((40, 2, n_neurons), dtype=bool)  # batches too: the reference uses BLAS there
     for s in range(40):
         for m in range(2):
@@ -320,6 +321,9 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
     layers = _unit_layers(weights)
     assert layers.compiled
     sums = layers(codes)
+    for kernel in ("rows", "stream"):  # the frames' kernels, on a few codes
+        with logits_kernel(kernel):
+            np.testing.assert_array_equal(layers(codes[:3]), sums[:, :3])
     reference = numpy_reference(_unit_layers, weights)
     for rows in (slice(0, 3), slice(None)):  # the reference's gathers, then BLAS
         np.testing.assert_array_equal(reference(codes[rows]), sums[:, rows])
@@ -330,7 +334,8 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
 
 @contextmanager
 def logits_kernel(name):
-    """Int8Layers' compiled logits: the row sums, the dot products, AMX tiles or AVX2's madd."""
+    """Int8Layers' compiled logits: the row sums (a block of classes at a time, or
+    "stream": each row read whole), the dot products, AMX tiles or AVX2's madd."""
     from skdroso._core import _ckernels
 
     if name in ("dot", "amx") and not _ckernels.DOT:
@@ -339,18 +344,23 @@ def logits_kernel(name):
         pytest.skip("this CPU (or its kernel) has no AMX-INT8 tiles: logits_amx never runs here")
     if name == "madd" and not _ckernels.MADD:
         pytest.skip("this CPU has no AVX2: logits_madd's AVX2 loop never runs here")
-    saved = kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS
+    if name == "stream" and not _ckernels.STREAM:
+        pytest.skip("this CPU has no AVX2: logits_stream's AVX2 loop never runs here")
+    saved = (kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS,
+             kernels._STREAM)
     kernels._DOT_MIN_ROWS = 0 if name in ("dot", "amx") else 2**62
     kernels._AMX_MIN_ROWS = 0 if name == "amx" else 2**62
     kernels._MADD_MIN_ROWS = 0 if name == "madd" else 2**62
+    kernels._STREAM = name == "stream"
     try:
         yield
     finally:
-        kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS = saved
+        (kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS,
+         kernels._STREAM) = saved
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot", "amx", "madd"])
+@pytest.mark.parametrize("kernel", ["rows", "stream", "dot", "amx", "madd"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -385,7 +395,7 @@ def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "dot", "amx", "madd"])
+@pytest.mark.parametrize("kernel", ["rows", "stream", "dot", "amx", "madd"])
 def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
     # a thread's or a fused part's members: the same bits as all members' logits
     rng = np.random.default_rng(1)
@@ -454,6 +464,39 @@ def test_madd_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
         out = np.empty(expected.shape, np.float32)
         _ckernels.logits_madd(layers._quads(), 3, n_neurons, n_classes, stride, raw, n_samples,
                               scale, bias, out, portable)
+        np.testing.assert_array_equal(out, expected)
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_neurons", [1, 7, 8, 9, 192, 255, 256])  # blocks of 8 rows, ragged
+@pytest.mark.parametrize("n_samples, n_classes", [(1, 1), (1, 1000), (2, 33), (3, 64), (5, 65)])
+def test_stream_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
+    # logits_stream's AVX2 loop (8 rows at a time, 16 classes a step, rows
+    # prefetched ahead, the next member's too) and its portable twin against
+    # the exact sums, every code full (up to the 255 ones that int16 holds)
+    # of the extreme weights -128 and 127, and a member whose codes are empty
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(n_neurons + 7 * n_samples + n_classes)
+    weights = rng.choice(np.array([-128, 127, -127, 3], np.int8), (4, n_neurons, n_classes))
+    weights[1] = -128
+    weights[2] = 127
+    codes = rng.random((n_samples, 4, n_neurons)) < 0.7
+    codes[:, 1:3] = True
+    codes[:, 3] = False
+    scale = rng.uniform(1e-4, 1, 4).astype(np.float32)
+    bias = rng.standard_normal((4, n_classes)).astype(np.float32)
+    sums = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
+    expected = sums.astype(np.float32) * scale[:, None, None] + bias[:, None, :]
+    layers = Int8Layers(weights, scale, bias)
+    stride = layers._padded.shape[2]
+    raw = np.ascontiguousarray(codes).view(np.uint8)
+    for portable in (True, False):
+        if not portable and not _ckernels.STREAM:
+            continue
+        out = np.full(expected.shape, np.nan, np.float32)
+        _ckernels.logits_stream(layers._padded, 4, n_neurons, n_classes, stride, raw, n_samples,
+                                scale, bias, out, portable)
         np.testing.assert_array_equal(out, expected)
 
 

@@ -160,21 +160,89 @@ __attribute__((target("avx2"))) SKD_INLINE __m256 loaded(const float *x, const u
 
 DEFINE_PROJECT_GROUPS(project_groups_avx2, gathered)
 DEFINE_PROJECT_GROUPS(project_groups_loads, loaded)
+
 #endif
 
 /* The loops of project_one: the CPU's choice, or one forced (tests). */
-enum { FRAME_AUTO, FRAME_PORTABLE, FRAME_GATHERS, FRAME_LOADS };
+enum { FRAME_AUTO, FRAME_PORTABLE, FRAME_GATHERS, FRAME_LOADS, FRAME_SCALAR };
+
+/* The indices of a step of a group as two 64-bit words (the loads serve the
+ * pixels then; on AMD's Zen 3 the step's eight 16-bit loads cost 1.25 times
+ * the time of the scalar projection below), little-endian machines only. */
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+#define SKD_STEP_WORDS 1
+#endif
+
+/* project_groups one group at a time in scalar additions: the group's LANES
+ * sums in LANES variables (independent chains of additions), one load and
+ * one addition a pixel, the same additions in the same order. On AMD's Zen 3
+ * it beats both AVX2 loops, whose inserts (or gathers) of eight pixels into
+ * a vector bound them: 0.54 against 0.62 ms a frame of the benchmark model
+ * for the loads, 0.81 for project_groups (paired, load 1.4). GCC's SLP
+ * vectoriser would pack the eight additions into SSE with shuffles, as slow
+ * as the loads: not here. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define SKD_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
+#else
+#define SKD_NO_SLP
+#endif
+SKD_NO_SLP
+static Py_ssize_t project_groups_scalar(const float *restrict x, const uint16_t *restrict lanes,
+                                        Py_ssize_t c, Py_ssize_t n_groups, float *restrict f)
+{
+    for (Py_ssize_t g = 0; g < n_groups; g++) {
+        const uint16_t *ix = lanes + g * c * LANES;
+        float a0 = 0.0f, a1 = 0.0f, a2 = 0.0f, a3 = 0.0f, a4 = 0.0f, a5 = 0.0f, a6 = 0.0f,
+              a7 = 0.0f;
+        for (Py_ssize_t j = 0; j < c; j++) {
+            const uint16_t *step = ix + j * LANES;
+#if defined(SKD_STEP_WORDS)
+            uint64_t lo, hi;
+            memcpy(&lo, step, sizeof lo);
+            memcpy(&hi, step + 4, sizeof hi);
+            a0 += x[lo & 0xffff];
+            a1 += x[lo >> 16 & 0xffff];
+            a2 += x[lo >> 32 & 0xffff];
+            a3 += x[lo >> 48];
+            a4 += x[hi & 0xffff];
+            a5 += x[hi >> 16 & 0xffff];
+            a6 += x[hi >> 32 & 0xffff];
+            a7 += x[hi >> 48];
+#else
+            a0 += x[step[0]];
+            a1 += x[step[1]];
+            a2 += x[step[2]];
+            a3 += x[step[3]];
+            a4 += x[step[4]];
+            a5 += x[step[5]];
+            a6 += x[step[6]];
+            a7 += x[step[7]];
+#endif
+        }
+        float *o = f + g * LANES;
+        o[0] = a0;
+        o[1] = a1;
+        o[2] = a2;
+        o[3] = a3;
+        o[4] = a4;
+        o[5] = a5;
+        o[6] = a6;
+        o[7] = a7;
+    }
+    return n_groups;
+}
 
 /* The frame loop this CPU runs: AVX2 gathers where the CPU has AVX2 (on the
  * Xeon they beat the portable loop, 0.45 against 0.55 ms a frame; see
- * GROUPS), but on AMD's the pixels loaded one by one (Zen 3: 1.77 times
- * faster than the gathers, 1.37 times than the portable loop, a frame of the
- * benchmark model, paired), the portable loop elsewhere. */
+ * GROUPS), but on AMD's the scalar loop (Zen 3: 1.16 times faster than the
+ * pixels loaded one by one into vectors, which were 1.77 times faster than
+ * the gathers, 1.37 times than the portable loop, a frame of the benchmark
+ * model, paired), the portable loop elsewhere. */
 static int frame_path(void)
 {
 #if defined(SKD_X86)
     if (__builtin_cpu_supports("avx2")) {
-        return __builtin_cpu_is("amd") ? FRAME_LOADS : FRAME_GATHERS;
+        return __builtin_cpu_is("amd") ? FRAME_SCALAR : FRAME_GATHERS;
     }
 #endif
     return FRAME_PORTABLE;
@@ -188,7 +256,7 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
 {
     path = path == FRAME_AUTO ? frame_path() : path;
 #if defined(SKD_X86)
-    if (!__builtin_cpu_supports("avx2")) {
+    if ((path == FRAME_GATHERS || path == FRAME_LOADS) && !__builtin_cpu_supports("avx2")) {
         path = FRAME_PORTABLE;
     }
 #endif
@@ -203,6 +271,9 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
             done = project_groups_loads(x, lanes, c, n_groups, f);
         }
 #endif
+        if (path == FRAME_SCALAR) {
+            done = project_groups_scalar(x, lanes, c, n_groups, f);
+        }
         project_groups(x, lanes, c, done, n_groups, f);
     }
 }
@@ -448,6 +519,133 @@ DEFINE_BLOCK_SUMS(narrow32, int32_t, NARROW)
 
 DEFINE_LOGITS(logits16, wide16, narrow16, WIDE)
 DEFINE_LOGITS(logits32, wide32, narrow32, WIDE / 2)
+
+/* ---- The logits of a few codes, each selected row read whole ----
+ *
+ * For one code, logits16's blocks read 256 bytes of each selected row, then
+ * the next 256 of each, and so on: pieces at irregular strides that the
+ * hardware prefetcher does not foresee, so that one frame of the benchmark
+ * model (6.3 MB of selected rows) waits on memory (AMD EPYC, Zen 3: 0.9-1.2
+ * ms, about 6 GB/s, where a plain stream of the same bytes takes 0.19 ms).
+ * logits_stream reads each selected row whole, STREAM_ROWS rows added at a
+ * time into int16 sums of all the classes (in L1), and prefetches the rows
+ * STREAM_AHEAD rows ahead (the next member's too): measured on that machine,
+ * the 64 x 96 rows of 1000 classes in 0.20 ms (1 row at a time 0.32, 4 rows
+ * 0.22; without the prefetches 0.41 / 0.25 / 0.23). The same exact integer
+ * sums as logits16 (int16: the caller makes sure no sum can overflow), the
+ * same scaling. */
+#define STREAM_ROWS 8
+#define STREAM_AHEAD 16
+
+#if defined(__GNUC__)
+#define SKD_PREFETCH(p) __builtin_prefetch((p), 0, 3)
+#else
+#define SKD_PREFETCH(p) ((void)(p))
+#endif
+
+/* acc[k] += r[0][k] + ... + r[STREAM_ROWS - 1][k] for k < width (a multiple
+ * of 32), in int16 */
+static void add_rows_portable(const int8_t *const *r, Py_ssize_t width, int16_t *restrict acc)
+{
+    for (Py_ssize_t k = 0; k < width; k++) {
+        int16_t sum = 0;
+        for (int q = 0; q < STREAM_ROWS; q++) {
+            sum = (int16_t)(sum + r[q][k]);
+        }
+        acc[k] = (int16_t)(acc[k] + sum);
+    }
+}
+
+#if defined(SKD_X86)
+__attribute__((target("avx2"))) SKD_INLINE __m256i widened(const int8_t *row, Py_ssize_t k)
+{
+    return _mm256_cvtepi8_epi16(_mm_loadu_si128((const __m128i *)(row + k)));
+}
+
+/* add_rows_portable with AVX2: 16 classes a step, the rows summed pairwise */
+__attribute__((target("avx2")))
+static void add_rows_avx2(const int8_t *const *r, Py_ssize_t width, int16_t *restrict acc)
+{
+    for (Py_ssize_t k = 0; k < width; k += 16) {
+        __m256i s01 = _mm256_add_epi16(widened(r[0], k), widened(r[1], k));
+        __m256i s23 = _mm256_add_epi16(widened(r[2], k), widened(r[3], k));
+        __m256i s45 = _mm256_add_epi16(widened(r[4], k), widened(r[5], k));
+        __m256i s67 = _mm256_add_epi16(widened(r[6], k), widened(r[7], k));
+        __m256i sum = _mm256_add_epi16(_mm256_add_epi16(s01, s23), _mm256_add_epi16(s45, s67));
+        __m256i *a = (__m256i *)(acc + k);
+        _mm256_storeu_si256(a, _mm256_add_epi16(_mm256_loadu_si256(a), sum));
+    }
+}
+#endif
+
+/* Pointers of the rows logits_stream adds, and where each member's start:
+ * the rows of member m are rows[starts[m]] to rows[starts[m + 1] - 1],
+ * padded with the zero row to a multiple of STREAM_ROWS, and STREAM_AHEAD
+ * zero rows follow the last member's (the prefetches' targets). */
+static void stream_rows(const int8_t *W, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                        Py_ssize_t stride, const uint8_t *code, const int8_t *zeros,
+                        const int8_t **rows, Py_ssize_t *starts)
+{
+    Py_ssize_t n = 0;
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        starts[m] = n;
+        const uint8_t *cm = code + m * n_neurons;
+        for (Py_ssize_t j = 0; j < n_neurons; j++) {
+            rows[n] = W + (m * n_neurons + j) * stride;
+            n += cm[j] != 0;
+        }
+        while (n % STREAM_ROWS != 0) {
+            rows[n++] = zeros;
+        }
+    }
+    starts[n_members] = n;
+    for (int i = 0; i < STREAM_AHEAD; i++) {
+        rows[n + i] = zeros;
+    }
+}
+
+/* The logits of `logits16` (the same arguments; at most 255 ones a code),
+ * each code's selected rows read whole. `rows` (n_members * (n_neurons +
+ * STREAM_ROWS) + STREAM_AHEAD pointers), `starts` (n_members + 1), `acc`
+ * (stride int16) and `zeros` (stride zero bytes) are scratch; with
+ * `portable`, the portable loop even where the CPU has AVX2 (the tests). */
+static void logits_stream(const int8_t *W, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                          Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                          Py_ssize_t n_samples, const float *scale, const float *bias,
+                          int portable, const int8_t **rows, Py_ssize_t *starts,
+                          int16_t *acc, const int8_t *zeros, float *out)
+{
+    Py_ssize_t width = (n_classes + 31) / 32 * 32; /* <= stride, a multiple of 64 */
+    void (*add_rows)(const int8_t *const *, Py_ssize_t, int16_t *) = add_rows_portable;
+#if defined(SKD_X86)
+    if (!portable && __builtin_cpu_supports("avx2")) {
+        add_rows = add_rows_avx2;
+    }
+#endif
+    (void)portable;
+    for (Py_ssize_t s = 0; s < n_samples; s++) {
+        stream_rows(W, n_members, n_neurons, stride, codes + s * n_members * n_neurons, zeros,
+                    rows, starts);
+        for (Py_ssize_t m = 0; m < n_members; m++) {
+            memset(acc, 0, (size_t)width * sizeof *acc);
+            for (Py_ssize_t i = starts[m]; i < starts[m + 1]; i += STREAM_ROWS) {
+                for (int q = 0; q < STREAM_ROWS; q++) {
+                    const int8_t *ahead = rows[i + STREAM_AHEAD + q];
+                    for (Py_ssize_t k = 0; k < width; k += 64) {
+                        SKD_PREFETCH(ahead + k);
+                    }
+                }
+                add_rows(rows + i, width, acc);
+            }
+            const float *bm = bias + m * n_classes;
+            float *o = out + (m * n_samples + s) * n_classes;
+            for (Py_ssize_t k = 0; k < n_classes; k++) {
+                float scaled = (float)acc[k] * scale[m];
+                o[k] = scaled + bm[k];
+            }
+        }
+    }
+}
 
 /* Samples and vectors of 16 classes whose int32 sums the dot-product kernel
  * keeps in registers (16 of 32 AVX-512 registers); measured for 64 members of
@@ -1823,8 +2021,8 @@ static PyObject *run_projection(PyObject *args, int many)
                           &n_features, lanes, &c, &n_groups, F, &path)) {
         return NULL;
     }
-    if (path < FRAME_AUTO || path > FRAME_LOADS) {
-        PyErr_Format(PyExc_ValueError, "path must be 0 to %d, got %d", FRAME_LOADS, path);
+    if (path < FRAME_AUTO || path > FRAME_SCALAR) {
+        PyErr_Format(PyExc_ValueError, "path must be 0 to %d, got %d", FRAME_SCALAR, path);
         return NULL;
     }
     Py_ssize_t stride = (n_samples + SAMPLE_BLOCK - 1) / SAMPLE_BLOCK * SAMPLE_BLOCK;
@@ -1975,7 +2173,8 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     }
     Py_ssize_t *offsets = call.scratch, *counts = offsets + n_rows;
     Py_BEGIN_ALLOW_THREADS
-    /* int16 is exact while no sum can leave [-32767, 32767]: at most 258 rows */
+    /* int16 is exact while no sum can leave [-32768, 32767]: at most 255 rows
+     * (255 * -128 = -32640; 257 rows of -128 would wrap) */
     const uint8_t *c = codes->buf;
     Py_ssize_t most = 0;
     for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
@@ -1985,12 +2184,60 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
         }
         most = n > most ? n : most;
     }
-    if (most <= INT16_MAX / 127) {
+    if (most <= INT16_MAX / 128) {
         logits16(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     } else {
         logits32(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
+    }
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* logits_stream's call: the arguments of logits, and optionally whether to
+ * force the portable loop. Codes of more than 255 ones take logits32. */
+static PyObject *py_logits_stream(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    int portable = 0;
+    if (parse_logits(args, &call, &z, 0, &portable) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
+    Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
+    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
+    Py_ssize_t n_rows = n_samples * n_neurons;
+    Py_ssize_t bytes = (n_pointers + n_members + 1 + n_rows + n_samples) * (Py_ssize_t)sizeof(void *)
+                       + 3 * z.stride;
+    if (prepare(&call, bytes) < 0) {
+        return finish(&call, 0);
+    }
+    const int8_t **rows = call.scratch;
+    Py_ssize_t *starts = (Py_ssize_t *)(rows + n_pointers), *offsets = starts + n_members + 1;
+    Py_ssize_t *counts = offsets + n_rows;
+    int16_t *acc = (int16_t *)(counts + n_samples);
+    int8_t *zeros = (int8_t *)(acc + z.stride);
+    const int8_t *W = call.args[0].view.buf;
+    const uint8_t *codes = call.args[1].view.buf;
+    const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
+    float *out = call.args[4].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    memset(zeros, 0, (size_t)z.stride);
+    Py_ssize_t most = 0;
+    for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
+        Py_ssize_t n = 0;
+        for (Py_ssize_t j = 0; j < n_neurons; j++) {
+            n += codes[r * n_neurons + j] != 0;
+        }
+        most = n > most ? n : most;
+    }
+    if (most <= INT16_MAX / 128) {
+        logits_stream(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale,
+                      bias, portable, rows, starts, acc, zeros, out);
+    } else {
+        logits32(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale, bias,
+                 offsets, counts, out);
     }
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
@@ -2456,7 +2703,7 @@ static PyMethodDef methods[] = {
     {"project_one", py_project_one, METH_VARARGS,
      "project_one(X, n_samples, n_features, lanes, c, n_groups, F, path=0): activations, frame"
      " by frame; path 0 this CPU's loop, 1 the portable loop, 2 AVX2 gathers, 3 AVX2 loads"
-     " (1 where the CPU has no AVX2; for the tests)."},
+     " (2 and 3: 1 where the CPU has no AVX2), 4 scalar additions; for the tests."},
     {"project_many", py_project_many, METH_VARARGS,
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
      " from its transposed pixels, rows padded to a multiple of SAMPLE_BLOCK samples."},
@@ -2470,6 +2717,10 @@ static PyMethodDef methods[] = {
     {"logits", py_logits, METH_VARARGS,
      "logits(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias, out):"
      " (sums of the int8 rows each code selects) * scale + bias; W's rows are stride bytes."},
+    {"logits_stream", py_logits_stream, METH_VARARGS,
+     "logits_stream(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out, portable=False): the logits of logits, each code's selected rows read whole (a few"
+     " codes); portable forces the portable loop (for the tests)."},
     {"logits_dot", py_logits_dot, METH_VARARGS,
      "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
      " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
@@ -2536,6 +2787,7 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "MADD", has_madd()) < 0 ||
+                      PyModule_AddIntConstant(m, "STREAM", has_madd()) < 0 ||
                       PyModule_AddIntConstant(m, "FRAME_PATH", frame_path()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0 ||

@@ -14,7 +14,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   projections of one batch share its transposed pixels inside
   :func:`shared_rows`;
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
-  (the selected rows' sums) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
+  (the selected rows' sums, a block of classes at a time) or, on CPUs with
+  AVX2, ``logits_stream`` (the same sums, each selected row read whole) or,
+  from ``_DOT_MIN_ROWS`` codes on CPUs with
   AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
   ``_AMX_MIN_ROWS`` codes where the CPU has AMX-INT8, ``logits_amx`` (the
   same dot products in tiles); on CPUs with AVX2 but no VNNI, from
@@ -128,7 +130,23 @@ _AMX_MIN_ROWS = 4
 # 1.3 (0.52 / 0.31, 1.26), 128 codes 0.96 / 0.78 (0.82 / 0.68, 1.24);
 # benchmarks/bench_kernel_paths.py at load 10.6, paired ratios: 1 code 0.47,
 # 4 codes 1.21, 8 codes 2.18, 128 codes 1.21.
-_MADD_MIN_ROWS = 4
+# Measured again with every call on other codes (as frames come; the rows of
+# the last call not in cache), and the rows read whole beside them
+# (logits_stream), benchmarks/bench_kernel_paths.py at load 1.3 (AMD EPYC),
+# ms a code, row sums / rows read whole / logits_madd: 1 code 0.64 / 0.45 /
+# 1.98, 2 codes 0.45 / 0.37 / 1.04, 3 codes 0.42 / 0.35 / 0.74, 4 codes
+# 0.36 / 0.31 / 0.58, 8 codes 0.41 / 0.34 / 0.29, 128 codes 0.29 / 0.24 /
+# 0.23: the dot products from 8 codes.
+_MADD_MIN_ROWS = 8
+# Below the dot products' sizes, on CPUs with AVX2 (logits_stream's AVX2
+# loop): each selected row read whole (its whole row prefetched a few rows
+# ahead), not a block of classes of every row by turns, which waits on
+# memory where the frame's 6.3 MB of rows are not in cache: 1.27 to 1.50
+# times faster above; with the projection of a frame between calls, as in
+# predict, 0.79 against 1.43 ms a frame (AMD EPYC, load 1.2). Without AVX2
+# (its portable loop is slower than the blocks' compiled loop) and with
+# more than 255 ones a code (int16 could overflow), the blocks.
+_STREAM = bool(_ckernels is not None and _ckernels.STREAM)
 # Batches over L1 tiles (project_tiles) where the CPU has 32 vector registers
 # for a group's 16 sums (AVX-512): ms a query in chunks of 128 against
 # project_many, best of 40 paired calls, 0.115 / 0.190 at load 3.1 and
@@ -601,8 +619,8 @@ class Int8Layers:
         Parameters
         ----------
         codes : ndarray of shape (n_samples, n_members, n_neurons), bool
-            Any number of ones per code (up to 258 the sums run in int16,
-            ``258 * 127 < 2**15``, above in int32); with ``members``, the
+            Any number of ones per code (up to 255 the sums run in int16,
+            ``255 * -128 >= -2**15``, above in int32); with ``members``, the
             codes of those members, shape (n_samples, hi - lo, n_neurons).
         members : tuple of int, default=None
             ``(lo, hi)``: the logits of members ``lo`` to ``hi - 1`` only, of
@@ -639,8 +657,9 @@ class Int8Layers:
             _ckernels.logits_madd(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
                                   codes, n_samples, scale, bias, out)
         else:
-            _ckernels.logits(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes,
-                             n_samples, scale, bias, out)
+            rows = _ckernels.logits_stream if _STREAM else _ckernels.logits
+            rows(self._padded[part], hi - lo, n_neurons, n_classes, stride, codes, n_samples,
+                 scale, bias, out)
         return out
 
     def _quads(self):
@@ -677,7 +696,7 @@ def _code_sums_numpy(weights, codes):
         return acc
     counts = O.sum(axis=2)
     # int16 sums are twice as fast as int32 and exact while they cannot overflow
-    exact16 = counts.max(initial=0) * np.iinfo(np.int8).max <= np.iinfo(np.int16).max
+    exact16 = counts.max(initial=0) * -int(np.iinfo(np.int8).min) <= np.iinfo(np.int16).max
     sum_dtype = np.int16 if exact16 else np.int32
     member = np.arange(n_members)[:, None]
     for i in range(n_samples):
