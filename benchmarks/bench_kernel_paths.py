@@ -6,9 +6,10 @@ weights, codes of 96 ones), without a fit: the frame projection's loops
 (``project_one``: the portable loop, AVX2 gathers, AVX2 loads, scalar
 additions), the batch projection's (``project_many`` against the tiles,
 ``project_tiles``) and the logits' (the row sums, ``logits``, against the
-selected rows read whole, ``logits_stream``, its portable loop, AVX2's dot
-products, ``logits_madd``, and AVX-512 VNNI's, ``logits_dot``, where the CPU
-has them). The calls alternate, so that both see the same load; each pair
+selected rows read whole, ``logits_stream``, the tables of subset sums,
+``logits_tables``, their portable loops, AVX2's dot products,
+``logits_madd``, and AVX-512 VNNI's, ``logits_dot``, where the CPU has
+them). The calls alternate, so that both see the same load; each pair
 is checked to give the same bits. Every call of the logits takes other
 codes (64 sets in turn), so that, as in a stream of frames, the rows it
 selects are not those the last call left in cache. ms a row, medians and
@@ -110,7 +111,9 @@ def main():
     loops = [("row sums", lambda *a: _ckernels.logits(layers._padded, *a)),
              ("rows read whole", lambda *a: _ckernels.logits_stream(layers._padded, *a)),
              ("rows read whole, portable",
-              lambda *a: _ckernels.logits_stream(layers._padded, *a, True))]
+              lambda *a: _ckernels.logits_stream(layers._padded, *a, True)),
+             ("tables", lambda *a: _ckernels.logits_tables(layers._padded, *a)),
+             ("tables, portable", lambda *a: _ckernels.logits_tables(layers._padded, *a, True))]
     if _ckernels.MADD:
         loops.append(("AVX2 madd", lambda *a: _ckernels.logits_madd(layers._quads(), *a)))
     if _ckernels.DOT:

@@ -335,7 +335,8 @@ def test_int8_layers_exact_in_int16_and_int32(n_active):
 @contextmanager
 def logits_kernel(name):
     """Int8Layers' compiled logits: the row sums (a block of classes at a time, or
-    "stream": each row read whole), the dot products, AMX tiles or AVX2's madd."""
+    "stream": each row read whole), the tables of subset sums, the dot products,
+    AMX tiles or AVX2's madd."""
     from skdroso._core import _ckernels
 
     if name in ("dot", "amx") and not _ckernels.DOT:
@@ -344,23 +345,24 @@ def logits_kernel(name):
         pytest.skip("this CPU (or its kernel) has no AMX-INT8 tiles: logits_amx never runs here")
     if name == "madd" and not _ckernels.MADD:
         pytest.skip("this CPU has no AVX2: logits_madd's AVX2 loop never runs here")
-    if name == "stream" and not _ckernels.STREAM:
-        pytest.skip("this CPU has no AVX2: logits_stream's AVX2 loop never runs here")
+    if name in ("stream", "tables") and not _ckernels.STREAM:
+        pytest.skip(f"this CPU has no AVX2: logits_{name}'s AVX2 loop never runs here")
     saved = (kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS,
-             kernels._STREAM)
+             kernels._STREAM, kernels._TABLES_MIN_ROWS)
     kernels._DOT_MIN_ROWS = 0 if name in ("dot", "amx") else 2**62
     kernels._AMX_MIN_ROWS = 0 if name == "amx" else 2**62
     kernels._MADD_MIN_ROWS = 0 if name == "madd" else 2**62
     kernels._STREAM = name == "stream"
+    kernels._TABLES_MIN_ROWS = 0 if name == "tables" else 2**62
     try:
         yield
     finally:
         (kernels._DOT_MIN_ROWS, kernels._AMX_MIN_ROWS, kernels._MADD_MIN_ROWS,
-         kernels._STREAM) = saved
+         kernels._STREAM, kernels._TABLES_MIN_ROWS) = saved
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "stream", "dot", "amx", "madd"])
+@pytest.mark.parametrize("kernel", ["rows", "stream", "tables", "dot", "amx", "madd"])
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -395,7 +397,7 @@ def test_int8_layers_match_plain_loops(kernel, seed, shape, density):
 
 
 @needs_kernels
-@pytest.mark.parametrize("kernel", ["rows", "stream", "dot", "amx", "madd"])
+@pytest.mark.parametrize("kernel", ["rows", "stream", "tables", "dot", "amx", "madd"])
 def test_int8_layers_of_some_members_are_their_rows_of_all(kernel):
     # a thread's or a fused part's members: the same bits as all members' logits
     rng = np.random.default_rng(1)
@@ -496,6 +498,40 @@ def test_stream_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
             continue
         out = np.full(expected.shape, np.nan, np.float32)
         _ckernels.logits_stream(layers._padded, 4, n_neurons, n_classes, stride, raw, n_samples,
+                                scale, bias, out, portable)
+        np.testing.assert_array_equal(out, expected)
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_neurons", [1, 4, 5, 192, 510, 512, 513])  # quads, ragged, the limit
+@pytest.mark.parametrize("n_samples, n_classes", [(1, 1), (7, 16), (8, 17), (9, 1000), (21, 40)])
+def test_table_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
+    # logits_tables' AVX2 loop (a quad's 16 subset sums of 16 classes built
+    # in registers, 8 codes' sums side by side, the rest one by one, masked
+    # stores in the last block of classes) and its portable twin against
+    # the exact sums, with the extreme weights; codes of up to 255 ones in
+    # int16, more (or more than 512 neurons) through the int32 row sums
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(n_neurons + 11 * n_samples + n_classes)
+    weights = rng.choice(np.array([-128, 127, -127, 3], np.int8), (3, n_neurons, n_classes))
+    weights[1] = -128
+    codes = rng.random((n_samples, 3, n_neurons)) < 0.4
+    codes[:, 1, :255] = True
+    codes[-1, 2] = n_neurons > 255  # past int16's 255 ones where there are neurons for it
+    scale = rng.uniform(1e-4, 1, 3).astype(np.float32)
+    bias = rng.standard_normal((3, n_classes)).astype(np.float32)
+    sums = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
+    expected = sums.astype(np.float32) * scale[:, None, None] + bias[:, None, :]
+    layers = Int8Layers(weights, scale, bias)
+    stride = layers._padded.shape[2]
+    raw = np.ascontiguousarray(codes).view(np.uint8)
+    assert _ckernels.TABLE_MAX_NEURONS == 512
+    for portable in (True, False):
+        if not portable and not _ckernels.STREAM:
+            continue
+        out = np.full(expected.shape, np.nan, np.float32)
+        _ckernels.logits_tables(layers._padded, 3, n_neurons, n_classes, stride, raw, n_samples,
                                 scale, bias, out, portable)
         np.testing.assert_array_equal(out, expected)
 

@@ -900,6 +900,216 @@ static void logits_madd(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neu
                          bias, quads, out);
 }
 
+/* ---- Batch logits from tables of subset sums (the method of the Four Russians) ----
+ *
+ * A code's logit of class k is the sum of the weights W[j, k] of its ones.
+ * Grouped in quads of neurons, it is the sum over the quads g of T_g[b_g, k],
+ * where b_g is the code's nibble of quad g and T_g[b, k] the sum of the rows
+ * of quad g that b selects: 16 entries a quad, built from the quad's 4 rows
+ * with 11 additions (each entry the one without its highest bit plus one
+ * row). For a block of TABLE_WIDTH classes the tables of every quad of a
+ * member (n4 * 16 * TABLE_WIDTH int16, 24 KB for 192 neurons) stay in L1
+ * while every code of the batch adds its n4 entries: 48 vector additions a
+ * code, member and 16 classes, where the dot products make 48 vpmaddubsw and
+ * the row sums 96 additions. The same exact integer sums (int16 arithmetic
+ * wraps modulo 2^16, so the sum is exact whenever the final sum fits: at
+ * most 255 ones a code, the caller's check), the same scaling. */
+#define TABLE_WIDTH 16
+#define TABLE_SAMPLES 8
+
+/* nib: the byte offset of each code's entry in each quad's table, (g * 16 +
+ * nibble) * TABLE_WIDTH * 2, for member m of every sample, the samples in
+ * blocks of TABLE_SAMPLES whose entries of a quad lie side by side: code s's
+ * of quad g at ((s / TABLE_SAMPLES * n4 + g) * TABLE_SAMPLES + s %
+ * TABLE_SAMPLES). uint16 (the AVX2 loop takes a quad's 8 offsets in two
+ * 64-bit loads apart with shifts: 1.25 times faster than uint32 offsets, Zen
+ * 3): the caller makes sure that n4 <= TABLE_MAX_QUADS. */
+#define TABLE_MAX_QUADS (65536 / (16 * TABLE_WIDTH * 2))
+static void table_offsets(const uint8_t *codes, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                          Py_ssize_t n_samples, Py_ssize_t m, Py_ssize_t n4, uint16_t *nib)
+{
+    for (Py_ssize_t s = 0; s < n_samples; s++) {
+        const uint8_t *code = codes + (s * n_members + m) * n_neurons;
+        uint16_t *block = nib + s / TABLE_SAMPLES * n4 * TABLE_SAMPLES + s % TABLE_SAMPLES;
+        for (Py_ssize_t g = 0; g < n4; g++) {
+            unsigned b = 0;
+            for (int i = 0; i < 4 && 4 * g + i < n_neurons; i++) {
+                b |= (unsigned)(code[4 * g + i] != 0) << i;
+            }
+            block[g * TABLE_SAMPLES] = (uint16_t)((g * 16 + b) * TABLE_WIDTH * sizeof(int16_t));
+        }
+    }
+}
+
+/* The row j of member Wm from class k0, or zeros past the member's neurons */
+SKD_INLINE const int8_t *table_row(const int8_t *Wm, Py_ssize_t j, Py_ssize_t n_neurons,
+                                   Py_ssize_t stride, Py_ssize_t k0, const int8_t *zeros)
+{
+    return j < n_neurons ? Wm + j * stride + k0 : zeros;
+}
+
+/* The highest bit of b (1 <= b < 16) and the entry below it: T[b] = T[low] + row[bit] */
+static const uint8_t TABLE_BIT[16] = {0, 0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3};
+
+static void logits_tables_portable(const int8_t *W, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                                   Py_ssize_t n_classes, Py_ssize_t stride,
+                                   const uint8_t *codes, Py_ssize_t n_samples,
+                                   const float *scale, const float *bias, uint16_t *nib,
+                                   int16_t *T, const int8_t *zeros, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = W + m * n_neurons * stride;
+        const float *bm = bias + m * n_classes;
+        table_offsets(codes, n_members, n_neurons, n_samples, m, n4, nib);
+        for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += TABLE_WIDTH) {
+            for (Py_ssize_t g = 0; g < n4; g++) {
+                int16_t *Tg = T + g * 16 * TABLE_WIDTH;
+                for (int t = 0; t < TABLE_WIDTH; t++) {
+                    Tg[t] = 0;
+                }
+                for (int b = 1; b < 16; b++) {
+                    int bit = TABLE_BIT[b];
+                    const int8_t *row = table_row(Wm, 4 * g + bit, n_neurons, stride, k0, zeros);
+                    const int16_t *low = Tg + (b ^ (1 << bit)) * TABLE_WIDTH;
+                    for (int t = 0; t < TABLE_WIDTH; t++) {
+                        Tg[b * TABLE_WIDTH + t] = (int16_t)(low[t] + row[t]);
+                    }
+                }
+            }
+            Py_ssize_t n_out = n_classes - k0 < TABLE_WIDTH ? n_classes - k0 : TABLE_WIDTH;
+            for (Py_ssize_t s = 0; s < n_samples; s++) {
+                int16_t acc[TABLE_WIDTH] = {0};
+                const uint16_t *ns = nib + s / TABLE_SAMPLES * n4 * TABLE_SAMPLES + s % TABLE_SAMPLES;
+                for (Py_ssize_t g = 0; g < n4; g++) {
+                    const int16_t *entry = T + ns[g * TABLE_SAMPLES] / sizeof(int16_t);
+                    for (int t = 0; t < TABLE_WIDTH; t++) {
+                        acc[t] = (int16_t)(acc[t] + entry[t]);
+                    }
+                }
+                float *o = out + (m * n_samples + s) * n_classes + k0;
+                for (Py_ssize_t t = 0; t < n_out; t++) {
+                    float scaled = (float)acc[t] * scale[m];
+                    o[t] = scaled + bm[k0 + t];
+                }
+            }
+        }
+    }
+}
+
+#if defined(SKD_X86)
+/* logits_tables_portable with AVX2: a quad's 16 entries of 16 classes built
+ * in registers (11 additions), TABLE_SAMPLES codes' sums advanced side by
+ * side; the same integer sums. */
+__attribute__((target("avx2")))
+static void logits_tables_avx2(const int8_t *W, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                               Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                               Py_ssize_t n_samples, const float *scale, const float *bias,
+                               uint16_t *nib, int16_t *T, const int8_t *zeros, float *out)
+{
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (Py_ssize_t m = 0; m < n_members; m++) {
+        const int8_t *Wm = W + m * n_neurons * stride;
+        const float *bm = bias + m * n_classes;
+        const __m256 sc = _mm256_set1_ps(scale[m]);
+        table_offsets(codes, n_members, n_neurons, n_samples, m, n4, nib);
+        for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += TABLE_WIDTH) {
+            for (Py_ssize_t g = 0; g < n4; g++) {
+                __m256i r[4], e[16];
+                for (int i = 0; i < 4; i++) {
+                    const int8_t *row = table_row(Wm, 4 * g + i, n_neurons, stride, k0, zeros);
+                    r[i] = _mm256_cvtepi8_epi16(_mm_loadu_si128((const __m128i *)row));
+                }
+                e[0] = _mm256_setzero_si256();
+                for (int b = 1; b < 16; b++) {
+                    int bit = TABLE_BIT[b];
+                    e[b] = b == (1 << bit) ? r[bit] : _mm256_add_epi16(e[b ^ (1 << bit)], r[bit]);
+                }
+                __m256i *Tg = (__m256i *)(T + g * 16 * TABLE_WIDTH);
+                for (int b = 0; b < 16; b++) {
+                    _mm256_store_si256(Tg + b, e[b]);
+                }
+            }
+            /* masked loads and stores for the last, partial block only (on Zen 3 a
+             * vmaskmovps store costs many plain stores' time) */
+            int n_out = n_classes - k0 < TABLE_WIDTH ? (int)(n_classes - k0) : TABLE_WIDTH;
+            int whole = n_out == TABLE_WIDTH;
+            __m256i keep_lo = _mm256_cmpgt_epi32(_mm256_set1_epi32(n_out), lanes);
+            __m256i keep_hi = _mm256_cmpgt_epi32(_mm256_set1_epi32(n_out - 8), lanes);
+            __m256 shift_lo = whole ? _mm256_loadu_ps(bm + k0) : _mm256_maskload_ps(bm + k0, keep_lo);
+            __m256 shift_hi = whole ? _mm256_loadu_ps(bm + k0 + 8)
+                                    : _mm256_maskload_ps(bm + k0 + 8, keep_hi);
+            Py_ssize_t s = 0;
+            __m256i acc[TABLE_SAMPLES];
+            for (; s < n_samples; s += TABLE_SAMPLES) {
+                int n_q = n_samples - s < TABLE_SAMPLES ? (int)(n_samples - s) : TABLE_SAMPLES;
+                const uint16_t *ns = nib + s * n4; /* the block's entries, quad by quad */
+                if (n_q == TABLE_SAMPLES) {
+                    for (int q = 0; q < TABLE_SAMPLES; q++) {
+                        acc[q] = _mm256_setzero_si256();
+                    }
+                    for (Py_ssize_t g = 0; g < n4; g++) {
+                        /* the 8 entries in two 64-bit loads, taken apart in registers */
+                        uint64_t words[2];
+                        memcpy(words, ns + g * TABLE_SAMPLES, sizeof words);
+                        for (int q = 0; q < TABLE_SAMPLES; q++) {
+                            size_t e = (size_t)(words[q / 4] >> (16 * (q % 4)) & 0xffff);
+                            const __m256i *entry = (const __m256i *)((const char *)T + e);
+                            acc[q] = _mm256_add_epi16(acc[q], _mm256_load_si256(entry));
+                        }
+                    }
+                } else {
+                    for (int q = 0; q < n_q; q++) {
+                        __m256i a = _mm256_setzero_si256();
+                        for (Py_ssize_t g = 0; g < n4; g++) {
+                            size_t e = ns[g * TABLE_SAMPLES + q];
+                            a = _mm256_add_epi16(a, _mm256_load_si256(
+                                                        (const __m256i *)((const char *)T + e)));
+                        }
+                        acc[q] = a;
+                    }
+                }
+                for (int q = 0; q < n_q; q++) {
+                    float *o = out + (m * n_samples + s + q) * n_classes + k0;
+                    __m256 lo = _mm256_cvtepi32_ps(
+                        _mm256_cvtepi16_epi32(_mm256_castsi256_si128(acc[q])));
+                    __m256 hi = _mm256_cvtepi32_ps(
+                        _mm256_cvtepi16_epi32(_mm256_extracti128_si256(acc[q], 1)));
+                    __m256 first = _mm256_add_ps(_mm256_mul_ps(lo, sc), shift_lo);
+                    __m256 second = _mm256_add_ps(_mm256_mul_ps(hi, sc), shift_hi);
+                    if (whole) {
+                        _mm256_storeu_ps(o, first);
+                        _mm256_storeu_ps(o + 8, second);
+                    } else {
+                        _mm256_maskstore_ps(o, keep_lo, first);
+                        _mm256_maskstore_ps(o + 8, keep_hi, second);
+                    }
+                }
+            }
+        }
+    }
+}
+#endif
+
+static void logits_tables(const int8_t *W, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                          Py_ssize_t n_classes, Py_ssize_t stride, const uint8_t *codes,
+                          Py_ssize_t n_samples, const float *scale, const float *bias,
+                          int portable, uint16_t *nib, int16_t *T, const int8_t *zeros,
+                          float *out)
+{
+#if defined(SKD_X86)
+    if (!portable && has_madd()) {
+        logits_tables_avx2(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+                           bias, nib, T, zeros, out);
+        return;
+    }
+#endif
+    (void)portable;
+    logits_tables_portable(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale,
+                           bias, nib, T, zeros, out);
+}
+
 /* Codes a tile of logits_amx holds. */
 #define AMX_ROWS 16
 
@@ -2320,6 +2530,57 @@ static PyObject *py_logits_madd(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* logits_tables' call: the arguments of logits (W the padded rows), and
+ * optionally whether to force the portable loop. Codes of more than 255 ones
+ * (or more than 4 * TABLE_MAX_QUADS = 512 neurons: the offsets are uint16)
+ * take logits32. */
+static PyObject *py_logits_tables(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 0};
+    LogitsShape z;
+    int portable = 0;
+    if (parse_logits(args, &call, &z, 0, &portable) < 0) {
+        return call.n_args ? finish(&call, 0) : NULL;
+    }
+    Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
+    Py_ssize_t n4 = (n_neurons + 3) / 4, n_rows = n_samples * n_neurons;
+    Py_ssize_t table = n4 * 16 * TABLE_WIDTH * (Py_ssize_t)sizeof(int16_t);
+    Py_ssize_t offsets_bytes = (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t);
+    Py_ssize_t n_blocks = (n_samples + TABLE_SAMPLES - 1) / TABLE_SAMPLES;
+    Py_ssize_t nib_bytes = n_blocks * TABLE_SAMPLES * n4 * (Py_ssize_t)sizeof(uint16_t);
+    if (prepare(&call, 32 + table + offsets_bytes + nib_bytes + TABLE_WIDTH) < 0) {
+        return finish(&call, 0);
+    }
+    /* the table first, 32-byte aligned (aligned vector loads and stores) */
+    char *base = (char *)call.scratch;
+    int16_t *T = (int16_t *)(base + (32 - (uintptr_t)base % 32) % 32);
+    Py_ssize_t *offsets = (Py_ssize_t *)((char *)T + table), *counts = offsets + n_rows;
+    uint16_t *nib = (uint16_t *)(counts + n_samples);
+    const int8_t *zeros = (const int8_t *)(nib + n_blocks * TABLE_SAMPLES * n4); /* calloc'd */
+    const int8_t *W = call.args[0].view.buf;
+    const uint8_t *codes = call.args[1].view.buf;
+    const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
+    float *out = call.args[4].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    Py_ssize_t most = 0;
+    for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
+        Py_ssize_t n = 0;
+        for (Py_ssize_t j = 0; j < n_neurons; j++) {
+            n += codes[r * n_neurons + j] != 0;
+        }
+        most = n > most ? n : most;
+    }
+    if (most <= INT16_MAX / 128 && n4 <= TABLE_MAX_QUADS) {
+        logits_tables(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale,
+                      bias, portable, nib, T, zeros, out);
+    } else {
+        logits32(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale, bias,
+                 offsets, counts, out);
+    }
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
 static PyObject *py_amx(PyObject *self, PyObject *args)
 {
     return PyBool_FromLong(has_amx());
@@ -2721,6 +2982,10 @@ static PyMethodDef methods[] = {
      "logits_stream(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
      " out, portable=False): the logits of logits, each code's selected rows read whole (a few"
      " codes); portable forces the portable loop (for the tests)."},
+    {"logits_tables", py_logits_tables, METH_VARARGS,
+     "logits_tables(W, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
+     " out, portable=False): the logits of logits from tables of the subset sums of every quad"
+     " of neurons (a batch); portable forces the portable loop (for the tests)."},
     {"logits_dot", py_logits_dot, METH_VARARGS,
      "logits_dot(Wp, n_members, n_neurons, n_classes, stride, codes, n_samples, scale, bias,"
      " out): the logits of `logits` from int8 dot products (AVX-512 VNNI); Wp packed as"
@@ -2788,6 +3053,7 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "MADD", has_madd()) < 0 ||
                       PyModule_AddIntConstant(m, "STREAM", has_madd()) < 0 ||
+                      PyModule_AddIntConstant(m, "TABLE_MAX_NEURONS", 4 * TABLE_MAX_QUADS) < 0 ||
                       PyModule_AddIntConstant(m, "FRAME_PATH", frame_path()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0 ||

@@ -15,12 +15,14 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   :func:`shared_rows`;
 - :class:`Int8Layers`: gathers or BLAS, then scale and bias; ``logits``
   (the selected rows' sums, a block of classes at a time) or, on CPUs with
-  AVX2, ``logits_stream`` (the same sums, each selected row read whole) or,
-  from ``_DOT_MIN_ROWS`` codes on CPUs with
+  AVX2, ``logits_stream`` (the same sums, each selected row read whole) and
+  from ``_TABLES_MIN_ROWS`` codes ``logits_tables`` (tables of the subset
+  sums of each quad of neurons) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
   AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
   ``_AMX_MIN_ROWS`` codes where the CPU has AMX-INT8, ``logits_amx`` (the
   same dot products in tiles); on CPUs with AVX2 but no VNNI, from
-  ``_MADD_MIN_ROWS`` codes, ``logits_madd`` (the dot products from
+  ``_MADD_MIN_ROWS`` codes where the tables do not apply (more than
+  ``TABLE_MAX_NEURONS`` neurons), ``logits_madd`` (the dot products from
   ``vpmaddubsw`` and ``vpmaddwd``, a portable twin beside it);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
@@ -138,6 +140,17 @@ _AMX_MIN_ROWS = 4
 # 0.36 / 0.31 / 0.58, 8 codes 0.41 / 0.34 / 0.29, 128 codes 0.29 / 0.24 /
 # 0.23: the dot products from 8 codes.
 _MADD_MIN_ROWS = 8
+# Batches of this many codes and more on CPUs with AVX2 but no VNNI: the
+# logits from tables of subset sums (logits_tables: for each quad of neurons
+# and 16 classes, the 16 sums of its rows' subsets, in L1, then 48 additions
+# a code and 16 classes), a member at a time as the fused vote asks for
+# them; ms a code, tables / logits_madd, AMD EPYC, load 1.5: 8 codes 0.27 /
+# 0.28, 32 codes 0.13 / 0.25, 128 codes 0.096 / 0.25, 500 codes 0.09 / 0.25.
+# So logits_madd runs only where the tables do not apply (more than 512
+# neurons: the tables' offsets are uint16); where the CPU has VNNI, the dot
+# products keep their place (the tables unmeasured there).
+_TABLES_MIN_ROWS = 8
+_TABLES = bool(_ckernels is not None and _ckernels.STREAM)
 # Below the dot products' sizes, on CPUs with AVX2 (logits_stream's AVX2
 # loop): each selected row read whole (its whole row prefetched a few rows
 # ahead), not a block of classes of every row by turns, which waits on
@@ -653,6 +666,10 @@ class Int8Layers:
             dot = _ckernels.logits_amx if tiles else _ckernels.logits_dot
             dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride, codes, n_samples,
                 scale, bias, out)
+        elif (_TABLES and n_samples >= _TABLES_MIN_ROWS
+              and n_neurons <= _ckernels.TABLE_MAX_NEURONS):
+            _ckernels.logits_tables(self._padded[part], hi - lo, n_neurons, n_classes, stride,
+                                    codes, n_samples, scale, bias, out)
         elif _ckernels.MADD and n_samples >= _MADD_MIN_ROWS:
             _ckernels.logits_madd(self._quads()[part], hi - lo, n_neurons, n_classes, stride,
                                   codes, n_samples, scale, bias, out)
