@@ -5,7 +5,8 @@ pixels each, as ``bench_resources.py``'s ensemble; 1000 places, int8
 weights, codes of 96 ones), without a fit: the frame projection's loops
 (``project_one``: the portable loop, AVX2 gathers, AVX2 loads, scalar
 additions), the batch projection's (``project_many`` against the tiles,
-``project_tiles``) and the logits' (the row sums, ``logits``, against the
+``project_tiles``: its AVX2 twin where the CPU has AVX2 but not AVX-512,
+and its compiled loop) and the logits' (the row sums, ``logits``, against the
 selected rows read whole, ``logits_stream``, the tables of subset sums,
 ``logits_tables``, their portable loops, AVX2's dot products,
 ``logits_madd``, and AVX-512 VNNI's, ``logits_dot``, where the CPU has
@@ -95,15 +96,19 @@ def main():
             _ckernels.project_many(kernels._padded_transpose(x), len(x), N_PIXELS, lanes, c,
                                    n_groups, out)
 
-        def tiles(x=x, out=outputs[1]):
+        def tiles(x=x, out=outputs[1], portable=False):
             _ckernels.project_tiles(kernels._sample_tiles(x), len(x), N_PIXELS, steps, offsets,
-                                    n_groups, 0, n_groups, out)
+                                    n_groups, 0, n_groups, out, portable)
 
+        outputs.append(np.empty_like(outputs[0]))
         many()
         tiles()
-        rows += _rows("batch projection", n_rows, [("project_many", many),
-                                                   ("project_tiles", tiles)], outputs,
-                      max(5, args.repeats * 32 // n_rows))
+        tiles(out=outputs[2], portable=True)
+        rows += _rows("batch projection", n_rows, [
+            ("project_many", many), ("project_tiles", tiles),
+            ("project_tiles, compiled loop",
+             lambda x=x, out=outputs[2]: tiles(x, out, portable=True)),
+        ], outputs, max(5, args.repeats * 32 // n_rows))
     loads.append(os.getloadavg()[0])
 
     stride = layers._padded.shape[2]

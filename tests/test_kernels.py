@@ -171,6 +171,16 @@ def test_tile_projection_is_the_sparse_product(
         np.testing.assert_array_equal(part, expected[:, lo:hi])
     # the signs of zero sums too (assert_array_equal takes -0.0 for 0.0)
     np.testing.assert_array_equal(np.signbit(F), np.signbit(expected))
+    # the compiled loop, which the CPUs with AVX2 but not AVX-512 trade for
+    # its AVX2 twin (the default above): the same bits
+    steps, offsets = projection._tile_layout()
+    n_groups = projection.n_groups
+    compiled_loop = np.empty((n_samples, n_groups * _ckernels.LANES), np.float32)
+    with np.errstate(over="ignore"):
+        _ckernels.project_tiles(kernels._sample_tiles(X), n_samples, n_features, steps, offsets,
+                                n_groups, 0, n_groups, compiled_loop, True)
+    np.testing.assert_array_equal(compiled_loop[:, :total], expected)
+    np.testing.assert_array_equal(np.signbit(compiled_loop[:, :total]), np.signbit(expected))
 
 
 @needs_kernels

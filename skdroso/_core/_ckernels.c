@@ -342,6 +342,35 @@ static void project_many(const float *XT, Py_ssize_t n_samples, Py_ssize_t strid
  * `steps` are below n_features + 1 (the caller's layout). Groups g0 to g1 - 1
  * are computed, F[s, (g - g0) * LANES + l]; their partial sums wait in `part`
  * ((g1 - g0) * LANES * TILE_SAMPLES floats) from block to block. */
+/* F's rows s0.. of a tile from its partial sums `part` (width neurons x
+ * TILE_SAMPLES), 16 neurons at a time (their sums, 2 KB, stay in L1 while
+ * the samples' rows are written) */
+SKD_INLINE void tile_rows_out(const float *restrict part, Py_ssize_t n_samples, Py_ssize_t s0,
+                              Py_ssize_t width, float *restrict F)
+{
+    Py_ssize_t n = n_samples - s0 < TILE_SAMPLES ? n_samples - s0 : TILE_SAMPLES;
+    for (Py_ssize_t i0 = 0; i0 < width; i0 += 16) {
+        Py_ssize_t i1 = i0 + 16 < width ? i0 + 16 : width;
+        for (Py_ssize_t k = 0; k < n; k++) {
+            float *f = F + (s0 + k) * width;
+            for (Py_ssize_t i = i0; i < i1; i++) {
+                f[i] = part[i * TILE_SAMPLES + k];
+            }
+        }
+    }
+}
+
+/* The steps [lo, hi) of block b and group g, clamped: a damaged layout reads
+ * nothing outside `steps` */
+SKD_INLINE void tile_steps(const int64_t *offsets, Py_ssize_t b, Py_ssize_t n_groups,
+                           Py_ssize_t g, Py_ssize_t n_steps, Py_ssize_t *lo, Py_ssize_t *hi)
+{
+    Py_ssize_t a = offsets[b * n_groups + g], z = offsets[b * n_groups + g + 1];
+    a = a < 0 ? 0 : a < n_steps ? a : n_steps;
+    *lo = a;
+    *hi = z < a ? a : z < n_steps ? z : n_steps;
+}
+
 SKD_CLONES_512 SKD_NO_JAM
 static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssize_t n_features,
                           const uint16_t *restrict steps, Py_ssize_t n_steps,
@@ -354,10 +383,8 @@ static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssi
         const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
         for (Py_ssize_t b = 0; b < n_blocks; b++) {
             for (Py_ssize_t g = g0; g < g1; g++) {
-                /* clamped: a damaged layout reads nothing outside `steps` */
-                Py_ssize_t lo = offsets[b * n_groups + g], hi = offsets[b * n_groups + g + 1];
-                lo = lo < 0 ? 0 : lo < n_steps ? lo : n_steps;
-                hi = hi < lo ? lo : hi < n_steps ? hi : n_steps;
+                Py_ssize_t lo, hi;
+                tile_steps(offsets, b, n_groups, g, n_steps, &lo, &hi);
                 float acc[LANES][TILE_SAMPLES];
                 float *sums = part + (g - g0) * LANES * TILE_SAMPLES;
                 for (int l = 0; l < LANES; l++) {
@@ -381,19 +408,73 @@ static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssi
                 }
             }
         }
-        /* F's rows from the partial sums, 16 neurons at a time (their sums,
-         * 2 KB, stay in L1 while the samples' rows are written) */
-        Py_ssize_t n = n_samples - s0 < TILE_SAMPLES ? n_samples - s0 : TILE_SAMPLES;
-        for (Py_ssize_t i0 = 0; i0 < width; i0 += 16) {
-            Py_ssize_t i1 = i0 + 16 < width ? i0 + 16 : width;
-            for (Py_ssize_t k = 0; k < n; k++) {
-                float *f = F + (s0 + k) * width;
-                for (Py_ssize_t i = i0; i < i1; i++) {
-                    f[i] = part[i * TILE_SAMPLES + k];
+        tile_rows_out(part, n_samples, s0, width, F);
+    }
+}
+
+#if defined(SKD_X86)
+/* project_tiles with AVX2 intrinsics for CPUs with 16 vector registers: a
+ * group's sums are 8 lanes x 32 samples, 32 vectors, which the compiled loop
+ * above keeps in memory there (a load and a store beside each addition);
+ * here half the group's lanes at a time, 4 x 32 sums in 16 registers, each
+ * addition taking its pixels from L1. The same additions in the same order
+ * (each neuron's pixels of a block in their steps' order, blocks in order). */
+__attribute__((target("avx2")))
+static void project_tiles_avx2(const float *restrict XT, Py_ssize_t n_samples,
+                               Py_ssize_t n_features, const uint16_t *restrict steps,
+                               Py_ssize_t n_steps, const int64_t *restrict offsets,
+                               Py_ssize_t n_groups, Py_ssize_t g0, Py_ssize_t g1,
+                               Py_ssize_t n_blocks, float *restrict part, float *restrict F)
+{
+    enum { HALF = LANES / 2, VECTORS = TILE_SAMPLES / 8 };
+    Py_ssize_t width = (g1 - g0) * LANES, rows = n_features + 1;
+    for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += TILE_SAMPLES) {
+        const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
+        for (Py_ssize_t b = 0; b < n_blocks; b++) {
+            for (Py_ssize_t g = g0; g < g1; g++) {
+                Py_ssize_t lo, hi;
+                tile_steps(offsets, b, n_groups, g, n_steps, &lo, &hi);
+                for (int h = 0; h < LANES; h += HALF) {
+                    float *sums = part + ((g - g0) * LANES + h) * TILE_SAMPLES;
+                    __m256 acc[HALF][VECTORS];
+                    for (int l = 0; l < HALF; l++) {
+                        for (int v = 0; v < VECTORS; v++) {
+                            acc[l][v] = b ? _mm256_loadu_ps(sums + l * TILE_SAMPLES + 8 * v)
+                                          : _mm256_setzero_ps();
+                        }
+                    }
+                    for (Py_ssize_t t = lo; t < hi; t++) {
+                        uint64_t word; /* the half's 4 pixels */
+                        memcpy(&word, steps + t * LANES + h, sizeof word);
+                        for (int l = 0; l < HALF; l++) {
+                            const float *row = tile + (Py_ssize_t)(word >> (16 * l) & 0xffff)
+                                                          * TILE_SAMPLES;
+                            for (int v = 0; v < VECTORS; v++) {
+                                acc[l][v] = _mm256_add_ps(acc[l][v], _mm256_loadu_ps(row + 8 * v));
+                            }
+                        }
+                    }
+                    for (int l = 0; l < HALF; l++) {
+                        for (int v = 0; v < VECTORS; v++) {
+                            _mm256_storeu_ps(sums + l * TILE_SAMPLES + 8 * v, acc[l][v]);
+                        }
+                    }
                 }
             }
         }
+        tile_rows_out(part, n_samples, s0, width, F);
     }
+}
+#endif
+
+/* Whether project_tiles runs its AVX2 twin here: AVX2 without AVX-512 */
+static int tiles_avx2(void)
+{
+#if defined(SKD_X86)
+    return __builtin_cpu_supports("avx2") && !__builtin_cpu_supports("avx512f");
+#else
+    return 0;
+#endif
 }
 
 /* The layout of project_tiles from the lanes (indices ascending in each
@@ -2271,8 +2352,9 @@ static PyObject *py_project_tiles(PyObject *self, PyObject *args)
     Py_buffer *XT = &call.args[0].view, *steps = &call.args[1].view,
               *offsets = &call.args[2].view, *F = &call.args[3].view;
     Py_ssize_t n_samples, n_features, n_groups, g0, g1;
-    if (!PyArg_ParseTuple(args, "y*nny*y*nnnw*", XT, &n_samples, &n_features, steps, offsets,
-                          &n_groups, &g0, &g1, F)) {
+    int portable = 0;
+    if (!PyArg_ParseTuple(args, "y*nny*y*nnnw*|p", XT, &n_samples, &n_features, steps, offsets,
+                          &n_groups, &g0, &g1, F, &portable)) {
         return NULL;
     }
     if (n_features < 1 || !(0 <= g0 && g0 < g1 && g1 <= n_groups)) {
@@ -2292,8 +2374,16 @@ static PyObject *py_project_tiles(PyObject *self, PyObject *args)
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    project_tiles(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf, n_groups,
-                  g0, g1, n_blocks, call.scratch, F->buf);
+#if defined(SKD_X86)
+    if (!portable && tiles_avx2()) {
+        project_tiles_avx2(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf,
+                           n_groups, g0, g1, n_blocks, call.scratch, F->buf);
+    } else
+#endif
+    {
+        project_tiles(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf,
+                      n_groups, g0, g1, n_blocks, call.scratch, F->buf);
+    }
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -2969,9 +3059,10 @@ static PyMethodDef methods[] = {
      "project_many(XT, n_samples, n_features, lanes, c, n_groups, F): activations of a batch"
      " from its transposed pixels, rows padded to a multiple of SAMPLE_BLOCK samples."},
     {"project_tiles", py_project_tiles, METH_VARARGS,
-     "project_tiles(XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F): the"
-     " activations of project_many for the groups g0..g1-1 from tiles of TILE_SAMPLES samples,"
-     " PIXEL_BLOCK pixels a block, for ascending indices."},
+     "project_tiles(XT, n_samples, n_features, steps, offsets, n_groups, g0, g1, F,"
+     " portable=False): the activations of project_many for the groups g0..g1-1 from tiles of"
+     " TILE_SAMPLES samples, PIXEL_BLOCK pixels a block, for ascending indices; portable: the"
+     " compiled loop even where the AVX2 twin would run (for the tests)."},
     {"tile_layout", py_tile_layout, METH_VARARGS,
      "tile_layout(lanes, c, n_groups, n_neurons, n_features, offsets, steps): project_tiles'"
      " offsets (steps empty), then its steps, from the lanes of ascending indices."},
