@@ -513,14 +513,15 @@ def test_stream_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
 
 
 @needs_kernels
-@pytest.mark.parametrize("n_neurons", [1, 4, 5, 192, 510, 512, 513])  # quads, ragged, the limit
+@pytest.mark.parametrize("n_neurons", [1, 4, 5, 192, 193, 384, 510])  # quads, ragged, chunks
 @pytest.mark.parametrize("n_samples, n_classes", [(1, 1), (7, 16), (8, 17), (9, 1000), (21, 40)])
 def test_table_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
     # logits_tables' AVX2 loop (a quad's 16 subset sums of 16 classes built
-    # in registers, 8 codes' sums side by side, the rest one by one, masked
-    # stores in the last block of classes) and its portable twin against
-    # the exact sums, with the extreme weights; codes of up to 255 ones in
-    # int16, more (or more than 512 neurons) through the int32 row sums
+    # in registers, 8 codes' sums side by side, the rest one by one, chunks
+    # of 48 quads whose sums continue from the last chunk's, masked stores
+    # in the last block of classes) and its portable twin against the exact
+    # sums, with the extreme weights; codes of up to 255 ones in int16, more
+    # through the int32 row sums
     from skdroso._core import _ckernels
 
     rng = np.random.default_rng(n_neurons + 11 * n_samples + n_classes)
@@ -536,7 +537,6 @@ def test_table_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
     layers = Int8Layers(weights, scale, bias)
     stride = layers._padded.shape[2]
     raw = np.ascontiguousarray(codes).view(np.uint8)
-    assert _ckernels.TABLE_MAX_NEURONS == 512
     for portable in (True, False):
         if not portable and not _ckernels.STREAM:
             continue

@@ -998,14 +998,23 @@ static void logits_madd(const int8_t *Wp, Py_ssize_t n_members, Py_ssize_t n_neu
 #define TABLE_WIDTH 16
 #define TABLE_SAMPLES 8
 
-/* nib: the byte offset of each code's entry in each quad's table, (g * 16 +
- * nibble) * TABLE_WIDTH * 2, for member m of every sample, the samples in
- * blocks of TABLE_SAMPLES whose entries of a quad lie side by side: code s's
- * of quad g at ((s / TABLE_SAMPLES * n4 + g) * TABLE_SAMPLES + s %
- * TABLE_SAMPLES). uint16 (the AVX2 loop takes a quad's 8 offsets in two
- * 64-bit loads apart with shifts: 1.25 times faster than uint32 offsets, Zen
- * 3): the caller makes sure that n4 <= TABLE_MAX_QUADS. */
-#define TABLE_MAX_QUADS (65536 / (16 * TABLE_WIDTH * 2))
+/* Quads whose tables are built at a time (their tables, QUAD_CHUNK * 16 *
+ * TABLE_WIDTH int16, 24 KB, stay in L1 with room to spare); a code's sums
+ * over the quads of the next chunks continue from `partial`. The benchmark
+ * model's 48 quads are one chunk; chunks of 24 or 12 quads measured 1.3 and
+ * 1.5 times slower there (the partial sums stored and loaded between
+ * chunks). */
+#ifndef QUAD_CHUNK
+#define QUAD_CHUNK 48
+#endif
+
+/* nib: the byte offset of each code's entry in its quad's table within the
+ * quad's chunk, ((g % QUAD_CHUNK) * 16 + nibble) * TABLE_WIDTH * 2 (below
+ * 2^15), for member m of every sample, the samples in blocks of
+ * TABLE_SAMPLES whose entries of a quad lie side by side: code s's of quad
+ * g at ((s / TABLE_SAMPLES * n4 + g) * TABLE_SAMPLES + s % TABLE_SAMPLES).
+ * uint16: the AVX2 loop takes a quad's 8 offsets in two 64-bit loads apart
+ * with shifts, 1.25 times faster than uint32 offsets (Zen 3). */
 static void table_offsets(const uint8_t *codes, Py_ssize_t n_members, Py_ssize_t n_neurons,
                           Py_ssize_t n_samples, Py_ssize_t m, Py_ssize_t n4, uint16_t *nib)
 {
@@ -1017,7 +1026,8 @@ static void table_offsets(const uint8_t *codes, Py_ssize_t n_members, Py_ssize_t
             for (int i = 0; i < 4 && 4 * g + i < n_neurons; i++) {
                 b |= (unsigned)(code[4 * g + i] != 0) << i;
             }
-            block[g * TABLE_SAMPLES] = (uint16_t)((g * 16 + b) * TABLE_WIDTH * sizeof(int16_t));
+            block[g * TABLE_SAMPLES] =
+                (uint16_t)(((g % QUAD_CHUNK) * 16 + b) * TABLE_WIDTH * sizeof(int16_t));
         }
     }
 }
@@ -1039,35 +1049,45 @@ static void logits_tables_portable(const int8_t *W, Py_ssize_t n_members, Py_ssi
                                    int16_t *T, const int8_t *zeros, float *out)
 {
     Py_ssize_t n4 = (n_neurons + 3) / 4;
+    int16_t *partial = T + QUAD_CHUNK * 16 * TABLE_WIDTH; /* n_samples x TABLE_WIDTH */
     for (Py_ssize_t m = 0; m < n_members; m++) {
         const int8_t *Wm = W + m * n_neurons * stride;
         const float *bm = bias + m * n_classes;
         table_offsets(codes, n_members, n_neurons, n_samples, m, n4, nib);
         for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += TABLE_WIDTH) {
-            for (Py_ssize_t g = 0; g < n4; g++) {
-                int16_t *Tg = T + g * 16 * TABLE_WIDTH;
-                for (int t = 0; t < TABLE_WIDTH; t++) {
-                    Tg[t] = 0;
-                }
-                for (int b = 1; b < 16; b++) {
-                    int bit = TABLE_BIT[b];
-                    const int8_t *row = table_row(Wm, 4 * g + bit, n_neurons, stride, k0, zeros);
-                    const int16_t *low = Tg + (b ^ (1 << bit)) * TABLE_WIDTH;
+            memset(partial, 0, (size_t)(n_samples * TABLE_WIDTH) * sizeof *partial);
+            for (Py_ssize_t c0 = 0; c0 < n4; c0 += QUAD_CHUNK) {
+                Py_ssize_t c1 = c0 + QUAD_CHUNK < n4 ? c0 + QUAD_CHUNK : n4;
+                for (Py_ssize_t g = c0; g < c1; g++) {
+                    int16_t *Tg = T + (g - c0) * 16 * TABLE_WIDTH;
                     for (int t = 0; t < TABLE_WIDTH; t++) {
-                        Tg[b * TABLE_WIDTH + t] = (int16_t)(low[t] + row[t]);
+                        Tg[t] = 0;
+                    }
+                    for (int b = 1; b < 16; b++) {
+                        int bit = TABLE_BIT[b];
+                        const int8_t *row = table_row(Wm, 4 * g + bit, n_neurons, stride, k0,
+                                                      zeros);
+                        const int16_t *low = Tg + (b ^ (1 << bit)) * TABLE_WIDTH;
+                        for (int t = 0; t < TABLE_WIDTH; t++) {
+                            Tg[b * TABLE_WIDTH + t] = (int16_t)(low[t] + row[t]);
+                        }
+                    }
+                }
+                for (Py_ssize_t s = 0; s < n_samples; s++) {
+                    int16_t *acc = partial + s * TABLE_WIDTH;
+                    const uint16_t *ns =
+                        nib + s / TABLE_SAMPLES * n4 * TABLE_SAMPLES + s % TABLE_SAMPLES;
+                    for (Py_ssize_t g = c0; g < c1; g++) {
+                        const int16_t *entry = T + ns[g * TABLE_SAMPLES] / sizeof(int16_t);
+                        for (int t = 0; t < TABLE_WIDTH; t++) {
+                            acc[t] = (int16_t)(acc[t] + entry[t]);
+                        }
                     }
                 }
             }
             Py_ssize_t n_out = n_classes - k0 < TABLE_WIDTH ? n_classes - k0 : TABLE_WIDTH;
             for (Py_ssize_t s = 0; s < n_samples; s++) {
-                int16_t acc[TABLE_WIDTH] = {0};
-                const uint16_t *ns = nib + s / TABLE_SAMPLES * n4 * TABLE_SAMPLES + s % TABLE_SAMPLES;
-                for (Py_ssize_t g = 0; g < n4; g++) {
-                    const int16_t *entry = T + ns[g * TABLE_SAMPLES] / sizeof(int16_t);
-                    for (int t = 0; t < TABLE_WIDTH; t++) {
-                        acc[t] = (int16_t)(acc[t] + entry[t]);
-                    }
-                }
+                const int16_t *acc = partial + s * TABLE_WIDTH;
                 float *o = out + (m * n_samples + s) * n_classes + k0;
                 for (Py_ssize_t t = 0; t < n_out; t++) {
                     float scaled = (float)acc[t] * scale[m];
@@ -1090,81 +1110,88 @@ static void logits_tables_avx2(const int8_t *W, Py_ssize_t n_members, Py_ssize_t
 {
     Py_ssize_t n4 = (n_neurons + 3) / 4;
     const __m256i lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    __m256i *partial = (__m256i *)(T + QUAD_CHUNK * 16 * TABLE_WIDTH);
     for (Py_ssize_t m = 0; m < n_members; m++) {
         const int8_t *Wm = W + m * n_neurons * stride;
         const float *bm = bias + m * n_classes;
         const __m256 sc = _mm256_set1_ps(scale[m]);
         table_offsets(codes, n_members, n_neurons, n_samples, m, n4, nib);
         for (Py_ssize_t k0 = 0; k0 < n_classes; k0 += TABLE_WIDTH) {
-            for (Py_ssize_t g = 0; g < n4; g++) {
-                __m256i r[4], e[16];
-                for (int i = 0; i < 4; i++) {
-                    const int8_t *row = table_row(Wm, 4 * g + i, n_neurons, stride, k0, zeros);
-                    r[i] = _mm256_cvtepi8_epi16(_mm_loadu_si128((const __m128i *)row));
-                }
-                e[0] = _mm256_setzero_si256();
-                for (int b = 1; b < 16; b++) {
-                    int bit = TABLE_BIT[b];
-                    e[b] = b == (1 << bit) ? r[bit] : _mm256_add_epi16(e[b ^ (1 << bit)], r[bit]);
-                }
-                __m256i *Tg = (__m256i *)(T + g * 16 * TABLE_WIDTH);
-                for (int b = 0; b < 16; b++) {
-                    _mm256_store_si256(Tg + b, e[b]);
-                }
-            }
-            /* masked loads and stores for the last, partial block only (on Zen 3 a
-             * vmaskmovps store costs many plain stores' time) */
-            int n_out = n_classes - k0 < TABLE_WIDTH ? (int)(n_classes - k0) : TABLE_WIDTH;
-            int whole = n_out == TABLE_WIDTH;
-            __m256i keep_lo = _mm256_cmpgt_epi32(_mm256_set1_epi32(n_out), lanes);
-            __m256i keep_hi = _mm256_cmpgt_epi32(_mm256_set1_epi32(n_out - 8), lanes);
-            __m256 shift_lo = whole ? _mm256_loadu_ps(bm + k0) : _mm256_maskload_ps(bm + k0, keep_lo);
-            __m256 shift_hi = whole ? _mm256_loadu_ps(bm + k0 + 8)
-                                    : _mm256_maskload_ps(bm + k0 + 8, keep_hi);
-            Py_ssize_t s = 0;
-            __m256i acc[TABLE_SAMPLES];
-            for (; s < n_samples; s += TABLE_SAMPLES) {
-                int n_q = n_samples - s < TABLE_SAMPLES ? (int)(n_samples - s) : TABLE_SAMPLES;
-                const uint16_t *ns = nib + s * n4; /* the block's entries, quad by quad */
-                if (n_q == TABLE_SAMPLES) {
-                    for (int q = 0; q < TABLE_SAMPLES; q++) {
-                        acc[q] = _mm256_setzero_si256();
+            for (Py_ssize_t c0 = 0; c0 < n4; c0 += QUAD_CHUNK) {
+                Py_ssize_t c1 = c0 + QUAD_CHUNK < n4 ? c0 + QUAD_CHUNK : n4;
+                int first = c0 == 0, last = c1 == n4;
+                for (Py_ssize_t g = c0; g < c1; g++) {
+                    __m256i r[4], e[16];
+                    for (int i = 0; i < 4; i++) {
+                        const int8_t *row = table_row(Wm, 4 * g + i, n_neurons, stride, k0, zeros);
+                        r[i] = _mm256_cvtepi8_epi16(_mm_loadu_si128((const __m128i *)row));
                     }
-                    for (Py_ssize_t g = 0; g < n4; g++) {
-                        /* the 8 entries in two 64-bit loads, taken apart in registers */
-                        uint64_t words[2];
-                        memcpy(words, ns + g * TABLE_SAMPLES, sizeof words);
-                        for (int q = 0; q < TABLE_SAMPLES; q++) {
-                            size_t e = (size_t)(words[q / 4] >> (16 * (q % 4)) & 0xffff);
-                            const __m256i *entry = (const __m256i *)((const char *)T + e);
-                            acc[q] = _mm256_add_epi16(acc[q], _mm256_load_si256(entry));
-                        }
+                    e[0] = _mm256_setzero_si256();
+                    for (int b = 1; b < 16; b++) {
+                        int bit = TABLE_BIT[b];
+                        e[b] = b == (1 << bit) ? r[bit] : _mm256_add_epi16(e[b ^ (1 << bit)], r[bit]);
                     }
-                } else {
+                    __m256i *Tg = (__m256i *)(T + (g - c0) * 16 * TABLE_WIDTH);
+                    for (int b = 0; b < 16; b++) {
+                        _mm256_store_si256(Tg + b, e[b]);
+                    }
+                }
+                int n_out = n_classes - k0 < TABLE_WIDTH ? (int)(n_classes - k0) : TABLE_WIDTH;
+                int whole = n_out == TABLE_WIDTH;
+                __m256i keep_lo = _mm256_cmpgt_epi32(_mm256_set1_epi32(n_out), lanes);
+                __m256i keep_hi = _mm256_cmpgt_epi32(_mm256_set1_epi32(n_out - 8), lanes);
+                __m256 shift_lo = whole ? _mm256_loadu_ps(bm + k0) : _mm256_maskload_ps(bm + k0, keep_lo);
+                __m256 shift_hi = whole ? _mm256_loadu_ps(bm + k0 + 8)
+                                        : _mm256_maskload_ps(bm + k0 + 8, keep_hi);
+                __m256i acc[TABLE_SAMPLES];
+                for (Py_ssize_t s = 0; s < n_samples; s += TABLE_SAMPLES) {
+                    int n_q = n_samples - s < TABLE_SAMPLES ? (int)(n_samples - s) : TABLE_SAMPLES;
+                    const uint16_t *ns = nib + s * n4;
                     for (int q = 0; q < n_q; q++) {
-                        __m256i a = _mm256_setzero_si256();
-                        for (Py_ssize_t g = 0; g < n4; g++) {
-                            size_t e = ns[g * TABLE_SAMPLES + q];
-                            a = _mm256_add_epi16(a, _mm256_load_si256(
-                                                        (const __m256i *)((const char *)T + e)));
-                        }
-                        acc[q] = a;
+                        acc[q] = first ? _mm256_setzero_si256() : partial[s + q];
                     }
-                }
-                for (int q = 0; q < n_q; q++) {
-                    float *o = out + (m * n_samples + s + q) * n_classes + k0;
-                    __m256 lo = _mm256_cvtepi32_ps(
-                        _mm256_cvtepi16_epi32(_mm256_castsi256_si128(acc[q])));
-                    __m256 hi = _mm256_cvtepi32_ps(
-                        _mm256_cvtepi16_epi32(_mm256_extracti128_si256(acc[q], 1)));
-                    __m256 first = _mm256_add_ps(_mm256_mul_ps(lo, sc), shift_lo);
-                    __m256 second = _mm256_add_ps(_mm256_mul_ps(hi, sc), shift_hi);
-                    if (whole) {
-                        _mm256_storeu_ps(o, first);
-                        _mm256_storeu_ps(o + 8, second);
+                    if (n_q == TABLE_SAMPLES) {
+                        for (Py_ssize_t g = c0; g < c1; g++) {
+                            uint64_t words[2];
+                            memcpy(words, ns + g * TABLE_SAMPLES, sizeof words);
+                            for (int q = 0; q < TABLE_SAMPLES; q++) {
+                                size_t e = (size_t)(words[q / 4] >> (16 * (q % 4)) & 0xffff);
+                                const __m256i *entry = (const __m256i *)((const char *)T + e);
+                                acc[q] = _mm256_add_epi16(acc[q], _mm256_load_si256(entry));
+                            }
+                        }
                     } else {
-                        _mm256_maskstore_ps(o, keep_lo, first);
-                        _mm256_maskstore_ps(o + 8, keep_hi, second);
+                        for (int q = 0; q < n_q; q++) {
+                            __m256i a = acc[q];
+                            for (Py_ssize_t g = c0; g < c1; g++) {
+                                size_t e = ns[g * TABLE_SAMPLES + q];
+                                a = _mm256_add_epi16(a, _mm256_load_si256(
+                                                            (const __m256i *)((const char *)T + e)));
+                            }
+                            acc[q] = a;
+                        }
+                    }
+                    if (!last) {
+                        for (int q = 0; q < n_q; q++) {
+                            partial[s + q] = acc[q];
+                        }
+                        continue;
+                    }
+                    for (int q = 0; q < n_q; q++) {
+                        float *o = out + (m * n_samples + s + q) * n_classes + k0;
+                        __m256 lo = _mm256_cvtepi32_ps(
+                            _mm256_cvtepi16_epi32(_mm256_castsi256_si128(acc[q])));
+                        __m256 hi = _mm256_cvtepi32_ps(
+                            _mm256_cvtepi16_epi32(_mm256_extracti128_si256(acc[q], 1)));
+                        __m256 first_half = _mm256_add_ps(_mm256_mul_ps(lo, sc), shift_lo);
+                        __m256 second_half = _mm256_add_ps(_mm256_mul_ps(hi, sc), shift_hi);
+                        if (whole) {
+                            _mm256_storeu_ps(o, first_half);
+                            _mm256_storeu_ps(o + 8, second_half);
+                        } else {
+                            _mm256_maskstore_ps(o, keep_lo, first_half);
+                            _mm256_maskstore_ps(o + 8, keep_hi, second_half);
+                        }
                     }
                 }
             }
@@ -2622,7 +2649,6 @@ static PyObject *py_logits_madd(PyObject *self, PyObject *args)
 
 /* logits_tables' call: the arguments of logits (W the padded rows), and
  * optionally whether to force the portable loop. Codes of more than 255 ones
- * (or more than 4 * TABLE_MAX_QUADS = 512 neurons: the offsets are uint16)
  * take logits32. */
 static PyObject *py_logits_tables(PyObject *self, PyObject *args)
 {
@@ -2634,7 +2660,8 @@ static PyObject *py_logits_tables(PyObject *self, PyObject *args)
     }
     Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
     Py_ssize_t n4 = (n_neurons + 3) / 4, n_rows = n_samples * n_neurons;
-    Py_ssize_t table = n4 * 16 * TABLE_WIDTH * (Py_ssize_t)sizeof(int16_t);
+    Py_ssize_t table = (QUAD_CHUNK * 16 * TABLE_WIDTH + (n_samples + 1) * TABLE_WIDTH)
+                       * (Py_ssize_t)sizeof(int16_t);
     Py_ssize_t offsets_bytes = (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t);
     Py_ssize_t n_blocks = (n_samples + TABLE_SAMPLES - 1) / TABLE_SAMPLES;
     Py_ssize_t nib_bytes = n_blocks * TABLE_SAMPLES * n4 * (Py_ssize_t)sizeof(uint16_t);
@@ -2660,7 +2687,7 @@ static PyObject *py_logits_tables(PyObject *self, PyObject *args)
         }
         most = n > most ? n : most;
     }
-    if (most <= INT16_MAX / 128 && n4 <= TABLE_MAX_QUADS) {
+    if (most <= INT16_MAX / 128) {
         logits_tables(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale,
                       bias, portable, nib, T, zeros, out);
     } else {
@@ -3144,7 +3171,6 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "MADD", has_madd()) < 0 ||
                       PyModule_AddIntConstant(m, "STREAM", has_madd()) < 0 ||
-                      PyModule_AddIntConstant(m, "TABLE_MAX_NEURONS", 4 * TABLE_MAX_QUADS) < 0 ||
                       PyModule_AddIntConstant(m, "FRAME_PATH", frame_path()) < 0 ||
                       PyModule_AddIntConstant(m, "GROUP_BITS", GROUP_BITS) < 0 ||
                       PyModule_AddIntConstant(m, "AVX512_PRODUCT", binary_product_avx512_used()) < 0 ||

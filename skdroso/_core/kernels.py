@@ -20,10 +20,11 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   sums of each quad of neurons) or, from ``_DOT_MIN_ROWS`` codes on CPUs with
   AVX-512 VNNI, ``logits_dot`` (int8 dot products), and from
   ``_AMX_MIN_ROWS`` codes where the CPU has AMX-INT8, ``logits_amx`` (the
-  same dot products in tiles); on CPUs with AVX2 but no VNNI, from
-  ``_MADD_MIN_ROWS`` codes where the tables do not apply (more than
-  ``TABLE_MAX_NEURONS`` neurons), ``logits_madd`` (the dot products from
-  ``vpmaddubsw`` and ``vpmaddwd``, a portable twin beside it);
+  same dot products in tiles); ``logits_madd`` (the dot products from
+  ``vpmaddubsw`` and ``vpmaddwd``, a portable twin beside it), from
+  ``_MADD_MIN_ROWS`` codes on CPUs with AVX2 but no VNNI where the tables
+  are switched off (``_TABLES``; the tables beat it from 8 codes, so it
+  stays as the measured alternative);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
 - :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
@@ -146,9 +147,9 @@ _MADD_MIN_ROWS = 8
 # a code and 16 classes), a member at a time as the fused vote asks for
 # them; ms a code, tables / logits_madd, AMD EPYC, load 1.5: 8 codes 0.27 /
 # 0.28, 32 codes 0.13 / 0.25, 128 codes 0.096 / 0.25, 500 codes 0.09 / 0.25.
-# So logits_madd runs only where the tables do not apply (more than 512
-# neurons: the tables' offsets are uint16); where the CPU has VNNI, the dot
-# products keep their place (the tables unmeasured there).
+# So logits_madd runs only where _TABLES is switched off (benchmarks and
+# tests); where the CPU has VNNI, the dot products keep their place (the
+# tables unmeasured there).
 _TABLES_MIN_ROWS = 8
 _TABLES = bool(_ckernels is not None and _ckernels.STREAM)
 # Below the dot products' sizes, on CPUs with AVX2 (logits_stream's AVX2
@@ -666,8 +667,7 @@ class Int8Layers:
             dot = _ckernels.logits_amx if tiles else _ckernels.logits_dot
             dot(self._quads()[part], hi - lo, n_neurons, n_classes, stride, codes, n_samples,
                 scale, bias, out)
-        elif (_TABLES and n_samples >= _TABLES_MIN_ROWS
-              and n_neurons <= _ckernels.TABLE_MAX_NEURONS):
+        elif _TABLES and n_samples >= _TABLES_MIN_ROWS:
             _ckernels.logits_tables(self._padded[part], hi - lo, n_neurons, n_classes, stride,
                                     codes, n_samples, scale, bias, out)
         elif _ckernels.MADD and n_samples >= _MADD_MIN_ROWS:
