@@ -467,15 +467,13 @@ static void project_tiles_avx2(const float *restrict XT, Py_ssize_t n_samples,
 }
 #endif
 
+#if defined(SKD_X86)
 /* Whether project_tiles runs its AVX2 twin here: AVX2 without AVX-512 */
 static int tiles_avx2(void)
 {
-#if defined(SKD_X86)
     return __builtin_cpu_supports("avx2") && !__builtin_cpu_supports("avx512f");
-#else
-    return 0;
-#endif
 }
+#endif
 
 /* The layout of project_tiles from the lanes (indices ascending in each
  * neuron): with `steps` NULL, offsets[b * n_groups + g + 1] - offsets[b *
