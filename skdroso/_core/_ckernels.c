@@ -2261,11 +2261,16 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     int chosen = product_loop(loop);
     Py_ssize_t code_bytes = code_scratch_bytes(chosen, n_rows, n_bits);
     Py_ssize_t table_bytes = TABLE_GROUPS * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
-    if (prepare(&call, code_bytes + table_bytes) < 0) {
+    /* the scratch from a 64-byte boundary (the allocator gives 16): every table
+     * row then starts a cache line, and no vector load of the lookups straddles
+     * two lines (on the AMD EPYC of docs/results.rst, split loads made the
+     * AVX2 products about 1.3 times slower) */
+    if (prepare(&call, code_bytes + table_bytes + 64) < 0) {
         return finish(&call, 0);
     }
-    void *codes = call.scratch;
-    float *tables = (float *)((char *)call.scratch + code_bytes);
+    char *aligned = (char *)call.scratch + (64 - (uintptr_t)call.scratch % 64);
+    void *codes = aligned;
+    float *tables = (float *)(aligned + code_bytes);
     Py_BEGIN_ALLOW_THREADS
     binary_product(B->buf, n_rows, n_bits, D->buf, has_scale ? scale->buf : NULL, n_out,
                    has_bias ? bias->buf : NULL, accumulate, chosen, codes, tables,
