@@ -1464,7 +1464,9 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
  * shifted out of 64-bit words of its packed codes (rows_B: the rows padded
  * with zeros to `stride` bytes, a multiple of 8, and to whole blocks of
  * AVX2_ROWS rows). On the AMD EPYC (Zen 3) of docs/results.rst, the plain
- * stores halved the time; chunks of 32 groups (32 KB of tables) measured
+ * stores halved the time; whole blocks inside the columns run with their
+ * sums in registers and a word's 16 groups unrolled (avx2_block_sums, about
+ * 0.95 times the time of the general block's); chunks of 32 groups (32 KB of tables) measured
  * 0.85 times the gradient's time of chunks of 16 (64 the same as 32, 8
  * slower); 32 columns a table row on 2 or 3 rows, the nibbles read as
  * offsets (the other loops' layout) measured the same or slower, alternating
@@ -1472,6 +1474,76 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 #if AVX2_GROUP_CHUNK % 16 != 0
 #error "the AVX2 loop reads the nibbles of 16 groups a word: chunks of whole words"
 #endif
+/* acc[s] += the table rows of the next `n` groups (tables from T) of row s,
+ * whose nibbles word[s] holds (shifted out), the groups in order */
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_word_sums(uint64_t *word, const char *T, Py_ssize_t n, __m256 acc[AVX2_ROWS][AVX2_VECTORS])
+{
+    for (Py_ssize_t g = 0; g < n; g++) {
+        for (int s = 0; s < AVX2_ROWS; s++) {
+            const float *row = (const float *)(T + (word[s] & 15) * AVX2_ROW_BYTES);
+            word[s] >>= 4;
+            for (int u = 0; u < AVX2_VECTORS; u++) {
+                acc[s][u] = _mm256_add_ps(acc[s][u], _mm256_loadu_ps(row + 8 * u));
+            }
+        }
+        T += GROUP_VALUES * AVX2_ROW_BYTES;
+    }
+}
+
+/* One block of the AVX2 loop (below): rows q AVX2_ROWS + s (s < `rows`) of
+ * `out` at z, columns c0.. (`full`: all AVX2_COLUMNS inside, else `lanes`),
+ * continued over the `n_chunk` groups of one chunk, whose tables start at
+ * `base` and whose nibbles start at `codes` (the rows `stride` bytes apart).
+ * Inlined twice: for whole blocks inside the columns (constants, so that the
+ * sums stay in registers and the words' 16 groups unroll) and for the rest. */
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_block_sums(const uint8_t *codes, Py_ssize_t stride, Py_ssize_t n_chunk, const char *base,
+                Py_ssize_t rows, int full, const __m256i *lanes, int first, int last,
+                int accumulate, int has_bias, const __m256 *b, Py_ssize_t n_out, float *z)
+{
+    const __m256 zero = _mm256_setzero_ps();
+    __m256 acc[AVX2_ROWS][AVX2_VECTORS];
+    for (int s = 0; s < AVX2_ROWS; s++) {
+        for (int u = 0; u < AVX2_VECTORS; u++) {
+            const float *zu = z + s * n_out + 8 * u;
+            acc[s][u] = (first && !accumulate) || s >= rows ? zero
+                        : full ? _mm256_loadu_ps(zu)
+                               : _mm256_maskload_ps(zu, lanes[u]);
+            if (first && accumulate && s < rows) { /* from 0 + out */
+                acc[s][u] = _mm256_add_ps(zero, acc[s][u]);
+            }
+        }
+    }
+    /* the nibbles of 16 groups in a 64-bit word of each row, shifted out */
+    const char *T = base;
+    for (Py_ssize_t w0 = 0; w0 < n_chunk; w0 += 16) {
+        uint64_t word[AVX2_ROWS];
+        for (int s = 0; s < AVX2_ROWS; s++) {
+            memcpy(&word[s], codes + s * stride + w0 / 2, sizeof(uint64_t));
+        }
+        /* a whole word's 16 groups (a constant count, unrolled), or the last ones */
+        Py_ssize_t n_word = n_chunk - w0 >= 16 ? 16 : n_chunk - w0;
+        if (n_word == 16) {
+            avx2_word_sums(word, T, 16, acc);
+        } else {
+            avx2_word_sums(word, T, n_word, acc);
+        }
+        T += 16 * GROUP_VALUES * AVX2_ROW_BYTES;
+    }
+    for (int s = 0; s < rows; s++) {
+        for (int u = 0; u < AVX2_VECTORS; u++) {
+            __m256 sum = last && has_bias ? _mm256_add_ps(acc[s][u], b[u]) : acc[s][u];
+            /* masked stores only at the last columns (slow on AMD's cores) */
+            if (full) {
+                _mm256_storeu_ps(z + s * n_out + 8 * u, sum);
+            } else {
+                _mm256_maskstore_ps(z + s * n_out + 8 * u, lanes[u], sum);
+            }
+        }
+    }
+}
+
 __attribute__((target("avx2")))
 static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssize_t n_rows,
                                 Py_ssize_t n_groups, const float *D, const float *row_scale,
@@ -1526,51 +1598,14 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
             for (Py_ssize_t q = 0; q < n_blocks; q++) {
                 Py_ssize_t rows = n_rows - q * AVX2_ROWS < AVX2_ROWS ? n_rows - q * AVX2_ROWS
                                                                      : AVX2_ROWS;
-                float *z = out + q * AVX2_ROWS * n_out + c0;
-                __m256 acc[AVX2_ROWS][AVX2_VECTORS];
-                for (int s = 0; s < AVX2_ROWS; s++) {
-                    for (int u = 0; u < AVX2_VECTORS; u++) {
-                        const float *zu = z + s * n_out + 8 * u;
-                        acc[s][u] = (first && !accumulate) || s >= rows ? zero
-                                    : full ? _mm256_loadu_ps(zu)
-                                           : _mm256_maskload_ps(zu, lanes[u]);
-                        if (first && accumulate && s < rows) { /* from 0 + out */
-                            acc[s][u] = _mm256_add_ps(zero, acc[s][u]);
-                        }
-                    }
-                }
-                /* the nibbles of 16 groups in a 64-bit word of each row, shifted out */
                 const uint8_t *codes = rows_B + q * AVX2_ROWS * stride + g0 / 2;
-                for (Py_ssize_t w0 = g0; w0 < g1; w0 += 16) {
-                    uint64_t word[AVX2_ROWS];
-                    for (int s = 0; s < AVX2_ROWS; s++) {
-                        memcpy(&word[s], codes + s * stride + (w0 - g0) / 2, sizeof(uint64_t));
-                    }
-                    Py_ssize_t w1 = w0 + 16 < g1 ? w0 + 16 : g1;
-                    const char *T = base + (w0 - g0) * GROUP_VALUES * AVX2_ROW_BYTES;
-                    for (Py_ssize_t g = w0; g < w1; g++) {
-                        for (int s = 0; s < AVX2_ROWS; s++) {
-                            const float *row =
-                                (const float *)(T + (word[s] & 15) * AVX2_ROW_BYTES);
-                            word[s] >>= 4;
-                            for (int u = 0; u < AVX2_VECTORS; u++) {
-                                acc[s][u] = _mm256_add_ps(acc[s][u], _mm256_loadu_ps(row + 8 * u));
-                            }
-                        }
-                        T += GROUP_VALUES * AVX2_ROW_BYTES;
-                    }
-                }
-                for (int s = 0; s < rows; s++) {
-                    for (int u = 0; u < AVX2_VECTORS; u++) {
-                        __m256 sum = last && bias != NULL ? _mm256_add_ps(acc[s][u], b[u])
-                                                          : acc[s][u];
-                        /* masked stores only at the last columns (slow on AMD's cores) */
-                        if (full) {
-                            _mm256_storeu_ps(z + s * n_out + 8 * u, sum);
-                        } else {
-                            _mm256_maskstore_ps(z + s * n_out + 8 * u, lanes[u], sum);
-                        }
-                    }
+                float *z = out + q * AVX2_ROWS * n_out + c0;
+                if (full && rows == AVX2_ROWS) { /* the sums in registers */
+                    avx2_block_sums(codes, stride, g1 - g0, base, AVX2_ROWS, 1, lanes, first,
+                                    last, accumulate, bias != NULL, b, n_out, z);
+                } else {
+                    avx2_block_sums(codes, stride, g1 - g0, base, rows, full, lanes, first, last,
+                                    accumulate, bias != NULL, b, n_out, z);
                 }
             }
         }
