@@ -961,6 +961,37 @@ def test_binary_product_follows_its_definition(n_rows, n_bits, n_out, kind):
     )
 
 
+@needs_kernels
+@pytest.mark.parametrize(
+    "n_rows, n_bits, n_out",
+    # the trainer's shapes, scaled down: whole blocks of rows inside whole
+    # column chunks (the AVX2 loop's specialised path) beside partial ones;
+    # 192 bits: chunks of 32 and 16 groups, whole words; 1000 bits: 250
+    # groups, the last chunk ending inside a word
+    [(64, 192, 48), (66, 192, 40), (48, 1000, 32), (47, 1000, 35)],
+)
+def test_binary_product_loops_agree_on_the_trainers_shapes(n_rows, n_bits, n_out):
+    rng = np.random.default_rng(n_rows + n_bits + n_out)
+    B, D = _binary_case(rng, n_rows, n_bits, n_out, "random")
+    packed = pack_codes(B)
+    bias = rng.standard_normal(n_out).astype(np.float32)
+    scale = rng.uniform(0, 1, n_bits).astype(np.float32)
+    partial = rng.standard_normal((n_rows, n_out)).astype(np.float32)
+    cases = [
+        (bias, None, None, numpy_reference(binary_product, packed, n_bits, D, bias)),
+        (None, scale, None,
+         numpy_reference(binary_product, packed, n_bits, D * scale[:, None], None)),
+        (bias, None, partial, numpy_reference(
+            lambda: binary_product(packed, n_bits, D, bias, out=partial.copy()))),
+    ]
+    for b, s, p, expected in cases:
+        for loop in ["best"] + _product_loops():
+            result = _binary_product_compiled(
+                packed, n_bits, D, b, None if p is None else p.copy(), s, loop
+            )
+            np.testing.assert_array_equal(_bits(result), _bits(expected))
+
+
 def test_binary_product_of_integers_is_exact():
     # integer-valued rows: every partial sum is an exact float32 integer
     rng = np.random.default_rng(3)
