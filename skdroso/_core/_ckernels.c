@@ -1451,6 +1451,9 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 #ifndef AVX2_ROWS /* rows whose sums the AVX2 loop advances side by side */
 #define AVX2_ROWS 4
 #endif
+#ifndef AVX2_PREFETCH /* groups ahead whose rows of D the AVX2 loop's tables prefetch */
+#define AVX2_PREFETCH 16
+#endif
 #define AVX2_COLUMNS (8 * AVX2_VECTORS)
 #define AVX2_ROW_BYTES ((uint32_t)(AVX2_COLUMNS * sizeof(float)))
 /* the groups whose tables the scratch of binary_product holds */
@@ -1466,7 +1469,10 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
  * AVX2_ROWS rows). On the AMD EPYC (Zen 3) of docs/results.rst, the plain
  * stores halved the time; whole blocks inside the columns run with their
  * sums in registers and a word's 16 groups unrolled (avx2_block_sums, about
- * 0.95 times the time of the general block's); chunks of 32 groups (32 KB of tables) measured
+ * 0.9 times the time of the general block's); prefetching the rows of D 16
+ * groups ahead made the gradient's tables (D = the 4 MB of probabilities,
+ * read 16 columns at a time) about 0.8 times as slow as before, as fast as
+ * with D in cache; chunks of 32 groups (32 KB of tables) measured
  * 0.85 times the gradient's time of chunks of 16 (64 the same as 32, 8
  * slower); 32 columns a table row on 2 or 3 rows, the nibbles read as
  * offsets (the other loops' layout) measured the same or slower, alternating
@@ -1571,6 +1577,16 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
             int first = g0 == 0, last = g1 == n_groups;
             for (Py_ssize_t g = g0; g < g1; g++) {
                 float *T = tables + (g - g0) * GROUP_VALUES * AVX2_COLUMNS;
+                /* the rows of D of the group AVX2_PREFETCH groups ahead, asked for
+                 * now: they lie n_out floats apart, and waited on otherwise */
+                Py_ssize_t ahead = (g + AVX2_PREFETCH) * GROUP_BITS;
+                if (full && ahead + GROUP_BITS <= n_bits) {
+                    for (int t = 0; t < GROUP_BITS; t++) {
+                        const char *d = (const char *)(D + (ahead + t) * n_out + c0);
+                        _mm_prefetch(d, _MM_HINT_T0);
+                        _mm_prefetch(d + AVX2_ROW_BYTES - sizeof(float), _MM_HINT_T0);
+                    }
+                }
                 for (int u = 0; u < AVX2_VECTORS; u++) {
                     _mm256_storeu_ps(T + 8 * u, zero);
                 }
