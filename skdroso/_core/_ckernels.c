@@ -1965,6 +1965,9 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 #ifndef AVX2_ROWS /* rows whose sums the AVX2 loop advances side by side */
 #define AVX2_ROWS 4
 #endif
+#ifndef AVX2_PREFETCH /* groups ahead whose rows of D the AVX2 loop's tables prefetch */
+#define AVX2_PREFETCH 16
+#endif
 #define AVX2_COLUMNS (8 * AVX2_VECTORS)
 #define AVX2_ROW_BYTES ((uint32_t)(AVX2_COLUMNS * sizeof(float)))
 /* the groups whose tables the scratch of binary_product holds */
@@ -1978,7 +1981,12 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
  * shifted out of 64-bit words of its packed codes (rows_B: the rows padded
  * with zeros to `stride` bytes, a multiple of 8, and to whole blocks of
  * AVX2_ROWS rows). On the AMD EPYC (Zen 3) of docs/results.rst, the plain
- * stores halved the time; chunks of 32 groups (32 KB of tables) measured
+ * stores halved the time; whole blocks inside the columns run with their
+ * sums in registers and a word's 16 groups unrolled (avx2_block_sums, about
+ * 0.9 times the time of the general block's); prefetching the rows of D 16
+ * groups ahead made the gradient's tables (D = the 4 MB of probabilities,
+ * read 16 columns at a time) about 0.8 times as slow as before, as fast as
+ * with D in cache; chunks of 32 groups (32 KB of tables) measured
  * 0.85 times the gradient's time of chunks of 16 (64 the same as 32, 8
  * slower); 32 columns a table row on 2 or 3 rows, the nibbles read as
  * offsets (the other loops' layout) measured the same or slower, alternating
@@ -1986,6 +1994,76 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 #if AVX2_GROUP_CHUNK % 16 != 0
 #error "the AVX2 loop reads the nibbles of 16 groups a word: chunks of whole words"
 #endif
+/* acc[s] += the table rows of the next `n` groups (tables from T) of row s,
+ * whose nibbles word[s] holds (shifted out), the groups in order */
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_word_sums(uint64_t *word, const char *T, Py_ssize_t n, __m256 acc[AVX2_ROWS][AVX2_VECTORS])
+{
+    for (Py_ssize_t g = 0; g < n; g++) {
+        for (int s = 0; s < AVX2_ROWS; s++) {
+            const float *row = (const float *)(T + (word[s] & 15) * AVX2_ROW_BYTES);
+            word[s] >>= 4;
+            for (int u = 0; u < AVX2_VECTORS; u++) {
+                acc[s][u] = _mm256_add_ps(acc[s][u], _mm256_loadu_ps(row + 8 * u));
+            }
+        }
+        T += GROUP_VALUES * AVX2_ROW_BYTES;
+    }
+}
+
+/* One block of the AVX2 loop (below): rows q AVX2_ROWS + s (s < `rows`) of
+ * `out` at z, columns c0.. (`full`: all AVX2_COLUMNS inside, else `lanes`),
+ * continued over the `n_chunk` groups of one chunk, whose tables start at
+ * `base` and whose nibbles start at `codes` (the rows `stride` bytes apart).
+ * Inlined twice: for whole blocks inside the columns (constants, so that the
+ * sums stay in registers and the words' 16 groups unroll) and for the rest. */
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_block_sums(const uint8_t *codes, Py_ssize_t stride, Py_ssize_t n_chunk, const char *base,
+                Py_ssize_t rows, int full, const __m256i *lanes, int first, int last,
+                int accumulate, int has_bias, const __m256 *b, Py_ssize_t n_out, float *z)
+{
+    const __m256 zero = _mm256_setzero_ps();
+    __m256 acc[AVX2_ROWS][AVX2_VECTORS];
+    for (int s = 0; s < AVX2_ROWS; s++) {
+        for (int u = 0; u < AVX2_VECTORS; u++) {
+            const float *zu = z + s * n_out + 8 * u;
+            acc[s][u] = (first && !accumulate) || s >= rows ? zero
+                        : full ? _mm256_loadu_ps(zu)
+                               : _mm256_maskload_ps(zu, lanes[u]);
+            if (first && accumulate && s < rows) { /* from 0 + out */
+                acc[s][u] = _mm256_add_ps(zero, acc[s][u]);
+            }
+        }
+    }
+    /* the nibbles of 16 groups in a 64-bit word of each row, shifted out */
+    const char *T = base;
+    for (Py_ssize_t w0 = 0; w0 < n_chunk; w0 += 16) {
+        uint64_t word[AVX2_ROWS];
+        for (int s = 0; s < AVX2_ROWS; s++) {
+            memcpy(&word[s], codes + s * stride + w0 / 2, sizeof(uint64_t));
+        }
+        /* a whole word's 16 groups (a constant count, unrolled), or the last ones */
+        Py_ssize_t n_word = n_chunk - w0 >= 16 ? 16 : n_chunk - w0;
+        if (n_word == 16) {
+            avx2_word_sums(word, T, 16, acc);
+        } else {
+            avx2_word_sums(word, T, n_word, acc);
+        }
+        T += 16 * GROUP_VALUES * AVX2_ROW_BYTES;
+    }
+    for (int s = 0; s < rows; s++) {
+        for (int u = 0; u < AVX2_VECTORS; u++) {
+            __m256 sum = last && has_bias ? _mm256_add_ps(acc[s][u], b[u]) : acc[s][u];
+            /* masked stores only at the last columns (slow on AMD's cores) */
+            if (full) {
+                _mm256_storeu_ps(z + s * n_out + 8 * u, sum);
+            } else {
+                _mm256_maskstore_ps(z + s * n_out + 8 * u, lanes[u], sum);
+            }
+        }
+    }
+}
+
 __attribute__((target("avx2")))
 static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssize_t n_rows,
                                 Py_ssize_t n_groups, const float *D, const float *row_scale,
@@ -2013,6 +2091,16 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
             int first = g0 == 0, last = g1 == n_groups;
             for (Py_ssize_t g = g0; g < g1; g++) {
                 float *T = tables + (g - g0) * GROUP_VALUES * AVX2_COLUMNS;
+                /* the rows of D of the group AVX2_PREFETCH groups ahead, asked for
+                 * now: they lie n_out floats apart, and waited on otherwise */
+                Py_ssize_t ahead = (g + AVX2_PREFETCH) * GROUP_BITS;
+                if (full && ahead + GROUP_BITS <= n_bits) {
+                    for (int t = 0; t < GROUP_BITS; t++) {
+                        const char *d = (const char *)(D + (ahead + t) * n_out + c0);
+                        _mm_prefetch(d, _MM_HINT_T0);
+                        _mm_prefetch(d + AVX2_ROW_BYTES - sizeof(float), _MM_HINT_T0);
+                    }
+                }
                 for (int u = 0; u < AVX2_VECTORS; u++) {
                     _mm256_storeu_ps(T + 8 * u, zero);
                 }
@@ -2040,51 +2128,14 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
             for (Py_ssize_t q = 0; q < n_blocks; q++) {
                 Py_ssize_t rows = n_rows - q * AVX2_ROWS < AVX2_ROWS ? n_rows - q * AVX2_ROWS
                                                                      : AVX2_ROWS;
-                float *z = out + q * AVX2_ROWS * n_out + c0;
-                __m256 acc[AVX2_ROWS][AVX2_VECTORS];
-                for (int s = 0; s < AVX2_ROWS; s++) {
-                    for (int u = 0; u < AVX2_VECTORS; u++) {
-                        const float *zu = z + s * n_out + 8 * u;
-                        acc[s][u] = (first && !accumulate) || s >= rows ? zero
-                                    : full ? _mm256_loadu_ps(zu)
-                                           : _mm256_maskload_ps(zu, lanes[u]);
-                        if (first && accumulate && s < rows) { /* from 0 + out */
-                            acc[s][u] = _mm256_add_ps(zero, acc[s][u]);
-                        }
-                    }
-                }
-                /* the nibbles of 16 groups in a 64-bit word of each row, shifted out */
                 const uint8_t *codes = rows_B + q * AVX2_ROWS * stride + g0 / 2;
-                for (Py_ssize_t w0 = g0; w0 < g1; w0 += 16) {
-                    uint64_t word[AVX2_ROWS];
-                    for (int s = 0; s < AVX2_ROWS; s++) {
-                        memcpy(&word[s], codes + s * stride + (w0 - g0) / 2, sizeof(uint64_t));
-                    }
-                    Py_ssize_t w1 = w0 + 16 < g1 ? w0 + 16 : g1;
-                    const char *T = base + (w0 - g0) * GROUP_VALUES * AVX2_ROW_BYTES;
-                    for (Py_ssize_t g = w0; g < w1; g++) {
-                        for (int s = 0; s < AVX2_ROWS; s++) {
-                            const float *row =
-                                (const float *)(T + (word[s] & 15) * AVX2_ROW_BYTES);
-                            word[s] >>= 4;
-                            for (int u = 0; u < AVX2_VECTORS; u++) {
-                                acc[s][u] = _mm256_add_ps(acc[s][u], _mm256_loadu_ps(row + 8 * u));
-                            }
-                        }
-                        T += GROUP_VALUES * AVX2_ROW_BYTES;
-                    }
-                }
-                for (int s = 0; s < rows; s++) {
-                    for (int u = 0; u < AVX2_VECTORS; u++) {
-                        __m256 sum = last && bias != NULL ? _mm256_add_ps(acc[s][u], b[u])
-                                                          : acc[s][u];
-                        /* masked stores only at the last columns (slow on AMD's cores) */
-                        if (full) {
-                            _mm256_storeu_ps(z + s * n_out + 8 * u, sum);
-                        } else {
-                            _mm256_maskstore_ps(z + s * n_out + 8 * u, lanes[u], sum);
-                        }
-                    }
+                float *z = out + q * AVX2_ROWS * n_out + c0;
+                if (full && rows == AVX2_ROWS) { /* the sums in registers */
+                    avx2_block_sums(codes, stride, g1 - g0, base, AVX2_ROWS, 1, lanes, first,
+                                    last, accumulate, bias != NULL, b, n_out, z);
+                } else {
+                    avx2_block_sums(codes, stride, g1 - g0, base, rows, full, lanes, first, last,
+                                    accumulate, bias != NULL, b, n_out, z);
                 }
             }
         }
@@ -2884,11 +2935,16 @@ static PyObject *py_binary_product(PyObject *self, PyObject *args)
     int chosen = product_loop(loop);
     Py_ssize_t code_bytes = code_scratch_bytes(chosen, n_rows, n_bits);
     Py_ssize_t table_bytes = TABLE_GROUPS * GROUP_VALUES * LANES16 * (Py_ssize_t)sizeof(float);
-    if (prepare(&call, code_bytes + table_bytes) < 0) {
+    /* the scratch from a 64-byte boundary (the allocator gives 16): every table
+     * row then starts a cache line, and no vector load of the lookups straddles
+     * two lines (on the AMD EPYC of docs/results.rst, split loads made the
+     * AVX2 products about 1.3 times slower) */
+    if (prepare(&call, code_bytes + table_bytes + 64) < 0) {
         return finish(&call, 0);
     }
-    void *codes = call.scratch;
-    float *tables = (float *)((char *)call.scratch + code_bytes);
+    char *aligned = (char *)call.scratch + (64 - (uintptr_t)call.scratch % 64);
+    void *codes = aligned;
+    float *tables = (float *)(aligned + code_bytes);
     Py_BEGIN_ALLOW_THREADS
     binary_product(B->buf, n_rows, n_bits, D->buf, has_scale ? scale->buf : NULL, n_out,
                    has_bias ? bias->buf : NULL, accumulate, chosen, codes, tables,
