@@ -1,6 +1,7 @@
 """VotingDrosoEnsemble: many DrosoNets trained in parallel, combined by the range vote."""
 
 import warnings
+from contextlib import nullcontext
 from numbers import Integral, Real
 
 import joblib
@@ -607,11 +608,14 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         if len(chunks) == 1:
             # one chunk, even one frame, can still share two cores (n_jobs allowing)
             return self._vote_rows(X, n_threads=effective_n_jobs(self.n_jobs))
-        self._stack()  # built once here, not by every thread
+        stack = self._stack()  # built once here, not by every thread
         # the work releases the GIL: threads share the chunks, each BLAS call
         # on one thread so that threads and BLAS do not oversubscribe the cores
-        # (one_blas_thread, not threadpool_limits: predicts may overlap in threads)
-        with one_blas_thread():
+        # (one_blas_thread, not threadpool_limits: predicts may overlap in
+        # threads). A stack of compiled int8 members calls no BLAS: no limit,
+        # whose setting and restoring cost 4 to 6 ms a call (threadpoolctl).
+        blas_free = stack is not None and getattr(stack, "blas_free", False)
+        with nullcontext() if blas_free else one_blas_thread():
             n_workers = min(effective_n_jobs(self.n_jobs), len(chunks))
             parts = Parallel(n_jobs=n_workers, prefer="threads")(
                 delayed(self._vote_rows)(X[rows]) for rows in chunks

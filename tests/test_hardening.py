@@ -140,7 +140,12 @@ def _blas_threads():
 def test_3_overlapping_predicts_leave_the_blas_threads_as_they_were(route):
     """A enters, B enters, A leaves, B leaves: the order that broke threadpool_limits."""
     X, y, query = route
-    first, second = small_ensemble().fit(X, y), small_ensemble().fit(X, y)
+    # FlyNet members: float layers, whose scores multiply through BLAS
+    # (compiled int8 members call no BLAS and set no limit: the next test)
+    flynet = FlyNetClassifier(max_iter=2)
+    first = small_ensemble(estimator=flynet).fit(X, y)
+    second = small_ensemble(estimator=flynet).fit(X, y)
+    assert not first._stack().blas_free
     batch = np.tile(query, (4, 1))  # 160 rows: two chunks, the multi-chunk path
     expected = second.predict(batch)
     before = _blas_threads()
@@ -183,6 +188,33 @@ def test_3_overlapping_predicts_leave_the_blas_threads_as_they_were(route):
     assert set(seen["first"]) == set(seen["second"]) == {1}
     np.testing.assert_array_equal(results["first"], expected)
     np.testing.assert_array_equal(results["second"], expected)
+
+
+def test_3_predicts_of_blas_free_members_set_no_blas_limit(route, monkeypatch):
+    # compiled int8 members (the kernels: no BLAS call) skip the limit, whose
+    # setting and restoring cost milliseconds a predict; the numpy
+    # references multiply through BLAS and keep it, with the same answers
+    import skdroso._ensemble as ensemble_module
+
+    X, y, query = route
+    batch = np.tile(query, (4, 1))  # 160 rows: two chunks, the multi-chunk path
+    model = small_ensemble(n_jobs=2).fit(X, y)
+    limits = []
+    limit = ensemble_module.one_blas_thread
+
+    def counted():
+        limits.append(1)
+        return limit()
+
+    monkeypatch.setattr(ensemble_module, "one_blas_thread", counted)
+    expected = model.predict(batch)
+    if kernels.compiled():
+        assert model._stack().blas_free and limits == []
+    with kernels.backend("numpy"):
+        reference = small_ensemble(n_jobs=2).fit(X, y)
+        np.testing.assert_array_equal(reference.predict(batch), expected)
+        assert not reference._stack().blas_free
+    assert limits == [1]
 
 
 # --- 5. fitted state: on fit, and on load -------------------------------------------

@@ -99,6 +99,10 @@ class FlyStack:
     compiled : bool
         Whether the compiled kernels run the projection (chosen by
         :mod:`skdroso._core.kernels` when the stack is built).
+    blas_free : bool
+        Whether the stack's scores make no BLAS call: the compiled
+        projection and compiled int8 layers (float layers and the numpy
+        references multiply through BLAS).
     """
 
     def __init__(self, indices, n_features, n_active, weights, scale, bias):
@@ -107,6 +111,7 @@ class FlyStack:
         self.n_members, self.n_neurons, self.n_classes = weights.shape
         self.n_active = n_active
         self._layers = None if scale is None else Int8Layers(weights, scale, bias)
+        self.blas_free = self.compiled and self._layers is not None and self._layers.compiled
         self.weights = weights if scale is None else self._layers.weights
         self.scale = scale
         self.bias = bias
@@ -314,6 +319,11 @@ class FlyStacks:
     def compiled(self):
         """Whether every group runs the compiled kernels."""
         return all(stack.compiled for _, stack in self.groups)
+
+    @property
+    def blas_free(self):
+        """Whether no group's scores make a BLAS call (see :class:`FlyStack`)."""
+        return all(stack.blas_free for _, stack in self.groups)
 
     def proba(self, X, n_threads=1):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes), float32.
