@@ -290,6 +290,26 @@ def test_compiled_top_k_is_the_reference_and_the_rule(seed, shape, values, k_fra
 
 
 @needs_kernels
+@pytest.mark.parametrize("row, k", [
+    ([2.0, 2.0, 1.0, 1.0, 0.0], 2),  # the k largest tie among themselves
+    ([3.0, 1.0, 1.0, 1.0, 0.5], 1),  # one key above the rest: the first bit decides
+    ([1.0, 1.0 + 2**-23, 1.0, 1.0 + 2**-22, 1.0], 2),  # the last bits decide
+    ([1.0, 1.0, 1.0, 1.0 + 2**-23, 1.0], 3),  # no exact k: ties at the k-th, in index order
+])
+def test_top_k_stopping_when_exactly_k_keys_reach_the_threshold(row, k):
+    # the portable loop stops once exactly k keys are at or above the
+    # threshold: the same ones as the full search over every bit
+    from skdroso._core import _ckernels
+
+    F = np.tile(np.array(row, np.float32), (2, 1))
+    O = np.empty(F.shape, np.uint8)
+    _ckernels.top_k(F, 2, F.shape[1], k, O, True)
+    np.testing.assert_array_equal(O.view(bool), numpy_reference(top_k, F, k))
+    order = sorted(range(len(row)), key=lambda j: -row[j])
+    assert set(np.flatnonzero(O[0])) == set(order[:k])
+
+
+@needs_kernels
 def test_lane_projection_memory_is_two_bytes_per_connection():
     parts = fly_projection_indices(2048, 192, 0.1, list(range(64)))
     lanes = Projection(list(parts), 2048)

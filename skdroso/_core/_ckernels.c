@@ -1495,8 +1495,10 @@ SKD_INLINE uint32_t float_key(float v)
  * vectorises (a quickselect's unpredictable branches made it slower than
  * numpy's partition: 64 rows of 192, 96 ones: quickselect 0.14 ms, numpy 0.043,
  * this 0.034 with every bit; with AVX-512 masks, top_k_row_avx512, 0.025
- * against 0.035 a query of 64 rows, paired at load 1.5). `keys` holds n
- * uint32 of scratch; `portable` keeps the portable loop (for the tests). */
+ * against 0.035 a query of 64 rows, paired at load 1.5). The portable loop
+ * stops as soon as exactly k keys reach the threshold (about half the bits
+ * for the benchmark's activations). `keys` holds n uint32 of scratch;
+ * `portable` keeps the portable loop (for the tests). */
 #if defined(SKD_X86)
 /* One row of top_k after its keys, with AVX-512 compare masks: each bit
  * step's count is 16 keys a compare and a popcount (the portable loop's
@@ -1577,6 +1579,13 @@ static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k,
                 count += (uint32_t)(keys[j] >= candidate);
             }
             threshold = (Py_ssize_t)count >= k ? candidate : threshold;
+            if ((Py_ssize_t)count == k) {
+                /* exactly k keys >= threshold: they are the k largest, the k-th
+                 * largest and every key equal to it among them, so the lower
+                 * bits change nothing below (the ones above the threshold, then
+                 * the `missing` keys equal to it: all of them) */
+                break;
+            }
         }
         Py_ssize_t above = 0;
         for (Py_ssize_t j = 0; j < n; j++) {
