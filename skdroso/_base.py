@@ -113,18 +113,30 @@ def check_place_targets(y):
     return classes, y_index
 
 
-def chunk_slices(n_rows, row_bytes, max_rows=None):
+def chunk_slices(n_rows, row_bytes, max_rows=None, even=False, multiple_of=1):
     """Slices of at most ``working_memory`` MiB worth of rows (at least one row each).
 
     The bound is scikit-learn's ``working_memory`` setting (see
     :func:`sklearn.config_context`), so users can cap the temporary memory of a
     prediction with ``sklearn.config_context(working_memory=64)``; ``max_rows``
-    caps the rows of a slice further.
+    caps the rows of a slice further. With ``even``, as many slices as those
+    bounds ask for, of sizes that differ by one at most (129 rows of at most
+    128: 65 and 64, not 128 and 1), so that threads sharing them finish
+    together; ``multiple_of`` (with ``even``) then rounds the count up to a
+    multiple of it where it is smaller than the count, rows permitting (300
+    rows of at most 128 for two threads: four slices of 75, not three of
+    100; for eight threads, three slices still).
     """
     budget = get_config()["working_memory"] * 2**20
     step = max(1, int(budget // max(1, row_bytes)))
     if max_rows is not None:
         step = min(step, max_rows)
+    if even and n_rows > 0:
+        n_slices = -(-n_rows // step)
+        multiple = min(multiple_of, n_slices)  # more threads than slices: one each
+        n_slices = min(n_rows, -(-n_slices // multiple) * multiple)
+        bounds = [i * n_rows // n_slices for i in range(n_slices + 1)]
+        return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
     # plain slices: gen_batches validates its parameters, 0.1 ms per call
     return [slice(start, min(start + step, n_rows)) for start in range(0, n_rows, step)]
 

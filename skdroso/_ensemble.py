@@ -45,7 +45,13 @@ from ._progress import Progress
 from ._utils.docstrings import fill_doc
 
 _SEED_MAX = np.iinfo(np.int32).max
-_CHUNK_ROWS = 128
+# Rows of a chunk of a prediction at most (threads share the chunks, of even
+# sizes, as many as a multiple of the threads). 256 on the AMD EPYC (Zen 3,
+# 2 cores, the 64 x 1000 benchmark model, n_jobs=2, paired at rest): 1000
+# rows 0.219 ms a frame against 0.234 with 128 (the tables of the logits
+# and each call's overhead spread over more rows), 300 rows 0.25 against
+# 0.29 to 0.31; the earlier 128 was measured on a Xeon before the tables.
+_CHUNK_ROWS = 256
 # Members of fewer pixels x places than this are fitted in the calling thread:
 # 16 members of 111 places x 2048 pixels took 0.35 s there, 3.7 s with two
 # worker processes (their start-up) and 0.63 s with two threads; from about
@@ -327,10 +333,11 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
     ``vote_range=None``, whose vote has no neighbours.
 
     ``n_jobs`` also shares a prediction among threads: queries go in
-    chunks of 128, each chunk's results bit-identical to predicting its
-    queries one by one; with ``n_jobs`` of 2 or more, a call of up to 128
-    queries is split in two halves of its rows, and a single frame of a large
-    ensemble in two halves of its members, on two threads (the same bits).
+    chunks of at most 256 (of even sizes, as many as a multiple of the
+    threads), each chunk's results bit-identical to predicting its queries
+    one by one; with ``n_jobs`` of 2 or more, a call of up to 256 queries is
+    split in two halves of its rows, and a single frame of a large ensemble
+    in two halves of its members, on two threads (the same bits).
 
     References
     ----------
@@ -604,10 +611,12 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         # the vote of a chunk (member scores and temporaries) fits in working_memory;
         # chunks of a few hundred queries also keep it near the cache and give
         # threads work to share
-        chunks = list(chunk_slices(len(X), self._vote_row_bytes(), max_rows=_CHUNK_ROWS))
+        n_jobs = effective_n_jobs(self.n_jobs)
+        chunks = chunk_slices(len(X), self._vote_row_bytes(), max_rows=_CHUNK_ROWS, even=True,
+                              multiple_of=n_jobs)
         if len(chunks) == 1:
             # one chunk, even one frame, can still share two cores (n_jobs allowing)
-            return self._vote_rows(X, n_threads=effective_n_jobs(self.n_jobs))
+            return self._vote_rows(X, n_threads=n_jobs)
         stack = self._stack()  # built once here, not by every thread
         # the work releases the GIL: threads share the chunks, each BLAS call
         # on one thread so that threads and BLAS do not oversubscribe the cores
@@ -616,7 +625,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         # whose setting and restoring cost 4 to 6 ms a call (threadpoolctl).
         blas_free = stack is not None and getattr(stack, "blas_free", False)
         with nullcontext() if blas_free else one_blas_thread():
-            n_workers = min(effective_n_jobs(self.n_jobs), len(chunks))
+            n_workers = min(n_jobs, len(chunks))
             parts = Parallel(n_jobs=n_workers, prefer="threads")(
                 delayed(self._vote_rows)(X[rows]) for rows in chunks
             )

@@ -3,6 +3,8 @@
 import joblib
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import GridSearchCV
 from sklearn.pipeline import make_pipeline
@@ -276,6 +278,27 @@ def test_threaded_chunked_prediction_equals_one_by_one(route):
     for i in (0, 255, 256, 599):
         np.testing.assert_array_equal(ensemble.decision_function(many[i : i + 1])[0], together[i])
     np.testing.assert_array_equal(ensemble.decision_function(many), together)
+
+
+@given(n_rows=st.integers(0, 2000), step=st.integers(1, 300), threads=st.integers(1, 5))
+def test_even_chunks_cover_the_rows_in_order_and_differ_by_one_at_most(n_rows, step, threads):
+    # the ensemble's chunks of a prediction, shared by threads: as many as the
+    # bounds ask for (rounded up to a multiple of the threads where they are
+    # fewer, rows permitting), contiguous, within the bound, of sizes within
+    # one
+    from skdroso._base import chunk_slices
+
+    plain = chunk_slices(n_rows, 1, max_rows=step)
+    assert len(chunk_slices(n_rows, 1, max_rows=step, even=True)) == len(plain)
+    even = chunk_slices(n_rows, 1, max_rows=step, even=True, multiple_of=threads)
+    multiple = min(threads, len(plain)) or 1
+    expected = min(n_rows, -(-len(plain) // multiple) * multiple)
+    assert len(plain) == -(-n_rows // step) and len(even) == expected
+    assert [s.start for s in even[1:]] == [s.stop for s in even[:-1]]
+    sizes = [s.stop - s.start for s in even]
+    if n_rows:
+        assert even[0].start == 0 and even[-1].stop == n_rows
+        assert max(sizes) <= step and max(sizes) - min(sizes) <= 1 and min(sizes) >= 1
 
 
 def test_grid_search_with_traversal_split_and_scorer_picks_the_better_setting(route):

@@ -146,7 +146,7 @@ def test_3_overlapping_predicts_leave_the_blas_threads_as_they_were(route):
     first = small_ensemble(estimator=flynet).fit(X, y)
     second = small_ensemble(estimator=flynet).fit(X, y)
     assert not first._stack().blas_free
-    batch = np.tile(query, (4, 1))  # 160 rows: two chunks, the multi-chunk path
+    batch = np.tile(query, (8, 1))  # 320 rows: two chunks, the multi-chunk path
     expected = second.predict(batch)
     before = _blas_threads()
     if not before or max(before) < 2:
@@ -197,7 +197,7 @@ def test_3_predicts_of_blas_free_members_set_no_blas_limit(route, monkeypatch):
     import skdroso._ensemble as ensemble_module
 
     X, y, query = route
-    batch = np.tile(query, (4, 1))  # 160 rows: two chunks, the multi-chunk path
+    batch = np.tile(query, (8, 1))  # 320 rows: two chunks, the multi-chunk path
     model = small_ensemble(n_jobs=2).fit(X, y)
     limits = []
     limit = ensemble_module.one_blas_thread
