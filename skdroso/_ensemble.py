@@ -623,8 +623,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         # (one_blas_thread, not threadpool_limits: predicts may overlap in
         # threads). A stack of compiled int8 members calls no BLAS: no limit,
         # whose setting and restoring cost 4 to 6 ms a call (threadpoolctl).
-        blas_free = stack is not None and getattr(stack, "blas_free", False)
-        with nullcontext() if blas_free else one_blas_thread():
+        with nullcontext() if stack is not None and stack.blas_free else one_blas_thread():
             n_workers = min(n_jobs, len(chunks))
             parts = Parallel(n_jobs=n_workers, prefer="threads")(
                 delayed(self._vote_rows)(X[rows]) for rows in chunks

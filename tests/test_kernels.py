@@ -499,6 +499,26 @@ def test_madd_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
         np.testing.assert_array_equal(out, expected)
 
 
+def _check_int16_rows_kernel(kernel, weights, codes, rng):
+    # a kernel over the padded rows (logits_stream, logits_tables): its AVX2
+    # loop where the CPU has AVX2, and its portable twin, against the exact
+    # integer sums scaled and shifted as numpy does
+    from skdroso._core import _ckernels
+
+    n_members, n_neurons, n_classes = weights.shape
+    scale = rng.uniform(1e-4, 1, n_members).astype(np.float32)
+    bias = rng.standard_normal((n_members, n_classes)).astype(np.float32)
+    sums = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
+    expected = sums.astype(np.float32) * scale[:, None, None] + bias[:, None, :]
+    layers = Int8Layers(weights, scale, bias)
+    raw = np.ascontiguousarray(codes).view(np.uint8)
+    for portable in (True, False) if _ckernels.STREAM else (True,):
+        out = np.full(expected.shape, np.nan, np.float32)
+        kernel(layers._padded, n_members, n_neurons, n_classes, layers._padded.shape[2], raw,
+               len(codes), scale, bias, out, portable)
+        np.testing.assert_array_equal(out, expected)
+
+
 @needs_kernels
 @pytest.mark.parametrize("n_neurons", [1, 7, 8, 9, 192, 255, 256])  # blocks of 8 rows, ragged
 @pytest.mark.parametrize("n_samples, n_classes", [(1, 1), (1, 1000), (2, 33), (3, 64), (5, 65)])
@@ -516,20 +536,7 @@ def test_stream_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
     codes = rng.random((n_samples, 4, n_neurons)) < 0.7
     codes[:, 1:3] = True
     codes[:, 3] = False
-    scale = rng.uniform(1e-4, 1, 4).astype(np.float32)
-    bias = rng.standard_normal((4, n_classes)).astype(np.float32)
-    sums = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
-    expected = sums.astype(np.float32) * scale[:, None, None] + bias[:, None, :]
-    layers = Int8Layers(weights, scale, bias)
-    stride = layers._padded.shape[2]
-    raw = np.ascontiguousarray(codes).view(np.uint8)
-    for portable in (True, False):
-        if not portable and not _ckernels.STREAM:
-            continue
-        out = np.full(expected.shape, np.nan, np.float32)
-        _ckernels.logits_stream(layers._padded, 4, n_neurons, n_classes, stride, raw, n_samples,
-                                scale, bias, out, portable)
-        np.testing.assert_array_equal(out, expected)
+    _check_int16_rows_kernel(_ckernels.logits_stream, weights, codes, rng)
 
 
 @needs_kernels
@@ -550,20 +557,7 @@ def test_table_loops_give_the_row_sums_bits(n_neurons, n_samples, n_classes):
     codes = rng.random((n_samples, 3, n_neurons)) < 0.4
     codes[:, 1, :255] = True
     codes[-1, 2] = n_neurons > 255  # past int16's 255 ones where there are neurons for it
-    scale = rng.uniform(1e-4, 1, 3).astype(np.float32)
-    bias = rng.standard_normal((3, n_classes)).astype(np.float32)
-    sums = np.einsum("smj,mjk->msk", codes.astype(np.int64), weights.astype(np.int64))
-    expected = sums.astype(np.float32) * scale[:, None, None] + bias[:, None, :]
-    layers = Int8Layers(weights, scale, bias)
-    stride = layers._padded.shape[2]
-    raw = np.ascontiguousarray(codes).view(np.uint8)
-    for portable in (True, False):
-        if not portable and not _ckernels.STREAM:
-            continue
-        out = np.full(expected.shape, np.nan, np.float32)
-        _ckernels.logits_tables(layers._padded, 3, n_neurons, n_classes, stride, raw, n_samples,
-                                scale, bias, out, portable)
-        np.testing.assert_array_equal(out, expected)
+    _check_int16_rows_kernel(_ckernels.logits_tables, weights, codes, rng)
 
 
 @needs_kernels

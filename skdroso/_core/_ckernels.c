@@ -2505,6 +2505,23 @@ static PyObject *py_tile_layout(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* Whether int16 sums of the rows that n_codes codes (of n_neurons bytes)
+ * select are exact: no sum can leave [-32768, 32767] with at most 255 rows
+ * of int8 weights a code (255 * -128 = -32640; 257 rows of -128 would
+ * wrap). */
+static int fits_int16(const uint8_t *codes, Py_ssize_t n_codes, Py_ssize_t n_neurons)
+{
+    Py_ssize_t most = 0;
+    for (Py_ssize_t r = 0; r < n_codes; r++) {
+        Py_ssize_t n = 0;
+        for (Py_ssize_t j = 0; j < n_neurons; j++) {
+            n += codes[r * n_neurons + j] != 0;
+        }
+        most = n > most ? n : most;
+    }
+    return most <= INT16_MAX / 128;
+}
+
 /* The sizes of a logits call. */
 typedef struct {
     Py_ssize_t n_members, n_neurons, n_classes, stride, n_samples;
@@ -2558,18 +2575,8 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     }
     Py_ssize_t *offsets = call.scratch, *counts = offsets + n_rows;
     Py_BEGIN_ALLOW_THREADS
-    /* int16 is exact while no sum can leave [-32768, 32767]: at most 255 rows
-     * (255 * -128 = -32640; 257 rows of -128 would wrap) */
     const uint8_t *c = codes->buf;
-    Py_ssize_t most = 0;
-    for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
-        Py_ssize_t n = 0;
-        for (Py_ssize_t j = 0; j < n_neurons; j++) {
-            n += c[r * n_neurons + j] != 0;
-        }
-        most = n > most ? n : most;
-    }
-    if (most <= INT16_MAX / 128) {
+    if (fits_int16(c, n_samples * n_members, n_neurons)) {
         logits16(W->buf, n_members, n_neurons, z.n_classes, z.stride, c, n_samples, scale->buf,
                  bias->buf, offsets, counts, out->buf);
     } else {
@@ -2580,9 +2587,13 @@ static PyObject *py_logits(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-/* logits_stream's call: the arguments of logits, and optionally whether to
- * force the portable loop. Codes of more than 255 ones take logits32. */
-static PyObject *py_logits_stream(PyObject *self, PyObject *args)
+/* The int16 row kernels' calls (logits_stream, logits_tables): the
+ * arguments of logits (W the padded rows), and optionally whether to force
+ * the portable loop. Codes of more than 255 ones take logits32, whose
+ * offsets and counts lead the scratch; the kernel's own scratch follows. */
+enum { INT16_STREAM, INT16_TABLES };
+
+static PyObject *run_int16_logits(PyObject *args, int kind)
 {
     Call call = {.n_args = 0};
     LogitsShape z;
@@ -2591,41 +2602,58 @@ static PyObject *py_logits_stream(PyObject *self, PyObject *args)
         return call.n_args ? finish(&call, 0) : NULL;
     }
     Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
-    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
     Py_ssize_t n_rows = n_samples * n_neurons;
-    Py_ssize_t bytes = (n_pointers + n_members + 1 + n_rows + n_samples) * (Py_ssize_t)sizeof(void *)
-                       + 3 * z.stride;
-    if (prepare(&call, bytes) < 0) {
+    Py_ssize_t fallback = (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t);
+    /* logits_stream: row pointers, members' starts, int16 sums, a zero row */
+    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
+    Py_ssize_t stream = (n_pointers + n_members + 1) * (Py_ssize_t)sizeof(void *) + 3 * z.stride;
+    /* logits_tables: a chunk's tables (32-byte aligned) and the codes' partial
+     * sums, the entries' offsets, a zero row */
+    Py_ssize_t n4 = (n_neurons + 3) / 4;
+    Py_ssize_t n_blocks = (n_samples + TABLE_SAMPLES - 1) / TABLE_SAMPLES;
+    Py_ssize_t table = (QUAD_CHUNK * 16 * TABLE_WIDTH + (n_samples + 1) * TABLE_WIDTH)
+                       * (Py_ssize_t)sizeof(int16_t);
+    Py_ssize_t n_entries = n_blocks * TABLE_SAMPLES * n4;
+    Py_ssize_t tables = 32 + table + n_entries * (Py_ssize_t)sizeof(uint16_t) + TABLE_WIDTH;
+    if (prepare(&call, fallback + (kind == INT16_STREAM ? stream : tables)) < 0) {
         return finish(&call, 0);
     }
-    const int8_t **rows = call.scratch;
-    Py_ssize_t *starts = (Py_ssize_t *)(rows + n_pointers), *offsets = starts + n_members + 1;
-    Py_ssize_t *counts = offsets + n_rows;
-    int16_t *acc = (int16_t *)(counts + n_samples);
-    int8_t *zeros = (int8_t *)(acc + z.stride);
+    Py_ssize_t *offsets = call.scratch, *counts = offsets + n_rows;
+    char *own = (char *)(counts + n_samples); /* calloc'd: the zero rows are zeros */
     const int8_t *W = call.args[0].view.buf;
     const uint8_t *codes = call.args[1].view.buf;
     const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
     float *out = call.args[4].view.buf;
     Py_BEGIN_ALLOW_THREADS
-    memset(zeros, 0, (size_t)z.stride);
-    Py_ssize_t most = 0;
-    for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
-        Py_ssize_t n = 0;
-        for (Py_ssize_t j = 0; j < n_neurons; j++) {
-            n += codes[r * n_neurons + j] != 0;
-        }
-        most = n > most ? n : most;
-    }
-    if (most <= INT16_MAX / 128) {
+    if (!fits_int16(codes, n_samples * n_members, n_neurons)) {
+        logits32(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale, bias,
+                 offsets, counts, out);
+    } else if (kind == INT16_STREAM) {
+        const int8_t **rows = (const int8_t **)own;
+        Py_ssize_t *starts = (Py_ssize_t *)(rows + n_pointers);
+        int16_t *acc = (int16_t *)(starts + n_members + 1);
+        const int8_t *zeros = (const int8_t *)(acc + z.stride);
         logits_stream(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale,
                       bias, portable, rows, starts, acc, zeros, out);
     } else {
-        logits32(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale, bias,
-                 offsets, counts, out);
+        int16_t *T = (int16_t *)(own + (32 - (uintptr_t)own % 32) % 32);
+        uint16_t *nib = (uint16_t *)((char *)T + table);
+        const int8_t *zeros = (const int8_t *)(nib + n_entries);
+        logits_tables(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale,
+                      bias, portable, nib, T, zeros, out);
     }
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
+}
+
+static PyObject *py_logits_stream(PyObject *self, PyObject *args)
+{
+    return run_int16_logits(args, INT16_STREAM);
+}
+
+static PyObject *py_logits_tables(PyObject *self, PyObject *args)
+{
+    return run_int16_logits(args, INT16_TABLES);
 }
 
 /* Parse the arguments of logits_dot and run it, or with `tiles` logits_amx
@@ -2705,56 +2733,6 @@ static PyObject *py_logits_madd(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-/* logits_tables' call: the arguments of logits (W the padded rows), and
- * optionally whether to force the portable loop. Codes of more than 255 ones
- * take logits32. */
-static PyObject *py_logits_tables(PyObject *self, PyObject *args)
-{
-    Call call = {.n_args = 0};
-    LogitsShape z;
-    int portable = 0;
-    if (parse_logits(args, &call, &z, 0, &portable) < 0) {
-        return call.n_args ? finish(&call, 0) : NULL;
-    }
-    Py_ssize_t n_members = z.n_members, n_neurons = z.n_neurons, n_samples = z.n_samples;
-    Py_ssize_t n4 = (n_neurons + 3) / 4, n_rows = n_samples * n_neurons;
-    Py_ssize_t table = (QUAD_CHUNK * 16 * TABLE_WIDTH + (n_samples + 1) * TABLE_WIDTH)
-                       * (Py_ssize_t)sizeof(int16_t);
-    Py_ssize_t offsets_bytes = (n_rows + n_samples) * (Py_ssize_t)sizeof(Py_ssize_t);
-    Py_ssize_t n_blocks = (n_samples + TABLE_SAMPLES - 1) / TABLE_SAMPLES;
-    Py_ssize_t nib_bytes = n_blocks * TABLE_SAMPLES * n4 * (Py_ssize_t)sizeof(uint16_t);
-    if (prepare(&call, 32 + table + offsets_bytes + nib_bytes + TABLE_WIDTH) < 0) {
-        return finish(&call, 0);
-    }
-    /* the table first, 32-byte aligned (aligned vector loads and stores) */
-    char *base = (char *)call.scratch;
-    int16_t *T = (int16_t *)(base + (32 - (uintptr_t)base % 32) % 32);
-    Py_ssize_t *offsets = (Py_ssize_t *)((char *)T + table), *counts = offsets + n_rows;
-    uint16_t *nib = (uint16_t *)(counts + n_samples);
-    const int8_t *zeros = (const int8_t *)(nib + n_blocks * TABLE_SAMPLES * n4); /* calloc'd */
-    const int8_t *W = call.args[0].view.buf;
-    const uint8_t *codes = call.args[1].view.buf;
-    const float *scale = call.args[2].view.buf, *bias = call.args[3].view.buf;
-    float *out = call.args[4].view.buf;
-    Py_BEGIN_ALLOW_THREADS
-    Py_ssize_t most = 0;
-    for (Py_ssize_t r = 0; r < n_samples * n_members; r++) {
-        Py_ssize_t n = 0;
-        for (Py_ssize_t j = 0; j < n_neurons; j++) {
-            n += codes[r * n_neurons + j] != 0;
-        }
-        most = n > most ? n : most;
-    }
-    if (most <= INT16_MAX / 128) {
-        logits_tables(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale,
-                      bias, portable, nib, T, zeros, out);
-    } else {
-        logits32(W, n_members, n_neurons, z.n_classes, z.stride, codes, n_samples, scale, bias,
-                 offsets, counts, out);
-    }
-    Py_END_ALLOW_THREADS
-    return finish(&call, 1);
-}
 
 static PyObject *py_amx(PyObject *self, PyObject *args)
 {

@@ -151,6 +151,8 @@ _MADD_MIN_ROWS = 8
 # tests); where the CPU has VNNI, the dot products keep their place (the
 # tables unmeasured there).
 _TABLES_MIN_ROWS = 8
+# (_ckernels.STREAM: the AVX2 loops of logits_stream and logits_tables run
+# on this CPU; the two switches apart for the tests)
 _TABLES = bool(_ckernels is not None and _ckernels.STREAM)
 # Below the dot products' sizes, on CPUs with AVX2 (logits_stream's AVX2
 # loop): each selected row read whole (its whole row prefetched a few rows
