@@ -593,12 +593,15 @@ def test_raw_kernels_check_buffer_lengths():
         _ckernels.project_many(np.zeros((10, 64), np.float32), 2, 10, lanes, 3, 1,
                                np.zeros(3, np.float32))
     one, zero = np.ones(1, np.float32), np.zeros(3, np.float32)
-    with pytest.raises(ValueError, match="codes has"):
-        _ckernels.logits(np.zeros(128, np.int8), 1, 2, 3, 64, np.zeros(3, np.uint8), 1, one,
-                         zero, zero)
-    with pytest.raises(ValueError, match="stride a multiple of 64"):
-        _ckernels.logits(np.zeros(6, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1, one,
-                         zero, zero)
+    # the row sums, the rows read whole and the tables share their checks
+    for rows in (_ckernels.logits, _ckernels.logits_stream, _ckernels.logits_tables):
+        with pytest.raises(ValueError, match="codes has"):
+            rows(np.zeros(128, np.int8), 1, 2, 3, 64, np.zeros(3, np.uint8), 1, one, zero, zero)
+        with pytest.raises(ValueError, match="stride a multiple of 64"):
+            rows(np.zeros(6, np.int8), 1, 2, 3, 3, np.zeros(2, np.uint8), 1, one, zero, zero)
+        with pytest.raises(TypeError):  # read-only output
+            rows(np.zeros(128, np.int8), 1, 2, 3, 64, np.zeros(2, np.uint8), 1, one, zero,
+                 zero.tobytes())
     mix = kernels._SPLITMIX64_C.copy()
     with pytest.raises(ValueError, match="splitmix64 has 40 bytes, expected 48"):
         _ckernels.floyd_indices(mix[:5], np.zeros(1, np.uint64), 1, 2, 4, 2,
