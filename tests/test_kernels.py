@@ -1254,11 +1254,15 @@ def test_shift_rows_takes_the_reference_for_other_layouts():
 def test_raw_shift_rows_checks_buffer_lengths():
     A, peak, none = np.zeros((2, 3), np.float32), np.zeros(2, np.float32), np.empty(0, np.float32)
     with pytest.raises(ValueError, match="peak"):
-        kernels._ckernels.shift_rows_peak(A, 2, 3, none, False, peak[:1])
+        kernels._ckernels.shift_rows_peak(A, 2, 3, none, False, peak[:1], none, 0)
     with pytest.raises(ValueError, match="floor"):
-        kernels._ckernels.shift_rows_peak(A, 2, 3, peak[:1], True, peak)
+        kernels._ckernels.shift_rows_peak(A, 2, 3, peak[:1], True, peak, none, 0)
     with pytest.raises(ValueError, match="at least one value"):
-        kernels._ckernels.shift_rows_peak(A[:, :0], 2, 0, none, False, peak)
+        kernels._ckernels.shift_rows_peak(A[:, :0], 2, 0, none, False, peak, none, 0)
+    with pytest.raises(ValueError, match="total"):
+        kernels._ckernels.shift_rows_peak(A, 2, 3, none, False, peak, peak[:1], 1)
+    with pytest.raises(ValueError, match="exp variant must be 0, 1 or 2, got 3"):
+        kernels._ckernels.shift_rows_peak(A, 2, 3, none, False, peak, peak, 3)
 
 
 def _count_transposes(monkeypatch):
@@ -1591,3 +1595,190 @@ def test_raw_candidate_vote_checks_its_input():
                                       block, f)
     with pytest.raises(TypeError):
         _ckernels.candidate_votes(scores, 2, 1, 6, 1, 2, weights, 8, f.tobytes())  # read-only f
+
+
+# ---- numpy's exp, compiled (exp_variant, exp_inplace, the fused softmax) ----
+
+
+def _libm_expf():
+    # libm's expf through ctypes: the reference of exp variant 2
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("m")
+    if name is None:
+        pytest.skip("no libm to load")
+    expf = ctypes.CDLL(name).expf
+    expf.restype, expf.argtypes = ctypes.c_float, [ctypes.c_float]
+    return lambda x: np.array([expf(float(v)) for v in x], dtype=np.float32)
+
+
+def _exp_test_values(n_random, seed=0):
+    # random bit patterns (every exponent, NaNs and denormals among them),
+    # the finite range's dense grid, and the values near the branches' edges
+    rng = np.random.default_rng(seed)
+    bits = rng.integers(0, 1 << 32, n_random, dtype=np.uint64).astype(np.uint32)
+    dense = rng.uniform(-110.0, 95.0, n_random).astype(np.float32)
+    return np.concatenate([bits.view(np.float32), dense, kernels._exp_probe()])
+
+
+@contextmanager
+def _exp_found(variant):
+    # run the kernels as if exp_variant() had found `variant` (0: numpy's exp)
+    saved = list(kernels._exp_found)
+    kernels._exp_found[:] = [variant]
+    try:
+        yield
+    finally:
+        kernels._exp_found[:] = saved
+
+
+@needs_kernels
+def test_exp_variant_is_numpys_loop_where_numpy_runs_it():
+    # numpy runs its own float32 exp loop on x86-64 CPUs with AVX2 and FMA3
+    # (its AVX-512F loop rounds the same products): the extension finds it
+    import platform
+
+    from numpy._core._multiarray_umath import __cpu_features__ as features
+
+    variant = kernels.exp_variant()
+    assert variant in (0, 1, 2)
+    if platform.machine() in ("x86_64", "AMD64") and features.get("AVX2") and features.get("FMA3"):
+        assert variant == 1
+
+
+@needs_kernels
+@pytest.mark.parametrize("portable", [False, True])
+def test_exp_numpy_loop_gives_numpys_bits(portable):
+    # where numpy's exp is its own loop, both of the extension's loops (the
+    # AVX2 one and its portable twin) give its bits on every kind of float32
+    # (benchmarks/bench_exp.py checks every one of the 2**32)
+    if kernels.exp_variant() != 1:
+        pytest.skip("numpy's float32 exp is not its own vector loop here")
+    x = _exp_test_values(1 << 18)
+    fast = x.copy()
+    kernels._ckernels.exp_rows(fast, 1, fast.size, 1, portable)
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(_bits(fast), _bits(np.exp(x)))
+
+
+@needs_kernels
+@pytest.mark.parametrize("portable", [False, True])
+def test_exp_libm_variant_is_libms_expf(portable):
+    x = _exp_test_values(1 << 11, seed=1)
+    values = x.copy()
+    kernels._ckernels.exp_rows(values, 1, values.size, 2, portable)
+    np.testing.assert_array_equal(_bits(values), _bits(_libm_expf()(x)))
+
+
+@needs_kernels
+def test_exp_loops_agree_on_rows_of_any_length():
+    # the AVX2 loop's last values go through a padded copy: every length and
+    # every row of a few gives the portable twin's bits, values past the rows
+    # untouched
+    rng = np.random.default_rng(2)
+    for n in range(1, 40):
+        rows = (rng.standard_normal((3, n)) * 30).astype(np.float32)
+        fast, slow = rows.copy(), rows.copy()
+        kernels._ckernels.exp_rows(fast, 3, n, 1)
+        kernels._ckernels.exp_rows(slow, 3, n, 1, True)
+        np.testing.assert_array_equal(_bits(fast), _bits(slow))
+    buffer = np.full(20, 7.0, np.float32)
+    kernels._ckernels.exp_rows(buffer[:9], 1, 9, 1)
+    np.testing.assert_array_equal(buffer[9:], 7.0)
+
+
+def test_matching_exp_takes_the_variant_with_every_bit_or_none():
+    if not available():
+        pytest.skip("no compiled kernels")
+    assert kernels._matching_exp(_libm_expf()) == 2
+    with np.errstate(all="ignore"):
+        assert kernels._matching_exp(lambda x: np.nextafter(np.exp(x), np.inf)) == 0
+        assert kernels._matching_exp(np.exp) == kernels.exp_variant()
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.floats(width=32, allow_nan=True, allow_infinity=True), min_size=1,
+                max_size=40))
+def test_exp_inplace_gives_numpys_bits(values):
+    x = np.array(values, dtype=np.float32)
+    with np.errstate(all="ignore"):
+        expected = np.exp(x)
+        got = kernels.exp_inplace(x.copy())
+    np.testing.assert_array_equal(_bits(got), _bits(expected))
+
+
+def test_exp_inplace_of_other_layouts_is_numpys():
+    x = np.linspace(-3, 3, 12).reshape(3, 4)
+    np.testing.assert_array_equal(kernels.exp_inplace(x.copy()), np.exp(x))  # float64
+    y = np.linspace(-3, 3, 12, dtype=np.float32).reshape(3, 4)[:, ::2]  # strided
+    np.testing.assert_array_equal(kernels.exp_inplace(y.copy()), np.exp(y))
+
+
+@needs_kernels
+@pytest.mark.parametrize("variant", ["found", 0])
+def test_fused_softmax_kernels_give_the_bits_of_numpys_exp(variant):
+    # the softmax, the softmax and vote and the trainer's terms, with the
+    # compiled exp in their pass and with numpy's exp between passes: the
+    # bits of the numpy references either way
+    rng = np.random.default_rng(3)
+    logits = _random_logits(rng, (9, 3, 257))
+    chosen = kernels.exp_variant() if variant == "found" else 0
+    with _exp_found(chosen):
+        scores = softmax_rows(logits.copy())
+        f = softmax_vote(logits.copy(), 4)
+        A = _awkward_rows(rng, 30, 101)
+        floor = _awkward_rows(rng, 1, 30)[0]
+        fast = A.copy()
+        with np.errstate(all="ignore"):
+            peak, total = kernels.shifted_exp(fast, floor)
+    np.testing.assert_array_equal(_bits(scores), _bits(numpy_reference(softmax_rows,
+                                                                       logits.copy())))
+    np.testing.assert_array_equal(_bits(f), _bits(numpy_reference(softmax_vote, logits.copy(), 4)))
+    slow = A.copy()
+    with np.errstate(all="ignore"):
+        expected_peak, expected_total = numpy_reference(kernels.shifted_exp, slow, floor)
+    for got, expected in ((peak, expected_peak), (total, expected_total), (fast, slow)):
+        np.testing.assert_array_equal(_bits(got), _bits(expected))
+
+
+@needs_kernels
+def test_fused_softmax_kernels_portable_twin_gives_the_same_bits():
+    from skdroso._core import _ckernels
+
+    variant = kernels.exp_variant() or 2
+    rng = np.random.default_rng(4)
+    logits = _random_logits(rng, (5, 2, 77))
+    outputs = []
+    for portable in (False, True):
+        rows = logits.copy()
+        _ckernels.softmax_rows(rows, 10, 77, variant, portable)
+        scores, block = logits.copy(), np.zeros((2, 77), np.float32)
+        _ckernels.normalise_vote_members(scores, 5, 2, 77, 3, block, variant, portable)
+        A = _awkward_rows(np.random.default_rng(9), 6, 77)
+        peak, total = np.empty(6, np.float32), np.empty(6, np.float32)
+        with np.errstate(all="ignore"):
+            _ckernels.shift_rows_peak(A, 6, 77, np.empty(0, np.float32), False, peak, total,
+                                      variant, portable)
+        outputs.append([rows, scores, block, A, peak, total])
+    for fast, slow in zip(*outputs):
+        np.testing.assert_array_equal(_bits(fast), _bits(slow))
+
+
+@needs_kernels
+def test_raw_exp_kernels_check_their_input():
+    from skdroso._core import _ckernels
+
+    A = np.zeros((2, 3), np.float32)
+    with pytest.raises(ValueError, match="need an exp variant"):
+        _ckernels.exp_rows(A, 2, 3, 0)
+    with pytest.raises(ValueError, match="exp variant must be 0, 1 or 2, got 5"):
+        _ckernels.softmax_rows(A, 2, 3, 5)
+    with pytest.raises(ValueError, match="A has 24 bytes, expected 28"):
+        _ckernels.exp_rows(A, 1, 7, 1)
+    with pytest.raises(ValueError, match="at least one value"):
+        _ckernels.softmax_rows(A, 2, 0, 1)
+    with pytest.raises(TypeError):
+        _ckernels.exp_rows(A.tobytes(), 2, 3, 1)
+    with pytest.raises(ValueError, match="exp variant must be 0, 1 or 2, got -1"):
+        _ckernels.normalise_vote_members(A, 1, 2, 3, 1, np.zeros(6, np.float32), -1)

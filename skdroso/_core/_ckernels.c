@@ -1602,6 +1602,232 @@ static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k,
     }
 }
 
+/* ---- numpy's float32 exp, bit for bit ----
+ *
+ * numpy computes exp of float32 arrays with its own loop where it was built
+ * for AVX2 and FMA3 or AVX-512F and the CPU has them (simd_exp_FLOAT in
+ * numpy/_core/src/umath/loops_exponent_log.dispatch.c.src), and with libm's
+ * expf elsewhere. Both are reproduced here, so that a softmax can run its
+ * exp in the same pass as its shift and its sums (each row while it is in
+ * L1) with numpy's bits:
+ *
+ * - EXP_NUMPY_SIMD: numpy's algorithm, lane by lane the same operations.
+ *   NaN gives numpy's NaN, x >= XMAX gives +inf, x <= XMIN gives 0;
+ *   otherwise k = x * log2(e) rounded to an integer (by adding and
+ *   subtracting 1.5 * 2^23), y = x + k * C1 + k * C2 (two FMAs: Cody and
+ *   Waite's reduction; numpy's third FMA adds k * 0, which changes at most
+ *   the sign of a zero y, and no polynomial below sees that), exp(y) as the
+ *   quotient of a degree-5 and a degree-2 polynomial (Horner, FMAs), then
+ *   times 2^k by adding k to the exponent's bits (where k <= -125: first
+ *   times 2^-125 so, then one division by 2^(-125 - k), which rounds the
+ *   denormal result once). The AVX-512F loop of numpy (_mm512_scalef_ps)
+ *   rounds the same exact product once, so its bits are these too.
+ * - EXP_LIBM: expf of the C library, numpy's fallback.
+ *
+ * Which one numpy's np.exp is on this machine (or neither: a numpy that
+ * changed its loop) is decided once by skdroso._core.kernels, comparing
+ * both with np.exp on probe values; where neither matches, numpy's exp
+ * runs. The AVX2 loop and its portable twin (exp_numpy_lane) make the same
+ * operations; tests/test_kernels.py compares them with each other and with
+ * np.exp, and benchmarks/bench_exp.py with np.exp over every float32. */
+#define EXP_NUMPY_SIMD 1
+#define EXP_LIBM 2
+
+#define EXP_XMAX 88.72283935546875f
+#define EXP_XMIN -103.97208404541015625f
+#define EXP_C1 -6.93145752e-1f
+#define EXP_C2 -1.42860677e-6f
+#define EXP_P0 9.999999999980870924916e-01f
+#define EXP_P1 7.257664613233124478488e-01f
+#define EXP_P2 2.473615434895520810817e-01f
+#define EXP_P3 5.114512081637298353406e-02f
+#define EXP_P4 6.757896990527504603057e-03f
+#define EXP_P5 5.082762527590693718096e-04f
+#define EXP_Q0 1.000000000000000000000e+00f
+#define EXP_Q1 -2.742335390411667452936e-01f
+#define EXP_Q2 2.159509375685829852307e-02f
+#define EXP_MAGIC 0x1.800000p+23f
+#define EXP_LOG2E 1.442695040888963407359924681001892137f
+#define EXP_MIN_K -125.0f
+
+/* numpy's exp of one float32, as one lane of its vector loop computes it */
+static float exp_numpy_lane(float x)
+{
+    if (isnan(x)) {
+        return NAN;
+    }
+    if (x >= EXP_XMAX) {
+        return INFINITY;
+    }
+    if (x <= EXP_XMIN) {
+        return 0.0f;
+    }
+    float k = x * EXP_LOG2E;
+    k = k + EXP_MAGIC;
+    k = k - EXP_MAGIC;
+    float y = fmaf(k, EXP_C1, x);
+    y = fmaf(k, EXP_C2, y);
+    float num = fmaf(EXP_P5, y, EXP_P4);
+    num = fmaf(num, y, EXP_P3);
+    num = fmaf(num, y, EXP_P2);
+    num = fmaf(num, y, EXP_P1);
+    num = fmaf(num, y, EXP_P0);
+    float den = fmaf(EXP_Q2, y, EXP_Q1);
+    den = fmaf(den, y, EXP_Q0);
+    float poly = num / den;
+    int32_t shift = 0;
+    if (k <= EXP_MIN_K) {
+        shift = (int32_t)(EXP_MIN_K - k);
+        k = EXP_MIN_K;
+    }
+    uint32_t u;
+    memcpy(&u, &poly, sizeof u);
+    u += (uint32_t)((int32_t)k * (1 << 23)); /* k * 2^23: numpy's shift of k's bits */
+    memcpy(&poly, &u, sizeof poly);
+    if (shift > 0) {
+        poly = poly / (float)(1 << shift);
+    }
+    return poly;
+}
+
+#if defined(SKD_X86)
+/* The middle of numpy's exp on 8 lanes: k = rint(x log2(e)) (returned in
+ * *k) and exp(x - k ln 2) as P / Q, before the scaling by 2^k */
+__attribute__((target("avx2,fma"))) SKD_INLINE __m256 exp_numpy8_poly(__m256 x, __m256 *k)
+{
+    __m256 kk = _mm256_mul_ps(x, _mm256_set1_ps(EXP_LOG2E));
+    kk = _mm256_add_ps(kk, _mm256_set1_ps(EXP_MAGIC));
+    kk = _mm256_sub_ps(kk, _mm256_set1_ps(EXP_MAGIC));
+    __m256 y = _mm256_fmadd_ps(kk, _mm256_set1_ps(EXP_C1), x);
+    y = _mm256_fmadd_ps(kk, _mm256_set1_ps(EXP_C2), y);
+    __m256 num = _mm256_fmadd_ps(_mm256_set1_ps(EXP_P5), y, _mm256_set1_ps(EXP_P4));
+    num = _mm256_fmadd_ps(num, y, _mm256_set1_ps(EXP_P3));
+    num = _mm256_fmadd_ps(num, y, _mm256_set1_ps(EXP_P2));
+    num = _mm256_fmadd_ps(num, y, _mm256_set1_ps(EXP_P1));
+    num = _mm256_fmadd_ps(num, y, _mm256_set1_ps(EXP_P0));
+    __m256 den = _mm256_fmadd_ps(_mm256_set1_ps(EXP_Q2), y, _mm256_set1_ps(EXP_Q1));
+    den = _mm256_fmadd_ps(den, y, _mm256_set1_ps(EXP_Q0));
+    *k = kk;
+    return _mm256_div_ps(num, den);
+}
+
+/* poly * 2^k for k > -125: k added to the exponent's bits */
+__attribute__((target("avx2,fma"))) SKD_INLINE __m256 exp_scaled(__m256 poly, __m256 k)
+{
+    __m256i e = _mm256_slli_epi32(_mm256_cvtps_epi32(k), 23);
+    return _mm256_castsi256_ps(_mm256_add_epi32(_mm256_castps_si256(poly), e));
+}
+
+/* exp_numpy_lane of 8 lanes whose x are all in (EXP_PLAIN_MIN, EXP_XMAX),
+ * none NaN: no lane takes a branch of numpy's masks (not NaN, not above
+ * XMAX, not below XMIN, and k = rint(x log2(e)) > -125), so the masks'
+ * blends would leave every lane as it is; the same operations otherwise. */
+#define EXP_PLAIN_MIN -86.0f
+
+__attribute__((target("avx2,fma"))) SKD_INLINE __m256 exp_numpy8_plain(__m256 x)
+{
+    __m256 k;
+    __m256 poly = exp_numpy8_poly(x, &k);
+    return exp_scaled(poly, k);
+}
+
+/* whether every lane of x is in (EXP_PLAIN_MIN, EXP_XMAX) (NaN is not) */
+__attribute__((target("avx2,fma"))) SKD_INLINE int exp_plain(__m256 x)
+{
+    __m256 in = _mm256_and_ps(_mm256_cmp_ps(x, _mm256_set1_ps(EXP_PLAIN_MIN), _CMP_GT_OQ),
+                              _mm256_cmp_ps(x, _mm256_set1_ps(EXP_XMAX), _CMP_LT_OQ));
+    return _mm256_movemask_ps(in) == 0xff;
+}
+
+/* exp_numpy_lane on 8 lanes: numpy's AVX2 loop, its order of operations */
+__attribute__((target("avx2,fma"))) SKD_INLINE __m256 exp_numpy8(__m256 x)
+{
+    const __m256 zero = _mm256_setzero_ps();
+    __m256 nan = _mm256_cmp_ps(x, x, _CMP_NEQ_UQ);
+    x = _mm256_blendv_ps(x, zero, nan);
+    __m256 big = _mm256_cmp_ps(x, _mm256_set1_ps(EXP_XMAX), _CMP_GE_OQ);
+    __m256 small = _mm256_cmp_ps(x, _mm256_set1_ps(EXP_XMIN), _CMP_LE_OQ);
+    x = _mm256_blendv_ps(x, zero, _mm256_or_ps(_mm256_or_ps(nan, small), big));
+    __m256 k;
+    __m256 poly = exp_numpy8_poly(x, &k);
+    const __m256 min_k = _mm256_set1_ps(EXP_MIN_K);
+    __m256 tiny = _mm256_cmp_ps(k, min_k, _CMP_LE_OQ);
+    if (_mm256_movemask_ps(tiny) == 0) {
+        poly = exp_scaled(poly, k);
+    } else {
+        __m256 diff = _mm256_blendv_ps(zero, _mm256_sub_ps(min_k, k), tiny);
+        __m256i power = _mm256_sllv_epi32(_mm256_set1_epi32(1), _mm256_cvtps_epi32(diff));
+        poly = exp_scaled(poly, _mm256_max_ps(k, min_k));
+        poly = _mm256_blendv_ps(poly, _mm256_div_ps(poly, _mm256_cvtepi32_ps(power)), tiny);
+    }
+    poly = _mm256_blendv_ps(poly, _mm256_set1_ps(NAN), nan);
+    poly = _mm256_blendv_ps(poly, _mm256_set1_ps(INFINITY), big);
+    return _mm256_blendv_ps(poly, zero, small);
+}
+
+/* a[i] = exp_numpy_lane(a[i] - shift) for i < n, 8 at a time (the last
+ * values through a zero-padded copy) */
+__attribute__((target("avx2,fma")))
+static void exp_numpy_avx2(float *a, Py_ssize_t n, float shift)
+{
+    const __m256 s = _mm256_set1_ps(shift);
+    Py_ssize_t i = 0;
+    for (; i + 16 <= n; i += 16) {
+        /* two vectors a step: independent chains side by side */
+        __m256 x0 = _mm256_sub_ps(_mm256_loadu_ps(a + i), s);
+        __m256 x1 = _mm256_sub_ps(_mm256_loadu_ps(a + i + 8), s);
+        if (exp_plain(x0) & exp_plain(x1)) {
+            _mm256_storeu_ps(a + i, exp_numpy8_plain(x0));
+            _mm256_storeu_ps(a + i + 8, exp_numpy8_plain(x1));
+        } else {
+            _mm256_storeu_ps(a + i, exp_numpy8(x0));
+            _mm256_storeu_ps(a + i + 8, exp_numpy8(x1));
+        }
+    }
+    for (; i + 8 <= n; i += 8) {
+        __m256 x = _mm256_sub_ps(_mm256_loadu_ps(a + i), s);
+        _mm256_storeu_ps(a + i, exp_numpy8(x));
+    }
+    if (i < n) {
+        float rest[8] = {0};
+        memcpy(rest, a + i, (size_t)(n - i) * sizeof *a);
+        _mm256_storeu_ps(rest, exp_numpy8(_mm256_sub_ps(_mm256_loadu_ps(rest), s)));
+        memcpy(a + i, rest, (size_t)(n - i) * sizeof *a);
+    }
+}
+#endif
+
+#if defined(SKD_X86)
+static int has_exp_avx2(void)
+{
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+#endif
+
+/* a[i] = exp(a[i] - shift) for i < n, with the bits of `variant`
+ * (EXP_NUMPY_SIMD or EXP_LIBM); with `portable`, exp_numpy_lane even where
+ * the AVX2 loop could run (the tests). a[i] - shift is the subtraction of
+ * shift_rows (a shift of 0 leaves every value as it is, -0 included). */
+static void exp_shifted(float *a, Py_ssize_t n, float shift, int variant, int portable)
+{
+    if (variant == EXP_LIBM) {
+        for (Py_ssize_t i = 0; i < n; i++) {
+            a[i] = expf(a[i] - shift);
+        }
+        return;
+    }
+#if defined(SKD_X86)
+    if (!portable && has_exp_avx2()) {
+        exp_numpy_avx2(a, n, shift);
+        return;
+    }
+#endif
+    (void)portable;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        a[i] = exp_numpy_lane(a[i] - shift);
+    }
+}
+
 /* A[row, :] -= max(A[row, :]) for every row of n values (a NaN is the maximum,
  * as numpy's max): the first step of softmax.py's softmax. */
 SKD_CLONES
@@ -1636,6 +1862,19 @@ static void normalise_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n)
 {
     for (Py_ssize_t row = 0; row < n_rows; row++) {
         normalise_row(E + row * n, n);
+    }
+}
+
+/* softmax.py's softmax of every row of E (n_rows of n values), in place: each
+ * row shifted by its maximum and exponentiated (exp_shifted, `variant`), then
+ * divided by its sum (normalise_row), while it is in L1. */
+SKD_CLONES
+static void softmax_rows(float *E, Py_ssize_t n_rows, Py_ssize_t n, int variant, int portable)
+{
+    for (Py_ssize_t row = 0; row < n_rows; row++) {
+        float *a = E + row * n;
+        exp_shifted(a, n, row_max(a, n), variant, portable);
+        normalise_row(a, n);
     }
 }
 
@@ -1721,16 +1960,22 @@ SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, float *
  * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
  * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
  * sum, then one division per value): the last step of softmax.py's softmax,
- * fused with the vote (normalise_vote_row). */
+ * fused with the vote (normalise_vote_row); with `exp_variant` too, each row
+ * holds logits, shifted by its maximum and exponentiated first (exp_shifted:
+ * shift_rows and numpy's exp), the whole softmax of a row while it is in L1. */
 SKD_CLONES
 static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queries,
-                         Py_ssize_t n_places, Py_ssize_t r, int normalise, float *block)
+                         Py_ssize_t n_places, Py_ssize_t r, int normalise, int exp_variant,
+                         int portable, float *block)
 {
     for (Py_ssize_t d = 0; d < n_members; d++) {
         for (Py_ssize_t q = 0; q < n_queries; q++) {
             float *sd = scores + (d * n_queries + q) * n_places;
             float *bq = block + q * n_places;
             if (normalise) {
+                if (exp_variant) {
+                    exp_shifted(sd, n_places, row_max(sd, n_places), exp_variant, portable);
+                }
                 normalise_vote_row(sd, n_places, r, bq);
                 continue;
             }
@@ -2287,10 +2532,13 @@ static void adam_update(float *restrict p, const float *restrict g,
  * A[row, :] -= peak[row]: the
  * trainer's shift before numpy's exp (skdroso/_core/kernels.py,
  * _shift_rows_numpy), the max and the subtraction of a row while it is in
- * cache, in one call instead of numpy's three passes. */
+ * cache, in one call instead of numpy's three passes. With `exp_variant`,
+ * each shifted row is also exponentiated (exp_shifted: numpy's exp) and
+ * summed into total[row] (numpy's pairwise order: the trainer's
+ * expd.sum(axis=1)), in the same pass. */
 SKD_CLONES_512
 static void shift_rows_peak(float *A, Py_ssize_t n_rows, Py_ssize_t n, const float *floor,
-                            float *peak)
+                            float *peak, int exp_variant, int portable, float *total)
 {
     for (Py_ssize_t row = 0; row < n_rows; row++) {
         float *a = A + row * n;
@@ -2303,6 +2551,11 @@ static void shift_rows_peak(float *A, Py_ssize_t n_rows, Py_ssize_t n, const flo
          * of comparisons decides that, not the values) */
         p = p + 0.0f;
         peak[row] = p;
+        if (exp_variant) {
+            exp_shifted(a, n, p, exp_variant, portable);
+            total[row] = pairwise_sum(a, n);
+            continue;
+        }
         for (Py_ssize_t i = 0; i < n; i++) {
             a[i] -= p;
         }
@@ -2739,22 +2992,38 @@ static PyObject *py_amx(PyObject *self, PyObject *args)
     return PyBool_FromLong(has_amx());
 }
 
+/* Raise ValueError unless `variant` is 0 (no exp), EXP_NUMPY_SIMD or EXP_LIBM. */
+static int check_exp_variant(int variant)
+{
+    if (variant != 0 && variant != EXP_NUMPY_SIMD && variant != EXP_LIBM) {
+        PyErr_Format(PyExc_ValueError, "exp variant must be 0, %d or %d, got %d",
+                     EXP_NUMPY_SIMD, EXP_LIBM, variant);
+        return -1;
+    }
+    return 0;
+}
+
 /* Parse (scores, n_members, n_queries, n_places, r, block) and add the
  * members' votes into block; `normalise` (scores writable) divides each row
- * by its sum first. */
+ * by its sum first, and takes (exp_variant, portable) too: with an
+ * exp_variant, the rows are logits, shifted and exponentiated first. */
 static PyObject *run_vote(PyObject *args, int normalise)
 {
     Call call = {.n_args = 2};
     Py_buffer *scores = &call.args[0].view, *block = &call.args[1].view;
     Py_ssize_t n_members, n_queries, n_places, r;
-    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*" : "y*nnnnw*", scores, &n_members,
-                          &n_queries, &n_places, &r, block)) {
+    int exp_variant = 0, portable = 0;
+    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*|ip" : "y*nnnnw*", scores, &n_members,
+                          &n_queries, &n_places, &r, block, &exp_variant, &portable)) {
         return NULL;
     }
     expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
     expect(&call, 1, "block", n_queries * n_places, sizeof(float));
     if (n_places < 1 || r < 0) {
         PyErr_SetString(PyExc_ValueError, "need n_places >= 1, r >= 0");
+        return finish(&call, 0);
+    }
+    if (check_exp_variant(exp_variant) < 0) {
         return finish(&call, 0);
     }
     /* a window wider than the route is the whole route; the clamp also keeps
@@ -2767,7 +3036,8 @@ static PyObject *run_vote(PyObject *args, int normalise)
     }
     Py_BEGIN_ALLOW_THREADS
     /* without normalise the scores are only read */
-    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise, block->buf);
+    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise, exp_variant,
+                 portable, block->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -2813,6 +3083,51 @@ static PyObject *py_shift_rows(PyObject *self, PyObject *args)
 static PyObject *py_normalise_rows(PyObject *self, PyObject *args)
 {
     return run_rows(args, normalise_rows);
+}
+
+/* Parse (A, n_rows, n, variant[, portable]): `exp_rows` runs exp_shifted on
+ * each row (shifted by 0: the values' exp), else softmax_rows. */
+static PyObject *run_exp_rows(PyObject *args, int softmax)
+{
+    Call call = {.n_args = 1};
+    Py_buffer *A = &call.args[0].view;
+    Py_ssize_t n_rows, n;
+    int variant, portable = 0;
+    if (!PyArg_ParseTuple(args, "w*nni|p", A, &n_rows, &n, &variant, &portable)) {
+        return NULL;
+    }
+    expect(&call, 0, "A", n_rows * n, sizeof(float));
+    if (n < 1) {
+        PyErr_SetString(PyExc_ValueError, "need rows of at least one value");
+        return finish(&call, 0);
+    }
+    if (variant == 0) {
+        PyErr_SetString(PyExc_ValueError, "need an exp variant, 1 or 2");
+        return finish(&call, 0);
+    }
+    if (check_exp_variant(variant) < 0 || prepare(&call, 0) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    if (softmax) {
+        softmax_rows(A->buf, n_rows, n, variant, portable);
+    } else {
+        for (Py_ssize_t row = 0; row < n_rows; row++) {
+            exp_shifted((float *)A->buf + row * n, n, 0.0f, variant, portable);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+static PyObject *py_exp_rows(PyObject *self, PyObject *args)
+{
+    return run_exp_rows(args, 0);
+}
+
+static PyObject *py_softmax_rows(PyObject *self, PyObject *args)
+{
+    return run_exp_rows(args, 1);
 }
 
 static PyObject *py_top_k(PyObject *self, PyObject *args)
@@ -2970,28 +3285,34 @@ static PyObject *py_adam_update(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
-/* Parse (A, n_rows, n, floor, has_floor, peak) and run shift_rows_peak. */
+/* Parse (A, n_rows, n, floor, has_floor, peak, total, variant[, portable])
+ * and run shift_rows_peak (total: n_rows floats where variant is not 0,
+ * else none). */
 static PyObject *py_shift_rows_peak(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 3};
+    Call call = {.n_args = 4};
     Py_buffer *A = &call.args[0].view, *floor = &call.args[1].view, *peak = &call.args[2].view;
+    Py_buffer *total = &call.args[3].view;
     Py_ssize_t n_rows, n;
-    int has_floor;
-    if (!PyArg_ParseTuple(args, "w*nny*pw*", A, &n_rows, &n, floor, &has_floor, peak)) {
+    int has_floor, variant, portable = 0;
+    if (!PyArg_ParseTuple(args, "w*nny*pw*w*i|p", A, &n_rows, &n, floor, &has_floor, peak,
+                          total, &variant, &portable)) {
         return NULL;
     }
     expect(&call, 0, "A", n_rows * n, sizeof(float));
     expect(&call, 1, "floor", has_floor ? n_rows : 0, sizeof(float));
     expect(&call, 2, "peak", n_rows, sizeof(float));
+    expect(&call, 3, "total", variant ? n_rows : 0, sizeof(float));
     int rows_ok = n >= 1;
     if (!rows_ok) {
         PyErr_Format(PyExc_ValueError, "need rows of at least one value, got n=%zd", n);
     }
-    if (!rows_ok || prepare(&call, 0) < 0) {
+    if (!rows_ok || check_exp_variant(variant) < 0 || prepare(&call, 0) < 0) {
         return finish(&call, 0);
     }
     Py_BEGIN_ALLOW_THREADS
-    shift_rows_peak(A->buf, n_rows, n, has_floor ? floor->buf : NULL, peak->buf);
+    shift_rows_peak(A->buf, n_rows, n, has_floor ? floor->buf : NULL, peak->buf, variant,
+                    portable, variant ? total->buf : NULL);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -3162,10 +3483,17 @@ static PyMethodDef methods[] = {
      "vote_members(scores, n_members, n_queries, n_places, r, block): adds the members'"
      " windowed scores into block."},
     {"normalise_vote_members", py_normalise_vote_members, METH_VARARGS,
-     "normalise_vote_members(E, n_members, n_queries, n_places, r, block): each row of E"
-     " divided by its sum in place, then vote_members."},
+     "normalise_vote_members(E, n_members, n_queries, n_places, r, block[, exp_variant,"
+     " portable]): each row of E divided by its sum in place (with exp_variant, first"
+     " shifted by its maximum and exponentiated: logits in), then vote_members."},
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
+    {"exp_rows", py_exp_rows, METH_VARARGS,
+     "exp_rows(A, n_rows, n, variant[, portable]): A = exp(A) in place, with the bits of"
+     " numpy's own loop (variant 1) or of libm's expf (variant 2)."},
+    {"softmax_rows", py_softmax_rows, METH_VARARGS,
+     "softmax_rows(A, n_rows, n, variant[, portable]): the softmax of each row of A in place"
+     " (shift_rows, exp_rows, normalise_rows in one pass a row)."},
     {"top_k", py_top_k, METH_VARARGS,
      "top_k(F, n_rows, n, k, O, portable=False): O[row] = the k largest of F[row], the lowest"
      " indices first among ties at the k-th; portable forces the portable bit steps (tests)."},
@@ -3186,8 +3514,9 @@ static PyMethodDef methods[] = {
      "adam_update(p, g, minus, has_minus, m, v, n, beta1, c1, beta2, c2, step, eps): one Adam"
      " step in place, on the gradient g (- minus)."},
     {"shift_rows_peak", py_shift_rows_peak, METH_VARARGS,
-     "shift_rows_peak(A, n_rows, n, floor, has_floor, peak): peak = each row's maximum (at"
-     " least floor), subtracted from the row in place."},
+     "shift_rows_peak(A, n_rows, n, floor, has_floor, peak, total, variant[, portable]):"
+     " peak = each row's maximum (at least floor), subtracted from the row in place; with"
+     " variant, the row's exp and total = its sum too."},
     {"candidate_votes", py_candidate_votes, METH_VARARGS,
      "candidate_votes(scores, n_members, n_queries, n_places, r, n_candidates, weights,"
      " member_block, f): adds every member's candidates after the first, each with its window"

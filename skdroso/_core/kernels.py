@@ -27,10 +27,16 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
   stays as the measured alternative);
 - :func:`top_k`: ``_top_k_numpy``; ``top_k``;
 - :func:`range_vote`: ``_range_vote_numpy``; ``vote_members``;
-- :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`; ``shift_rows``,
-  numpy's ``exp``, ``normalise_rows``;
+- :func:`exp_inplace`: numpy's ``exp``; ``exp_rows``, a copy of numpy's own
+  float32 loop (or libm's ``expf``, numpy's fallback), used only where
+  :func:`exp_variant` found that it gives ``np.exp``'s bits;
+- :func:`softmax_rows`: the softmax of :mod:`skdroso._core.softmax`;
+  ``softmax_rows`` (each row's shift, exp and division in one pass), or
+  ``shift_rows``, numpy's ``exp``, ``normalise_rows`` where no compiled exp
+  matches numpy's;
 - :func:`softmax_vote`, :func:`streamed_softmax_vote`: the softmax, then
-  :func:`range_vote`; ``shift_rows``, numpy's ``exp``, ``normalise_vote_members``;
+  :func:`range_vote`; ``normalise_vote_members`` with the compiled exp, or
+  ``shift_rows``, numpy's ``exp``, ``normalise_vote_members``;
 - :func:`candidate_vote` (each member's ``n`` best places, each with its
   window): :func:`range_vote`, then ``_candidate_votes_numpy``; ``candidate_votes``;
 - :func:`binary_product` (the trainer's two products on binary codes, packed
@@ -39,7 +45,9 @@ Each operation, its numpy reference, and the compiled loop of ``_ckernels``:
 - :func:`adam_update` (the trainer's optimizer step): ``_adam_update_numpy``;
   ``adam_update``;
 - :func:`shift_rows` (the trainer's softmax shift, each row minus its peak):
-  ``_shift_rows_numpy``; ``shift_rows_peak``.
+  ``_shift_rows_numpy``; ``shift_rows_peak``; :func:`shifted_exp` (the shift,
+  the exp and the row sums): those numpy operations; ``shift_rows_peak`` with
+  the compiled exp.
 
 The extension is optional. Where it did not build (no compiler at install
 time), the numpy references run. The two give the same bits, not merely
@@ -55,8 +63,12 @@ close values:
   multiplication and one addition, each rounded (the extension is compiled
   with ``-ffp-contract=off``, so no FMA fuses them);
 - the vote makes numpy's float additions in numpy's order;
-- the fused softmax and vote subtracts the same maxima, runs numpy's own
-  ``exp``, and sums each row in numpy's pairwise order before dividing; it
+- the exp is numpy's, or the extension's copy of it where
+  :func:`exp_variant` found its bits to be ``np.exp``'s (numpy's own vector
+  loop, operation for operation, or libm's ``expf``; every float32 checked
+  by ``benchmarks/bench_exp.py``);
+- the fused softmax and vote subtracts the same maxima, runs that exp, and
+  sums each row in numpy's pairwise order before dividing; it
   finds the row's best place before the divisions (the first value whose
   quotient is the peak's: a division by a positive sum is monotone, so only
   values within an ulp of the peak can tie with it), then divides and adds
@@ -270,6 +282,99 @@ def compiled():
     compiled : bool
     """
     return _ckernels is not None and _backend != "numpy"
+
+
+# ---- numpy's exp, compiled ----
+
+#: The compiled exp's variants (``_ckernels.exp_rows``): numpy's own loop
+#: (AVX2 and FMA3 or AVX-512F builds of numpy on CPUs that have them) and
+#: libm's ``expf`` (numpy's fallback elsewhere).
+_EXP_NUMPY_LOOP, _EXP_LIBM = 1, 2
+_exp_found = []
+
+
+def _exp_probe():
+    # float32 values on which numpy's loop and libm's expf differ many
+    # times (a dense grid over the range where exp is finite and not 0,
+    # the edges of its branches, random bit patterns), and the special values
+    grid = np.linspace(-110.0, 95.0, 1 << 15, dtype=np.float32)
+    edges = np.array(
+        [0x42B17217, 0x42B17218, 0xC2CFF1B4, 0xC2CFF1B5, 0xC2AEAC50, 0xC2AEAC4F, 0xC2B00000],
+        dtype=np.uint32,
+    ).view(np.float32)
+    near = np.concatenate([np.nextafter(edges, np.inf), np.nextafter(edges, -np.inf)])
+    bits = np.random.default_rng(0).integers(0, 1 << 32, 1 << 12, dtype=np.uint64)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, -np.nan, 1e-45, -1e-45],
+                       dtype=np.float32)
+    return np.concatenate([grid, edges, near, bits.astype(np.uint32).view(np.float32), special])
+
+
+def exp_variant():
+    """Which compiled exp gives the bits of ``np.exp`` on float32 here, if any.
+
+    numpy runs its own vector loop for float32 ``exp`` where it was built
+    for AVX2 and FMA3 (or AVX-512F) and the CPU has them, and libm's
+    ``expf`` elsewhere; the extension reproduces both (``exp_rows``). The
+    first call compares each with ``np.exp`` on probe values (a dense grid
+    of the finite range, the edges of the branches, random bit patterns,
+    the special values) and keeps the one that matches every bit; a numpy
+    whose loop is neither gets 0, and its own ``exp`` runs. The softmax
+    kernels then run the exp in the same pass as the shift and the sums.
+
+    Returns
+    -------
+    variant : int
+        1 (numpy's loop), 2 (libm's ``expf``) or 0 (neither, or no
+        compiled kernels).
+    """
+    if not compiled():
+        return 0
+    if not _exp_found:
+        _exp_found.append(_matching_exp(np.exp))
+    return _exp_found[0]
+
+
+def _matching_exp(reference):
+    # the compiled exp variant whose bits are those of reference (a float32
+    # exp, numpy's) on every probe value, or 0
+    probe = _exp_probe()
+    with np.errstate(all="ignore"):
+        expected = np.asarray(reference(probe), dtype=np.float32).view(np.uint32)
+    for variant in (_EXP_NUMPY_LOOP, _EXP_LIBM):
+        values = probe.copy()
+        _ckernels.exp_rows(values, 1, values.size, variant)
+        if np.array_equal(values.view(np.uint32), expected):
+            return variant
+    return 0
+
+
+def exp_inplace(a):
+    """``np.exp(a, out=a)``, compiled where :func:`exp_variant` found numpy's bits.
+
+    Parameters
+    ----------
+    a : ndarray
+        Overwritten with its exp (the compiled path needs float32
+        C-contiguous values; others take ``np.exp``).
+
+    Returns
+    -------
+    a : ndarray
+        ``a`` itself.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import exp_inplace
+    >>> a = np.array([0.0, 1.0, -1.0], dtype=np.float32)
+    >>> bool((exp_inplace(a.copy()) == np.exp(a)).all())
+    True
+    """
+    variant = exp_variant() if a.dtype == np.float32 and a.flags.c_contiguous else 0
+    if not variant or a.size == 0:
+        return np.exp(a, out=a)
+    _ckernels.exp_rows(a, 1, a.size, variant)
+    return a
 
 
 def splitmix64(z):
@@ -881,6 +986,10 @@ def softmax_rows(logits):
     if not (compiled() and logits.dtype == np.float32 and logits.flags.c_contiguous and n > 0):
         return softmax(logits.reshape(-1, n), copy=False).reshape(logits.shape)
     n_rows = logits.size // n
+    variant = exp_variant()
+    if variant:
+        _ckernels.softmax_rows(logits, n_rows, n, variant)
+        return logits
     _ckernels.shift_rows(logits, n_rows, n)
     np.exp(logits, out=logits)
     _ckernels.normalise_rows(logits, n_rows, n)
@@ -938,10 +1047,13 @@ def _compiled_vote(member_scores, shape, r, normalise):
     part = max(1, _PART_BYTES // max(1, 4 * n_queries * n_places))
     f = np.zeros((n_queries, n_places), dtype=np.float32)
     block = np.empty_like(f)
+    # the exp in the vote's pass over each row, where it has numpy's bits
+    variant = exp_variant() if normalise else 0
+    extra = (variant,) if normalise else ()
     for a in range(0, n_members, part):
         b = min(a + part, n_members)
         scores = member_scores(a, b)
-        if normalise:
+        if normalise and not variant:
             _ckernels.shift_rows(scores, (b - a) * n_queries, n_places)
             np.exp(scores, out=scores)
         vote = _ckernels.normalise_vote_members if normalise else _ckernels.vote_members
@@ -951,7 +1063,7 @@ def _compiled_vote(member_scores, shape, r, normalise):
             hi = min(b, (lo // members_per_block + 1) * members_per_block)
             if lo % members_per_block == 0:
                 block.fill(0)
-            vote(scores[lo - a : hi - a], hi - lo, n_queries, n_places, r, block)
+            vote(scores[lo - a : hi - a], hi - lo, n_queries, n_places, r, block, *extra)
             if hi % members_per_block == 0 or hi == n_members:
                 f += block
             lo = hi
@@ -1445,19 +1557,73 @@ def shift_rows(A, floor=None):
     array([[-2.,  0.],
            [-3., -5.]], dtype=float32)
     """
+    if not _shift_compiles(A, floor):
+        return _shift_rows_numpy(A, floor)
+    peak, _ = _run_shift(A, floor, 0)
+    return peak
+
+
+def shifted_exp(A, floor=None):
+    """``exp`` of :func:`shift_rows`, and each row's sum, in place.
+
+    The trainer's softmax terms: ``peak = shift_rows(A, floor)``,
+    ``np.exp(A, out=A)``, ``total = A.sum(axis=1)``, numpy's operations;
+    compiled, with numpy's exp (:func:`exp_variant`) and its pairwise sums,
+    each row in one pass while it is in cache, the same bits.
+
+    Parameters
+    ----------
+    A : ndarray of shape (n_rows, n)
+        Overwritten with ``exp(A - peak)`` (the compiled path needs what
+        :func:`shift_rows`'s does, and a compiled exp with numpy's bits).
+    floor : ndarray of shape (n_rows,) or None, default=None
+        A lower bound of each row's peak.
+
+    Returns
+    -------
+    peak : ndarray of shape (n_rows,)
+        What was subtracted from each row.
+    total : ndarray of shape (n_rows,)
+        The sum of each row of the new ``A``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skdroso._core.kernels import shifted_exp
+    >>> A = np.log(np.array([[1.0, 4.0], [2.0, 2.0]], dtype=np.float32))
+    >>> peak, total = shifted_exp(A)
+    >>> A.round(3), total.round(3)
+    (array([[0.25, 1.  ],
+           [1.  , 1.  ]], dtype=float32), array([1.25, 2.  ], dtype=float32))
+    """
+    variant = exp_variant()
+    if not (variant and _shift_compiles(A, floor)):
+        peak = shift_rows(A, floor)
+        np.exp(A, out=A)
+        return peak, A.sum(axis=1)
+    return _run_shift(A, floor, variant)
+
+
+def _shift_compiles(A, floor):
+    # whether shift_rows_peak takes A and floor
     n_rows, n = A.shape
-    if not (
+    return (
         compiled() and A.dtype == np.float32 and A.flags.c_contiguous and n > 0
         and (floor is None or (floor.dtype == np.float32 and floor.shape == (n_rows,)))
-    ):
-        return _shift_rows_numpy(A, floor)
+    )
+
+
+def _run_shift(A, floor, variant):
+    # shift_rows_peak: the peaks, and with an exp variant the rows' sums
+    n_rows, n = A.shape
     peak = np.empty(n_rows, dtype=np.float32)
+    total = np.empty(n_rows if variant else 0, dtype=np.float32)
     none = np.empty(0, dtype=np.float32)
     _ckernels.shift_rows_peak(
         A, n_rows, n, none if floor is None else np.ascontiguousarray(floor), floor is not None,
-        peak,
+        peak, total, variant,
     )
-    return peak
+    return peak, (total if variant else None)
 
 
 def _shift_rows_numpy(A, floor):

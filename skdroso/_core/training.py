@@ -40,7 +40,7 @@ import scipy.sparse as sp
 from scipy.special import logsumexp
 
 from .blas import one_blas_thread
-from .kernels import adam_update, binary_product, pack_codes, shift_rows
+from .kernels import adam_update, binary_product, pack_codes, shifted_exp
 
 # rows of the softmax probabilities held at once by a full-batch step; the
 # blocks' gradients add into one array (kernels.binary_product's partial
@@ -300,9 +300,7 @@ def _shifted_exp(O_rows, W, b, fixed=None):
     ``rest`` (None without one).
     """
     expd = O_rows.logits(W, b)
-    peak = shift_rows(expd, fixed)
-    np.exp(expd, out=expd)
-    total = expd.sum(axis=1)
+    peak, total = shifted_exp(expd, fixed)
     rest = None
     if fixed is not None:
         rest = np.exp(fixed - peak)
