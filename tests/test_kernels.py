@@ -157,15 +157,23 @@ def test_tile_projection_is_the_sparse_product(
     reference = numpy_reference(Projection, parts, n_features)
     total = 2 * n_neurons
     ranges = [(1, total), (n_neurons, total), (total - 1, total)]
-    saved, kernels._TILES = kernels._TILES, True
+    saved = kernels._TILES, kernels._QUADS
+    kernels._TILES, kernels._QUADS = True, False
     try:
         with np.errstate(over="ignore"):
             F = projection(X)
             assert projection._tiles is not None  # the tiles ran
             parts_F = [projection(X, neurons) for neurons in ranges]
             expected = reference(X)
+            kernels._QUADS = True  # all the neurons in sorted quads
+            quads = Projection(parts, n_features)
+            F_quads = quads(X)
+            assert quads._quads is not None and quads._tiles is None
     finally:
-        kernels._TILES = saved
+        kernels._TILES, kernels._QUADS = saved
+    for got in (F_quads, _quads_portable(quads, X)[:, :total]):
+        np.testing.assert_array_equal(got, expected)
+        np.testing.assert_array_equal(np.signbit(got), np.signbit(expected))
     np.testing.assert_array_equal(F, expected)
     for part, (lo, hi) in zip(parts_F, ranges):
         np.testing.assert_array_equal(part, expected[:, lo:hi])
@@ -183,6 +191,77 @@ def test_tile_projection_is_the_sparse_product(
     np.testing.assert_array_equal(np.signbit(compiled_loop[:, :total]), np.signbit(expected))
 
 
+def _quads_portable(projection, X):
+    # project_quads' portable loop on the projection's quad layout
+    from skdroso._core import _ckernels
+
+    steps, offsets, neurons = projection._quad_layout()
+    F = np.empty((len(X), projection.n_groups * _ckernels.LANES), np.float32)
+    with np.errstate(over="ignore"):
+        _ckernels.project_quads(kernels._sample_tiles(X), len(X), projection.n_features, steps,
+                                offsets, neurons, projection.n_groups, F, True)
+    return F
+
+
+@needs_kernels
+@pytest.mark.parametrize("n_features, n_neurons", [(300, 150), (1000, 200), (2048, 192)])
+def test_quad_projection_sorts_many_windows_and_blocks(n_features, n_neurons):
+    # quads chosen in several windows of neurons and blocks of pixels: each
+    # neuron of the layout once a block, the quads' first neurons with the
+    # most pixels, padding only where counts differ; the sums' bits
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(n_neurons)
+    parts = list(fly_projection_indices(n_features, n_neurons, 0.1, [3, 4, 5]))
+    X = (rng.standard_normal((70, n_features)) * 100).astype(np.float32)
+    projection = Projection(parts, n_features)
+    steps, offsets, neurons = projection._quad_layout()
+    width = projection.n_groups * _ckernels.LANES
+    n_blocks = -(-n_features // _ckernels.QUAD_BLOCK)
+    by_block = neurons.reshape(n_blocks, -1)
+    for b in range(n_blocks):
+        np.testing.assert_array_equal(np.sort(by_block[b]), np.arange(width))
+    lengths = np.diff(offsets)
+    pixels = 3 * n_neurons * parts[0].shape[1]
+    assert int(lengths.sum()) * 4 < 1.1 * pixels  # against project_tiles' quarter more
+    expected = numpy_reference(Projection, parts, n_features)(X)
+    saved, kernels._QUADS = kernels._QUADS, True
+    try:
+        F = projection(X)
+    finally:
+        kernels._QUADS = saved
+    np.testing.assert_array_equal(F, expected)
+    np.testing.assert_array_equal(_quads_portable(projection, X)[:, : 3 * n_neurons], expected)
+
+
+@needs_kernels
+def test_raw_quad_kernels_check_their_input():
+    from skdroso._core import _ckernels
+
+    projection = Projection(list(fly_projection_indices(300, 16, 0.2, [1])), 300)
+    steps, offsets, neurons = projection._quad_layout()
+    G = projection.n_groups
+    tiles = kernels._sample_tiles(np.ones((9, 300), np.float32))
+    F = np.empty((9, G * _ckernels.LANES), np.float32)
+    with pytest.raises(ValueError, match="offsets"):
+        _ckernels.project_quads(tiles, 9, 300, steps, offsets[:-1], neurons, G, F)
+    with pytest.raises(ValueError, match="neurons"):
+        _ckernels.project_quads(tiles, 9, 300, steps, offsets, neurons[:-1], G, F)
+    with pytest.raises(ValueError, match="XT"):
+        _ckernels.project_quads(tiles[:, :-1], 9, 300, steps, offsets, neurons, G, F)
+    with pytest.raises(ValueError, match="n_groups >= 1"):
+        _ckernels.project_quads(tiles, 9, 300, steps, offsets, neurons, 0, F)
+    with pytest.raises(ValueError, match="n_features < 65536"):
+        _ckernels.quad_layout(projection._layout, projection.c, G, 16, 70000, offsets, neurons,
+                              steps)
+    # a damaged layout (steps past the end, neurons outside the row) reads
+    # and writes nothing outside the buffers
+    bad_offsets = offsets.copy()
+    bad_offsets[1:] = 10**9
+    bad_neurons = np.full_like(neurons, 10**6)
+    _ckernels.project_quads(tiles, 9, 300, steps, bad_offsets, bad_neurons, G, F)
+
+
 @needs_kernels
 def test_projection_of_unordered_indices_keeps_their_order():
     # the tiles add each neuron's pixels in ascending order: indices in
@@ -193,7 +272,7 @@ def test_projection_of_unordered_indices_keeps_their_order():
     assert projection.compiled and not projection._ascending
     X = (rng.standard_normal((40, 300)) * 1e6).astype(np.float32)
     np.testing.assert_array_equal(projection(X), numpy_reference(Projection, parts, 300)(X))
-    assert projection._tiles is None
+    assert projection._tiles is None and projection._quads is None
 
 
 @needs_kernels

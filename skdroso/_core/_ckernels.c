@@ -413,6 +413,28 @@ static void project_tiles(const float *restrict XT, Py_ssize_t n_samples, Py_ssi
 }
 
 #if defined(SKD_X86)
+/* acc[l][v] += the pixel rows of the steps [lo, hi) of 4 neurons: step t's 4
+ * pixels are steps[t * stride + l] (uint16, read as one 64-bit word), each
+ * row TILE_SAMPLES floats of the tile, 4 x TILE_SAMPLES / 8 sums in
+ * registers */
+__attribute__((target("avx2"))) SKD_INLINE void add_steps4(const float *restrict tile,
+                                                         const uint16_t *restrict steps,
+                                                         Py_ssize_t stride, Py_ssize_t lo,
+                                                         Py_ssize_t hi,
+                                                         __m256 acc[4][TILE_SAMPLES / 8])
+{
+    for (Py_ssize_t t = lo; t < hi; t++) {
+        uint64_t word;
+        memcpy(&word, steps + t * stride, sizeof word);
+        for (int l = 0; l < 4; l++) {
+            const float *row = tile + (Py_ssize_t)(word >> (16 * l) & 0xffff) * TILE_SAMPLES;
+            for (int v = 0; v < TILE_SAMPLES / 8; v++) {
+                acc[l][v] = _mm256_add_ps(acc[l][v], _mm256_loadu_ps(row + 8 * v));
+            }
+        }
+    }
+}
+
 /* project_tiles with AVX2 intrinsics for CPUs with 16 vector registers: a
  * group's sums are 8 lanes x 32 samples, 32 vectors, which the compiled loop
  * above keeps in memory there (a load and a store beside each addition);
@@ -443,17 +465,7 @@ static void project_tiles_avx2(const float *restrict XT, Py_ssize_t n_samples,
                                           : _mm256_setzero_ps();
                         }
                     }
-                    for (Py_ssize_t t = lo; t < hi; t++) {
-                        uint64_t word; /* the half's 4 pixels */
-                        memcpy(&word, steps + t * LANES + h, sizeof word);
-                        for (int l = 0; l < HALF; l++) {
-                            const float *row = tile + (Py_ssize_t)(word >> (16 * l) & 0xffff)
-                                                          * TILE_SAMPLES;
-                            for (int v = 0; v < VECTORS; v++) {
-                                acc[l][v] = _mm256_add_ps(acc[l][v], _mm256_loadu_ps(row + 8 * v));
-                            }
-                        }
-                    }
+                    add_steps4(tile, steps + h, LANES, lo, hi, acc);
                     for (int l = 0; l < HALF; l++) {
                         for (int v = 0; v < VECTORS; v++) {
                             _mm256_storeu_ps(sums + l * TILE_SAMPLES + 8 * v, acc[l][v]);
@@ -516,6 +528,217 @@ static void tile_layout(const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups
         }
     }
 }
+
+/* Whether project_quads runs here by default: CPUs with AVX2 but not
+ * AVX-512 (project_tiles' 32 registers hold a whole group there) */
+static int has_quads(void)
+{
+#if defined(SKD_X86)
+    return tiles_avx2();
+#else
+    return 0;
+#endif
+}
+
+/* ---- The batch projection in sorted quads (project_quads) ----
+ *
+ * project_tiles runs the LANES neurons of a group side by side, so that each
+ * group takes, in each block of pixels, as many steps as its neuron with the
+ * most pixels there: on the benchmark model (neurons of 205 of 2048 pixels)
+ * a quarter of its additions add the zero row. project_quads runs 4 neurons
+ * at a time (4 x TILE_SAMPLES sums, 16 AVX2 registers), chosen per block of
+ * QUAD_BLOCK pixels: the neurons of each window of QUAD_WINDOW, sorted by
+ * their number of pixels in the block (the most first, then by index), make
+ * the quads, which then take nearly no padding steps (benchmark model: 2.54
+ * million additions of a pixel row a tile against project_tiles' 3.16
+ * million). Measured there (AMD EPYC, Zen 3, 128 rows, ms a row, medians):
+ * blocks of 128 pixels 0.131 (a quad's sums loaded and stored twice as
+ * often), 256 0.118, 512 0.140 (a block no longer fits L1), project_tiles
+ * 0.141; benchmarks/bench_kernel_paths.py. Each
+ * neuron's additions are those of project_tiles: its pixels of a block in
+ * ascending order, the blocks in order, from 0 (a padding step adds the zero
+ * row, +0, which leaves a sum that started at +0 as it is).
+ *
+ * Layout (quad_layout): for block b and quad q (n_quads = n_groups * LANES / 4
+ * quads a block, in windows), neurons[(b * n_quads + q) * 4 + i] is its i-th
+ * neuron (an index into F's row) and its steps are [offsets[b * n_quads + q],
+ * offsets[b * n_quads + q + 1]), 4 pixels a step (the zero row n_features
+ * where a neuron has fewer pixels than the quad's first). */
+#define QUAD 4
+#ifndef QUAD_BLOCK
+#define QUAD_BLOCK 256
+#endif
+#define QUAD_WINDOW 256
+
+/* neurons' order in a quad window: the most pixels first, then by index */
+typedef struct {
+    int32_t count, neuron;
+} QuadKey;
+
+static int quad_key_order(const void *a, const void *b)
+{
+    const QuadKey *x = a, *y = b;
+    if (x->count != y->count) {
+        return x->count > y->count ? -1 : 1;
+    }
+    return x->neuron < y->neuron ? -1 : x->neuron > y->neuron;
+}
+
+/* first[n * (n_blocks + 1) + b]: the index of neuron n's first pixel in block
+ * b or later (its pixels ascend), for b <= n_blocks; padding neurons (from
+ * n_neurons) have none */
+static void quad_firsts(const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups,
+                        Py_ssize_t n_neurons, Py_ssize_t n_blocks, int32_t *first)
+{
+    for (Py_ssize_t n = 0; n < n_groups * LANES; n++) {
+        int32_t *f = first + n * (n_blocks + 1);
+        const uint16_t *ix = lanes + (n / LANES) * c * LANES + n % LANES;
+        Py_ssize_t j = 0;
+        for (Py_ssize_t b = 0; b <= n_blocks; b++) {
+            while (n < n_neurons && j < c && ix[j * LANES] < b * QUAD_BLOCK) {
+                j++;
+            }
+            f[b] = (int32_t)(n < n_neurons ? j : 0);
+        }
+    }
+}
+
+/* quad_layout: with `steps` NULL, the neurons and the offsets (offsets[0] =
+ * 0, cumulative); else the steps too, from them. `first` and `keys` are
+ * scratch ((n_blocks + 1) ints per neuron, QUAD_WINDOW keys). */
+static void quad_layout(const uint16_t *lanes, Py_ssize_t c, Py_ssize_t n_groups,
+                        Py_ssize_t n_neurons, Py_ssize_t n_features, int64_t *offsets,
+                        int32_t *neurons, uint16_t *steps, Py_ssize_t n_steps, int32_t *first,
+                        QuadKey *keys)
+{
+    Py_ssize_t n_blocks = (n_features + QUAD_BLOCK - 1) / QUAD_BLOCK;
+    Py_ssize_t width = n_groups * LANES, n_quads = width / QUAD;
+    quad_firsts(lanes, c, n_groups, n_neurons, n_blocks, first);
+    offsets[0] = 0;
+    for (Py_ssize_t b = 0; b < n_blocks; b++) {
+        for (Py_ssize_t w0 = 0; w0 < width; w0 += QUAD_WINDOW) {
+            Py_ssize_t w1 = w0 + QUAD_WINDOW < width ? w0 + QUAD_WINDOW : width;
+            for (Py_ssize_t n = w0; n < w1; n++) {
+                const int32_t *f = first + n * (n_blocks + 1);
+                keys[n - w0].count = f[b + 1] - f[b];
+                keys[n - w0].neuron = (int32_t)n;
+            }
+            qsort(keys, (size_t)(w1 - w0), sizeof *keys, quad_key_order);
+            for (Py_ssize_t i = 0; i < w1 - w0; i += QUAD) {
+                Py_ssize_t q = b * n_quads + (w0 + i) / QUAD;
+                for (int l = 0; l < QUAD; l++) {
+                    neurons[q * QUAD + l] = keys[i + l].neuron;
+                }
+                offsets[q + 1] = offsets[q] + keys[i].count;
+                if (steps == NULL || offsets[q + 1] > n_steps) {
+                    continue;
+                }
+                for (int l = 0; l < QUAD; l++) {
+                    Py_ssize_t n = keys[i + l].neuron;
+                    const int32_t *f = first + n * (n_blocks + 1);
+                    const uint16_t *ix = lanes + (n / LANES) * c * LANES + n % LANES;
+                    for (Py_ssize_t t = 0; t < keys[i].count; t++) {
+                        Py_ssize_t j = f[b] + t;
+                        steps[(offsets[q] + t) * QUAD + l] =
+                            j < f[b + 1] ? ix[j * LANES] : (uint16_t)n_features;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/* The steps [lo, hi) of quad q of block b, clamped to the steps, and its 4
+ * neurons, 0 where one is outside F's row (a damaged layout then reads and
+ * writes nothing outside the buffers) */
+SKD_INLINE void quad_steps(const int64_t *offsets, const int32_t *neurons, Py_ssize_t q,
+                           Py_ssize_t n_steps, Py_ssize_t width, Py_ssize_t *lo, Py_ssize_t *hi,
+                           Py_ssize_t nq[QUAD])
+{
+    Py_ssize_t a = offsets[q], z = offsets[q + 1];
+    a = a < 0 ? 0 : a < n_steps ? a : n_steps;
+    *lo = a;
+    *hi = z < a ? a : z < n_steps ? z : n_steps;
+    for (int l = 0; l < QUAD; l++) {
+        Py_ssize_t n = neurons[q * QUAD + l];
+        nq[l] = 0 <= n && n < width ? n : 0;
+    }
+}
+
+/* F[s, n] for every neuron n of the layout (width = n_quads * QUAD): the
+ * portable loop */
+static void project_quads(const float *restrict XT, Py_ssize_t n_samples, Py_ssize_t n_features,
+                          const uint16_t *restrict steps, Py_ssize_t n_steps,
+                          const int64_t *restrict offsets, const int32_t *restrict neurons,
+                          Py_ssize_t n_quads, float *restrict part, float *restrict F)
+{
+    Py_ssize_t width = n_quads * QUAD, rows = n_features + 1;
+    Py_ssize_t n_blocks = (n_features + QUAD_BLOCK - 1) / QUAD_BLOCK;
+    for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += TILE_SAMPLES) {
+        const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
+        for (Py_ssize_t b = 0; b < n_blocks; b++) {
+            for (Py_ssize_t q = b * n_quads; q < (b + 1) * n_quads; q++) {
+                Py_ssize_t lo, hi, nq[QUAD];
+                quad_steps(offsets, neurons, q, n_steps, width, &lo, &hi, nq);
+                for (int l = 0; l < QUAD; l++) {
+                    float *sums = part + nq[l] * TILE_SAMPLES;
+                    float acc[TILE_SAMPLES];
+                    for (int k = 0; k < TILE_SAMPLES; k++) {
+                        acc[k] = b ? sums[k] : 0.0f;
+                    }
+                    for (Py_ssize_t t = lo; t < hi; t++) {
+                        const float *row = tile + (Py_ssize_t)steps[t * QUAD + l] * TILE_SAMPLES;
+                        for (int k = 0; k < TILE_SAMPLES; k++) {
+                            acc[k] += row[k];
+                        }
+                    }
+                    for (int k = 0; k < TILE_SAMPLES; k++) {
+                        sums[k] = acc[k];
+                    }
+                }
+            }
+        }
+        tile_rows_out(part, n_samples, s0, width, F);
+    }
+}
+
+#if defined(SKD_X86)
+/* project_quads with AVX2: a quad's 4 x 32 sums in 16 registers */
+__attribute__((target("avx2")))
+static void project_quads_avx2(const float *restrict XT, Py_ssize_t n_samples,
+                               Py_ssize_t n_features, const uint16_t *restrict steps,
+                               Py_ssize_t n_steps, const int64_t *restrict offsets,
+                               const int32_t *restrict neurons, Py_ssize_t n_quads,
+                               float *restrict part, float *restrict F)
+{
+    enum { VECTORS = TILE_SAMPLES / 8 };
+    Py_ssize_t width = n_quads * QUAD, rows = n_features + 1;
+    Py_ssize_t n_blocks = (n_features + QUAD_BLOCK - 1) / QUAD_BLOCK;
+    for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += TILE_SAMPLES) {
+        const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
+        for (Py_ssize_t b = 0; b < n_blocks; b++) {
+            for (Py_ssize_t q = b * n_quads; q < (b + 1) * n_quads; q++) {
+                Py_ssize_t lo, hi, nq[QUAD];
+                quad_steps(offsets, neurons, q, n_steps, width, &lo, &hi, nq);
+                __m256 acc[QUAD][VECTORS];
+                for (int l = 0; l < QUAD; l++) {
+                    for (int v = 0; v < VECTORS; v++) {
+                        acc[l][v] = b ? _mm256_loadu_ps(part + nq[l] * TILE_SAMPLES + 8 * v)
+                                      : _mm256_setzero_ps();
+                    }
+                }
+                add_steps4(tile, steps, QUAD, lo, hi, acc);
+                for (int l = 0; l < QUAD; l++) {
+                    for (int v = 0; v < VECTORS; v++) {
+                        _mm256_storeu_ps(part + nq[l] * TILE_SAMPLES + 8 * v, acc[l][v]);
+                    }
+                }
+            }
+        }
+        tile_rows_out(part, n_samples, s0, width, F);
+    }
+}
+#endif
 
 /* Classes whose sums one call of a block function keeps in registers: WIDE
  * blocks while they fill the row, then NARROW ones; rows of W are padded to a
@@ -2758,6 +2981,92 @@ static PyObject *py_tile_layout(PyObject *self, PyObject *args)
     return finish(&call, 1);
 }
 
+/* Parse (lanes, c, n_groups, n_neurons, n_features, offsets, neurons, steps)
+ * and run quad_layout: the offsets and the neurons when steps is empty, else
+ * the steps too. */
+static PyObject *py_quad_layout(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 4};
+    Py_buffer *lanes = &call.args[0].view, *offsets = &call.args[1].view,
+              *neurons = &call.args[2].view, *steps = &call.args[3].view;
+    Py_ssize_t c, n_groups, n_neurons, n_features;
+    if (!PyArg_ParseTuple(args, "y*nnnnw*w*w*", lanes, &c, &n_groups, &n_neurons, &n_features,
+                          offsets, neurons, steps)) {
+        return NULL;
+    }
+    Py_ssize_t n_blocks = (n_features + QUAD_BLOCK - 1) / QUAD_BLOCK;
+    Py_ssize_t n_quads = n_groups * LANES / QUAD;
+    Py_ssize_t n_steps = steps->len / (Py_ssize_t)(QUAD * sizeof(uint16_t));
+    expect(&call, 0, "lanes", n_groups * c * LANES, sizeof(uint16_t));
+    expect(&call, 1, "offsets", n_blocks * n_quads + 1, sizeof(int64_t));
+    expect(&call, 2, "neurons", n_blocks * n_quads * QUAD, sizeof(int32_t));
+    expect(&call, 3, "steps", n_steps * QUAD, sizeof(uint16_t));
+    if (c < 1 || n_features < 1 || n_features >= 65536 || n_neurons > n_groups * LANES ||
+        n_groups * LANES > INT32_MAX) {
+        PyErr_SetString(PyExc_ValueError, "need c >= 1, 1 <= n_features < 65536 and"
+                        " n_neurons <= n_groups * LANES < 2**31");
+        return finish(&call, 0);
+    }
+    Py_ssize_t first_bytes = n_groups * LANES * (n_blocks + 1) * (Py_ssize_t)sizeof(int32_t);
+    if (prepare(&call, first_bytes + QUAD_WINDOW * (Py_ssize_t)sizeof(QuadKey)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+    quad_layout(lanes->buf, c, n_groups, n_neurons, n_features, offsets->buf, neurons->buf,
+                n_steps ? steps->buf : NULL, n_steps, call.scratch,
+                (QuadKey *)((char *)call.scratch + first_bytes));
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
+/* Parse (XT, n_samples, n_features, steps, offsets, neurons, n_groups, F[,
+ * portable]) and run project_quads (or its AVX2 twin where the CPU has
+ * AVX2): F (n_samples x n_groups * LANES) from the tiles XT of
+ * project_tiles and the layout of quad_layout. */
+static PyObject *py_project_quads(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 5};
+    Py_buffer *XT = &call.args[0].view, *steps = &call.args[1].view,
+              *offsets = &call.args[2].view, *neurons = &call.args[3].view,
+              *F = &call.args[4].view;
+    Py_ssize_t n_samples, n_features, n_groups;
+    int portable = 0;
+    if (!PyArg_ParseTuple(args, "y*nny*y*y*nw*|p", XT, &n_samples, &n_features, steps, offsets,
+                          neurons, &n_groups, F, &portable)) {
+        return NULL;
+    }
+    if (n_features < 1 || n_groups < 1) {
+        PyErr_Format(PyExc_ValueError, "need n_features >= 1 and n_groups >= 1, got"
+                     " n_features=%zd, n_groups=%zd", n_features, n_groups);
+        return finish(&call, 0);
+    }
+    Py_ssize_t n_tiles = (n_samples + TILE_SAMPLES - 1) / TILE_SAMPLES;
+    Py_ssize_t n_blocks = (n_features + QUAD_BLOCK - 1) / QUAD_BLOCK;
+    Py_ssize_t n_quads = n_groups * LANES / QUAD;
+    Py_ssize_t n_steps = steps->len / (Py_ssize_t)(QUAD * sizeof(uint16_t));
+    expect(&call, 0, "XT", n_tiles * (n_features + 1) * TILE_SAMPLES, sizeof(float));
+    expect(&call, 1, "steps", n_steps * QUAD, sizeof(uint16_t));
+    expect(&call, 2, "offsets", n_blocks * n_quads + 1, sizeof(int64_t));
+    expect(&call, 3, "neurons", n_blocks * n_quads * QUAD, sizeof(int32_t));
+    expect(&call, 4, "F", n_samples * n_groups * LANES, sizeof(float));
+    if (prepare(&call, n_groups * LANES * TILE_SAMPLES * (Py_ssize_t)sizeof(float)) < 0) {
+        return finish(&call, 0);
+    }
+    Py_BEGIN_ALLOW_THREADS
+#if defined(SKD_X86)
+    if (!portable && __builtin_cpu_supports("avx2")) {
+        project_quads_avx2(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf,
+                           neurons->buf, n_quads, call.scratch, F->buf);
+    } else
+#endif
+    {
+        project_quads(XT->buf, n_samples, n_features, steps->buf, n_steps, offsets->buf,
+                      neurons->buf, n_quads, call.scratch, F->buf);
+    }
+    Py_END_ALLOW_THREADS
+    return finish(&call, 1);
+}
+
 /* Whether int16 sums of the rows that n_codes codes (of n_neurons bytes)
  * select are exact: no sum can leave [-32768, 32767] with at most 255 rows
  * of int8 weights a code (255 * -128 = -32640; 257 rows of -128 would
@@ -3452,6 +3761,12 @@ static PyMethodDef methods[] = {
      " portable=False): the activations of project_many for the groups g0..g1-1 from tiles of"
      " TILE_SAMPLES samples, PIXEL_BLOCK pixels a block, for ascending indices; portable: the"
      " compiled loop even where the AVX2 twin would run (for the tests)."},
+    {"quad_layout", py_quad_layout, METH_VARARGS,
+     "quad_layout(lanes, c, n_groups, n_neurons, n_features, offsets, neurons, steps): the"
+     " layout of project_quads (offsets and neurons when steps is empty)."},
+    {"project_quads", py_project_quads, METH_VARARGS,
+     "project_quads(XT, n_samples, n_features, steps, offsets, neurons, n_groups, F[,"
+     " portable]): the batch projection, 4 neurons of similar pixel counts at a time."},
     {"tile_layout", py_tile_layout, METH_VARARGS,
      "tile_layout(lanes, c, n_groups, n_neurons, n_features, offsets, steps): project_tiles'"
      " offsets (steps empty), then its steps, from the lanes of ascending indices."},
@@ -3538,6 +3853,8 @@ PyMODINIT_FUNC PyInit__ckernels(void)
                       PyModule_AddIntConstant(m, "TILE_SAMPLES", TILE_SAMPLES) < 0 ||
                       PyModule_AddIntConstant(m, "TILES", has_tiles()) < 0 ||
                       PyModule_AddIntConstant(m, "PIXEL_BLOCK", PIXEL_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "QUAD_BLOCK", QUAD_BLOCK) < 0 ||
+                      PyModule_AddIntConstant(m, "QUADS", has_quads()) < 0 ||
                       PyModule_AddIntConstant(m, "DOT", has_dot()) < 0 ||
                       PyModule_AddIntConstant(m, "MADD", has_madd()) < 0 ||
                       PyModule_AddIntConstant(m, "STREAM", has_madd()) < 0 ||

@@ -184,6 +184,11 @@ _STREAM = bool(_ckernels is not None and _ckernels.STREAM)
 # 1.29), 500 rows 0.70 / 1.18 (0.61 / 1.13, 1.65). Elsewhere (NEON,
 # unmeasured) project_many stays. Tests set it.
 _TILES = bool(_ckernels is not None and _ckernels.TILES)
+# Batches of all the neurons where the CPU has AVX2 but not AVX-512: the
+# neurons four at a time, chosen per block of pixels among those with as many
+# pixels there (project_quads), instead of the groups' LANES side by side
+# with a quarter of padding steps (measured in docs/results.rst). Tests set it.
+_QUADS = bool(_ckernels is not None and _ckernels.QUADS)
 # Vote: members per block of the window mask; the mask is (block, n_queries,
 # n_places), never (n_members, n_queries, n_places). The compiled vote sums
 # members in the same blocks, so that its float additions are numpy's.
@@ -518,7 +523,7 @@ class Projection:
         else:
             self._layout = _csr_projection(indices_list, self.n_features)
             self.n_neurons = self._layout.shape[0]
-        self._tiles = None
+        self._tiles = self._quads = None
         self.n_connections = sum(ix.size for ix in indices_list)
 
     def __call__(self, X, neurons=None):
@@ -545,6 +550,11 @@ class Projection:
         shape = (n_samples, self.n_features, self._layout[g0:g1], self.c, g1 - g0, F)
         if n_samples <= _ONE_MAX_ROWS:
             _ckernels.project_one(X, *shape)
+        elif self._ascending and _QUADS and (g0, g1) == (0, self.n_groups):
+            steps, offsets, neurons = self._quad_layout()
+            tiles = _shared_operand(X, _sample_tiles)
+            _ckernels.project_quads(tiles, n_samples, self.n_features, steps, offsets, neurons,
+                                    self.n_groups, F)
         elif self._ascending and _TILES:
             steps, offsets = self._tile_layout()
             tiles = _shared_operand(X, _sample_tiles)
@@ -560,6 +570,29 @@ class Projection:
             if self._tiles is None:
                 self._tiles = self._build_tiles()
         return self._tiles
+
+    def _quad_layout(self):
+        # the layout of project_quads, built by one thread on the first batch
+        with _tiles_lock:
+            if self._quads is None:
+                self._quads = self._build_quads()
+        return self._quads
+
+    def _build_quads(self):
+        # for each block of QUAD_BLOCK pixels, quads of neurons of similar
+        # pixel counts there: their neurons, where their steps start, and the
+        # steps (4 pixels each, the zero row n_features as padding); the
+        # offsets and neurons first, then the steps (quad_layout)
+        n_blocks = -(-self.n_features // _ckernels.QUAD_BLOCK)
+        n_quads = self.n_groups * LANES // 4
+        offsets = np.empty(n_blocks * n_quads + 1, dtype=np.int64)
+        neurons = np.empty(n_blocks * n_quads * 4, dtype=np.int32)
+        shape = (self._layout, self.c, self.n_groups, self.n_neurons, self.n_features, offsets,
+                 neurons)
+        _ckernels.quad_layout(*shape, np.empty(0, dtype=np.uint16))
+        steps = np.empty(int(offsets[-1]) * 4, dtype=np.uint16)
+        _ckernels.quad_layout(*shape, steps)
+        return steps, offsets, neurons
 
     def _build_tiles(self):
         # for each block of pixels, then each group, `depth` steps of LANES
@@ -579,7 +612,8 @@ class Projection:
     def nbytes(self):
         """Bytes of the layout (and of the tiles' layout, once built)."""
         if self.compiled:
-            tiles = 0 if self._tiles is None else sum(a.nbytes for a in self._tiles)
+            tiles = sum(a.nbytes for layout in (self._tiles, self._quads) if layout is not None
+                        for a in layout)
             return self._layout.nbytes + tiles
         return sum(a.nbytes for a in (self._layout.data, self._layout.indices, self._layout.indptr))
 
