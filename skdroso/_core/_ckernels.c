@@ -2127,10 +2127,12 @@ SKD_INLINE void window(Py_ssize_t best, Py_ssize_t r, Py_ssize_t n, Py_ssize_t *
  * row. Rows where this reasoning needs care (a NaN, a negative value, a peak
  * of 0 or below the normal floats, an infinite sum) take normalise_row and
  * row_argmax. Returns nothing; the bits are those of normalise_row, then
- * row_argmax and the window's additions. */
+ * row_argmax and the window's additions. Without `keep`, only the window's
+ * values are divided (the row is scratch: its other values stay as they
+ * were, one division each saved). */
 #define SCAN 16
 
-SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, float *bq)
+SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, int keep, float *bq)
 {
     float total = pairwise_sum(a, n);
     /* nonnegative floats, NaN excluded, sort as their bits do: the largest
@@ -2167,12 +2169,14 @@ SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, float *
         best++; /* ends: the peak itself gives q */
     }
     window(best, r, n, &first, &last);
-    divide(a, 0, first, total);
+    if (keep) {
+        divide(a, 0, first, total);
+        divide(a, last + 1, n, total);
+    }
     for (Py_ssize_t i = first; i <= last; i++) {
         a[i] /= total;
         bq[i] += a[i];
     }
-    divide(a, last + 1, n, total);
 }
 
 /* block[q, :] += s[d, q, :] inside [best_d - r, best_d + r] for every member d
@@ -2183,7 +2187,8 @@ SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, float *
  * skdroso._core.kernels._range_vote_numpy, in its order. With `normalise`,
  * each row s[d, q, :] first becomes s / sum(s) in place (numpy's pairwise
  * sum, then one division per value): the last step of softmax.py's softmax,
- * fused with the vote (normalise_vote_row); with `exp_variant` too, each row
+ * fused with the vote (normalise_vote_row; `normalise` 2: the rows are
+ * scratch, only their windows divided); with `exp_variant` too, each row
  * holds logits, shifted by its maximum and exponentiated first (exp_shifted:
  * shift_rows and numpy's exp), the whole softmax of a row while it is in L1. */
 SKD_CLONES
@@ -2199,7 +2204,7 @@ static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queri
                 if (exp_variant) {
                     exp_shifted(sd, n_places, row_max(sd, n_places), exp_variant, portable);
                 }
-                normalise_vote_row(sd, n_places, r, bq);
+                normalise_vote_row(sd, n_places, r, normalise == 1, bq);
                 continue;
             }
             Py_ssize_t first, last;
@@ -3321,9 +3326,9 @@ static PyObject *run_vote(PyObject *args, int normalise)
     Call call = {.n_args = 2};
     Py_buffer *scores = &call.args[0].view, *block = &call.args[1].view;
     Py_ssize_t n_members, n_queries, n_places, r;
-    int exp_variant = 0, portable = 0;
-    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*|ip" : "y*nnnnw*", scores, &n_members,
-                          &n_queries, &n_places, &r, block, &exp_variant, &portable)) {
+    int exp_variant = 0, portable = 0, keep = 1;
+    if (!PyArg_ParseTuple(args, normalise ? "w*nnnnw*|ipp" : "y*nnnnw*", scores, &n_members,
+                          &n_queries, &n_places, &r, block, &exp_variant, &portable, &keep)) {
         return NULL;
     }
     expect(&call, 0, "scores", n_members * n_queries * n_places, sizeof(float));
@@ -3345,8 +3350,8 @@ static PyObject *run_vote(PyObject *args, int normalise)
     }
     Py_BEGIN_ALLOW_THREADS
     /* without normalise the scores are only read */
-    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise, exp_variant,
-                 portable, block->buf);
+    vote_members(scores->buf, n_members, n_queries, n_places, r, normalise && !keep ? 2 : normalise,
+                 exp_variant, portable, block->buf);
     Py_END_ALLOW_THREADS
     return finish(&call, 1);
 }
@@ -3799,8 +3804,9 @@ static PyMethodDef methods[] = {
      " windowed scores into block."},
     {"normalise_vote_members", py_normalise_vote_members, METH_VARARGS,
      "normalise_vote_members(E, n_members, n_queries, n_places, r, block[, exp_variant,"
-     " portable]): each row of E divided by its sum in place (with exp_variant, first"
-     " shifted by its maximum and exponentiated: logits in), then vote_members."},
+     " portable, keep]): each row of E divided by its sum in place (with exp_variant, first"
+     " shifted by its maximum and exponentiated: logits in; without keep, E is scratch and"
+     " only the windows are divided), then vote_members."},
     {"shift_rows", py_shift_rows, METH_VARARGS,
      "shift_rows(A, n_rows, n): each row minus its maximum, in place."},
     {"exp_rows", py_exp_rows, METH_VARARGS,

@@ -1067,14 +1067,15 @@ def streamed_softmax_vote(member_logits, shape, r):
     n_members, n_queries, n_places = shape
     if not (compiled() and n_places > 0):
         return softmax_vote(member_logits(0, n_members), r)
-    return _compiled_vote(member_logits, shape, r, normalise=True)
+    return _compiled_vote(member_logits, shape, r, normalise=True, keep=False)
 
 
-def _compiled_vote(member_scores, shape, r, normalise):
+def _compiled_vote(member_scores, shape, r, normalise, keep=True):
     # range_vote (of softmax scores, with normalise: member_scores gives
     # logits) of the members' scores, fetched a part of members at a time:
     # each block of members summed into `block`, then added to f, as the
-    # reference does; a part may hold several blocks (one frame: all members)
+    # reference does; a part may hold several blocks (one frame: all members);
+    # without keep, the parts are scratch: only the windows' scores are divided
     n_members, n_queries, n_places = shape
     r = min(r, n_places)
     members_per_block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
@@ -1083,7 +1084,7 @@ def _compiled_vote(member_scores, shape, r, normalise):
     block = np.empty_like(f)
     # the exp in the vote's pass over each row, where it has numpy's bits
     variant = exp_variant() if normalise else 0
-    extra = (variant,) if normalise else ()
+    extra = (variant, False, keep) if normalise else ()
     for a in range(0, n_members, part):
         b = min(a + part, n_members)
         scores = member_scores(a, b)
