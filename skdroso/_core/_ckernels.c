@@ -1720,8 +1720,11 @@ SKD_INLINE uint32_t float_key(float v)
  * this 0.034 with every bit; with AVX-512 masks, top_k_row_avx512, 0.025
  * against 0.035 a query of 64 rows, paired at load 1.5). The portable loop
  * stops as soon as exactly k keys reach the threshold (about half the bits
- * for the benchmark's activations). `keys` holds n uint32 of scratch;
- * `portable` keeps the portable loop (for the tests). */
+ * for the benchmark's activations). The keys' loop is vectorised (keys[0]
+ * read once, no aliasing): 0.24 against 0.47 us a row of 192 keys when it
+ * was not (AMD EPYC, Zen 3; four rows' searches side by side in AVX2 gained
+ * nothing more). `keys` holds n uint32 of scratch; `portable` keeps the
+ * portable loop (for the tests). */
 #if defined(SKD_X86)
 /* One row of top_k after its keys, with AVX-512 compare masks: each bit
  * step's count is 16 keys a compare and a popcount (the portable loop's
@@ -1765,6 +1768,67 @@ static void top_k_row_avx512(const uint32_t *keys, Py_ssize_t n, Py_ssize_t k, i
 }
 #endif
 
+/* The portable bit search of one row: from `bit` down, the largest
+ * threshold with at least k keys >= it, stopping where exactly k reach it
+ * (then the lower bits change nothing: the k keys are the k largest, the
+ * k-th largest and every key equal to it among them) */
+SKD_INLINE uint32_t top_k_search(const uint32_t *keys, Py_ssize_t n, Py_ssize_t k, int bit,
+                                 uint32_t threshold)
+{
+    for (; bit >= 0; bit--) {
+        uint32_t candidate = threshold | (1u << bit);
+        uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
+        for (Py_ssize_t j = 0; j < n; j++) {
+            count += (uint32_t)(keys[j] >= candidate);
+        }
+        threshold = (Py_ssize_t)count >= k ? candidate : threshold;
+        if ((Py_ssize_t)count == k) {
+            break;
+        }
+    }
+    return threshold;
+}
+
+/* keys[0..n) of row f, the highest bit in which they differ (-1: all one
+ * key) and the bits above it, which every key shares: the search's start */
+SKD_INLINE void top_k_start(const float *restrict f, Py_ssize_t n, uint32_t *restrict keys,
+                            int *bit, uint32_t *threshold)
+{
+    /* keys[0] read once and no aliasing: a loop the compiler vectorises */
+    uint32_t first = float_key(f[0]), differ = 0;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        uint32_t key = float_key(f[j]);
+        keys[j] = key;
+        differ |= key ^ first;
+    }
+    int b = 31;
+    while (b >= 0 && !(differ >> b)) {
+        b--;
+    }
+    *bit = b;
+    *threshold = b < 0 ? keys[0] : b == 31 ? 0 : keys[0] & ~((2u << b) - 1u);
+}
+
+/* o = the keys above the threshold, then the first `missing` keys equal to
+ * it, in index order */
+SKD_INLINE void top_k_ones(const uint32_t *keys, Py_ssize_t n, Py_ssize_t k, uint32_t threshold,
+                           uint8_t *o)
+{
+    Py_ssize_t above = 0;
+    for (Py_ssize_t j = 0; j < n; j++) {
+        o[j] = (uint8_t)(keys[j] > threshold);
+        above += keys[j] > threshold;
+    }
+    Py_ssize_t missing = k - above;
+    for (Py_ssize_t j = 0; j < n && missing > 0; j++) {
+        if (keys[j] == threshold) {
+            o[j] = 1;
+            missing--;
+        }
+    }
+}
+
+/* `keys` holds n uint32 of scratch. */
 SKD_CLONES_512
 static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k, uint32_t *keys,
                   int portable, uint8_t *O)
@@ -1776,52 +1840,17 @@ static void top_k(const float *F, Py_ssize_t n_rows, Py_ssize_t n, Py_ssize_t k,
     (void)portable;
 #endif
     for (Py_ssize_t row = 0; row < n_rows; row++) {
-        const float *f = F + row * n;
-        uint8_t *o = O + row * n;
-        uint32_t differ = 0;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            keys[j] = float_key(f[j]);
-            differ |= keys[j] ^ keys[0];
-        }
-        /* the bits every key shares are the threshold's: search below them */
-        int bit = 31;
-        while (bit >= 0 && !(differ >> bit)) {
-            bit--;
-        }
-        uint32_t threshold = bit < 0 ? keys[0] : bit == 31 ? 0 : keys[0] & ~((2u << bit) - 1u);
+        int bit;
+        uint32_t threshold;
+        top_k_start(F + row * n, n, keys, &bit, &threshold);
 #if defined(SKD_X86)
         if (masks) {
-            top_k_row_avx512(keys, n, k, bit, threshold, o);
+            top_k_row_avx512(keys, n, k, bit, threshold, O + row * n);
             continue;
         }
 #endif
-        for (; bit >= 0; bit--) {
-            uint32_t candidate = threshold | (1u << bit);
-            uint32_t count = 0; /* 32-bit lanes: the count vectorises with the keys */
-            for (Py_ssize_t j = 0; j < n; j++) {
-                count += (uint32_t)(keys[j] >= candidate);
-            }
-            threshold = (Py_ssize_t)count >= k ? candidate : threshold;
-            if ((Py_ssize_t)count == k) {
-                /* exactly k keys >= threshold: they are the k largest, the k-th
-                 * largest and every key equal to it among them, so the lower
-                 * bits change nothing below (the ones above the threshold, then
-                 * the `missing` keys equal to it: all of them) */
-                break;
-            }
-        }
-        Py_ssize_t above = 0;
-        for (Py_ssize_t j = 0; j < n; j++) {
-            o[j] = (uint8_t)(keys[j] > threshold);
-            above += keys[j] > threshold;
-        }
-        Py_ssize_t missing = k - above;
-        for (Py_ssize_t j = 0; j < n && missing > 0; j++) {
-            if (keys[j] == threshold) {
-                o[j] = 1;
-                missing--;
-            }
-        }
+        threshold = top_k_search(keys, n, k, bit, threshold);
+        top_k_ones(keys, n, k, threshold, O + row * n);
     }
 }
 
