@@ -2183,14 +2183,20 @@ SKD_INLINE void normalise_vote_row(float *a, Py_ssize_t n, Py_ssize_t r, int kee
         return;
     }
     float q = peak / total, near = peak * (1.0f - 0x1p-22f);
-    /* the first value near the peak, SCAN values at a time, then one by one */
+    /* the first value near the peak, SCAN values at a time (the largest
+     * bits of SCAN values: nonnegative floats, so v >= near as bits; a max
+     * the compiler vectorises), then one by one */
+    uint32_t near_bits;
+    memcpy(&near_bits, &near, sizeof near_bits);
     Py_ssize_t best = 0;
     for (; best + SCAN <= n; best += SCAN) {
-        int any = 0;
+        uint32_t most = 0;
         for (int k = 0; k < SCAN; k++) {
-            any |= a[best + k] >= near;
+            uint32_t u;
+            memcpy(&u, a + best + k, sizeof u);
+            most = u > most ? u : most;
         }
-        if (any) {
+        if (most >= near_bits) {
             break;
         }
     }
