@@ -568,7 +568,9 @@ static int has_quads(void)
 #ifndef QUAD_BLOCK
 #define QUAD_BLOCK 256
 #endif
+#ifndef QUAD_WINDOW
 #define QUAD_WINDOW 256
+#endif
 
 /* neurons' order in a quad window: the most pixels first, then by index */
 typedef struct {
@@ -703,7 +705,12 @@ static void project_quads(const float *restrict XT, Py_ssize_t n_samples, Py_ssi
 }
 
 #if defined(SKD_X86)
-/* project_quads with AVX2: a quad's 4 x 32 sums in 16 registers */
+/* project_quads with AVX2: a quad's 4 x 32 sums in 16 registers; the
+ * windows' quads one window after another, its blocks in order, so that the
+ * window's partial sums (QUAD_WINDOW x TILE_SAMPLES floats, 32 KB) stay in
+ * L1 and L2 while its blocks of pixels come from L2 (block after block over
+ * all the neurons, the partial sums of all, 1.5 MB on the benchmark model,
+ * went to L3 and back every block: about 3% slower) */
 __attribute__((target("avx2")))
 static void project_quads_avx2(const float *restrict XT, Py_ssize_t n_samples,
                                Py_ssize_t n_features, const uint16_t *restrict steps,
@@ -711,13 +718,15 @@ static void project_quads_avx2(const float *restrict XT, Py_ssize_t n_samples,
                                const int32_t *restrict neurons, Py_ssize_t n_quads,
                                float *restrict part, float *restrict F)
 {
-    enum { VECTORS = TILE_SAMPLES / 8 };
+    enum { VECTORS = TILE_SAMPLES / 8, WINDOW_QUADS = QUAD_WINDOW / QUAD };
     Py_ssize_t width = n_quads * QUAD, rows = n_features + 1;
     Py_ssize_t n_blocks = (n_features + QUAD_BLOCK - 1) / QUAD_BLOCK;
     for (Py_ssize_t s0 = 0; s0 < n_samples; s0 += TILE_SAMPLES) {
         const float *tile = XT + (s0 / TILE_SAMPLES) * rows * TILE_SAMPLES;
+        for (Py_ssize_t w0 = 0; w0 < n_quads; w0 += WINDOW_QUADS) {
+        Py_ssize_t w1 = w0 + WINDOW_QUADS < n_quads ? w0 + WINDOW_QUADS : n_quads;
         for (Py_ssize_t b = 0; b < n_blocks; b++) {
-            for (Py_ssize_t q = b * n_quads; q < (b + 1) * n_quads; q++) {
+            for (Py_ssize_t q = b * n_quads + w0; q < b * n_quads + w1; q++) {
                 Py_ssize_t lo, hi, nq[QUAD];
                 quad_steps(offsets, neurons, q, n_steps, width, &lo, &hi, nq);
                 __m256 acc[QUAD][VECTORS];
@@ -734,6 +743,7 @@ static void project_quads_avx2(const float *restrict XT, Py_ssize_t n_samples,
                     }
                 }
             }
+        }
         }
         tile_rows_out(part, n_samples, s0, width, F);
     }
