@@ -6,7 +6,8 @@ weights, codes of 96 ones), without a fit: the frame projection's loops
 (``project_one``: the portable loop, AVX2 gathers, AVX2 loads, scalar
 additions), the batch projection's (``project_many`` against the tiles,
 ``project_tiles``: its AVX2 twin where the CPU has AVX2 but not AVX-512,
-and its compiled loop) and the logits' (the row sums, ``logits``, against the
+and its compiled loop; ``project_quads``, the neurons in quads of similar
+pixel counts a block, and its portable loop) and the logits' (the row sums, ``logits``, against the
 selected rows read whole, ``logits_stream``, the tables of subset sums,
 ``logits_tables``, their portable loops, AVX2's dot products,
 ``logits_madd``, and AVX-512 VNNI's, ``logits_dot``, where the CPU has
@@ -65,6 +66,7 @@ def main():
     parts = list(fly_projection_indices(N_PIXELS, N_NEURONS, 0.1, list(range(N_MEMBERS))))
     projection = kernels.Projection(parts, N_PIXELS)
     steps, offsets = projection._tile_layout()
+    quad_steps, quad_offsets, quad_neurons = projection._quad_layout()
     lanes, c, n_groups = projection._layout, projection.c, projection.n_groups
     X = rng.random((512, N_PIXELS), dtype=np.float32)
     weights = rng.integers(-127, 128, (N_MEMBERS, N_NEURONS, N_PLACES), dtype=np.int8)
@@ -100,14 +102,23 @@ def main():
             _ckernels.project_tiles(kernels._sample_tiles(x), len(x), N_PIXELS, steps, offsets,
                                     n_groups, 0, n_groups, out, portable)
 
-        outputs.append(np.empty_like(outputs[0]))
+        def quads(x=x, out=None, portable=False):
+            _ckernels.project_quads(kernels._sample_tiles(x), len(x), N_PIXELS, quad_steps,
+                                    quad_offsets, quad_neurons, n_groups, out, portable)
+
+        outputs += [np.empty_like(outputs[0]) for _ in range(3)]
         many()
         tiles()
         tiles(out=outputs[2], portable=True)
+        quads(out=outputs[3])
+        quads(out=outputs[4], portable=True)
         rows += _rows("batch projection", n_rows, [
             ("project_many", many), ("project_tiles", tiles),
             ("project_tiles, compiled loop",
              lambda x=x, out=outputs[2]: tiles(x, out, portable=True)),
+            ("project_quads", lambda x=x, out=outputs[3]: quads(x, out)),
+            ("project_quads, portable",
+             lambda x=x, out=outputs[4]: quads(x, out, portable=True)),
         ], outputs, max(5, args.repeats * 32 // n_rows))
     loads.append(os.getloadavg()[0])
 
