@@ -2020,6 +2020,45 @@ avx2_word_sums(uint64_t *word, const char *T, Py_ssize_t n, __m256 acc[AVX2_ROWS
     }
 }
 
+#if AVX2_ROWS == 4 && AVX2_VECTORS == 2
+/* avx2_word_sums of a whole word's 16 groups, in inline assembly: the byte
+ * offset of group g's table row (nibble g times AVX2_ROW_BYTES, 64) is the
+ * word rotated so that nibble g lands at bit 6 (BMI2's rorx, which leaves the
+ * word as it is; binary_product_avx2_available checks for BMI2), masked; then
+ * the row's two vectors are added to the row's sums (the same additions, in
+ * the same order). Two scalar operations a lookup instead of four (mov, shr,
+ * and, shl), and no spills: written in C with rotations, GCC computed every
+ * group's offsets first and kept them on the stack (1.2 to 1.9 times slower).
+ * In a C harness (tables in L1) 4.5 cycles a group of 4 rows against 5.7 for
+ * the C loop; the 8 additions need 4 on Zen 3's two adders. */
+#define AVX2_LOOKUP(S, G)                                                                   \
+    __asm__("rorx %[r], %[w], %[t]\n\t"                                                     \
+            "and %[m], %k[t]\n\t"                                                           \
+            "vaddps %c[d](%[T],%[t]), %[a0], %[a0]\n\t"                                     \
+            "vaddps %c[d2](%[T],%[t]), %[a1], %[a1]"                                        \
+            : [a0] "+x"(acc[S][0]), [a1] "+x"(acc[S][1]), [t] "=&r"(t)                      \
+            : [w] "r"(word[S]), [T] "r"(T), [tab] "m"(*(const Word16Tables *)T),            \
+              [r] "i"((4 * (G) - 6) & 63), [m] "i"((GROUP_VALUES - 1) << 6),                \
+              [d] "i"((G) * GROUP_VALUES * 64), [d2] "i"((G) * GROUP_VALUES * 64 + 32)      \
+            : "cc")
+#define AVX2_GROUP(G) AVX2_LOOKUP(0, G); AVX2_LOOKUP(1, G); AVX2_LOOKUP(2, G); AVX2_LOOKUP(3, G)
+/* what the assembly reads: the tables of 16 groups */
+typedef struct {
+    char bytes[16 * GROUP_VALUES * 64];
+} Word16Tables;
+
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_word16_sums(const uint64_t *word, const char *T, __m256 acc[AVX2_ROWS][AVX2_VECTORS])
+{
+    uint64_t t;
+    AVX2_GROUP(0); AVX2_GROUP(1); AVX2_GROUP(2); AVX2_GROUP(3);
+    AVX2_GROUP(4); AVX2_GROUP(5); AVX2_GROUP(6); AVX2_GROUP(7);
+    AVX2_GROUP(8); AVX2_GROUP(9); AVX2_GROUP(10); AVX2_GROUP(11);
+    AVX2_GROUP(12); AVX2_GROUP(13); AVX2_GROUP(14); AVX2_GROUP(15);
+}
+#define SKD_AVX2_WORD16 1
+#endif
+
 /* One block of the AVX2 loop (below): rows q AVX2_ROWS + s (s < `rows`) of
  * `out` at z, columns c0.. (`full`: all AVX2_COLUMNS inside, else `lanes`),
  * continued over the `n_chunk` groups of one chunk, whose tables start at
@@ -2054,7 +2093,11 @@ avx2_block_sums(const uint8_t *codes, Py_ssize_t stride, Py_ssize_t n_chunk, con
         /* a whole word's 16 groups (a constant count, unrolled), or the last ones */
         Py_ssize_t n_word = n_chunk - w0 >= 16 ? 16 : n_chunk - w0;
         if (n_word == 16) {
+#ifdef SKD_AVX2_WORD16
+            avx2_word16_sums(word, T, acc);
+#else
             avx2_word_sums(word, T, 16, acc);
+#endif
         } else {
             avx2_word_sums(word, T, n_word, acc);
         }
@@ -2101,11 +2144,16 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
             for (Py_ssize_t g = g0; g < g1; g++) {
                 float *T = tables + (g - g0) * GROUP_VALUES * AVX2_COLUMNS;
                 /* the rows of D of the group AVX2_PREFETCH groups ahead, asked for
-                 * now: they lie n_out floats apart, and waited on otherwise */
-                Py_ssize_t ahead = (g + AVX2_PREFETCH) * GROUP_BITS;
-                if (full && ahead + GROUP_BITS <= n_bits) {
+                 * now: they lie n_out floats apart, and waited on otherwise;
+                 * past the last group, the first groups of the next columns */
+                Py_ssize_t ahead = (g + AVX2_PREFETCH) * GROUP_BITS, next = c0;
+                if (ahead >= n_groups * GROUP_BITS) {
+                    ahead -= n_groups * GROUP_BITS;
+                    next += AVX2_COLUMNS;
+                }
+                if (next + AVX2_COLUMNS <= n_out && ahead + GROUP_BITS <= n_bits) {
                     for (int t = 0; t < GROUP_BITS; t++) {
-                        const char *d = (const char *)(D + (ahead + t) * n_out + c0);
+                        const char *d = (const char *)(D + (ahead + t) * n_out + next);
                         _mm_prefetch(d, _MM_HINT_T0);
                         _mm_prefetch(d + AVX2_ROW_BYTES - sizeof(float), _MM_HINT_T0);
                     }
@@ -2167,7 +2215,9 @@ static int binary_product_avx512_used(void)
 static int binary_product_avx2_available(void)
 {
 #ifdef SKD_AVX2_PRODUCT
-    return __builtin_cpu_supports("avx2") != 0;
+    /* BMI2: the rorx of avx2_word16_sums (every AVX2 processor of Intel's and
+     * AMD's has it) */
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2");
 #else
     return 0;
 #endif
