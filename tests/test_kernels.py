@@ -1072,9 +1072,12 @@ def test_binary_product_follows_its_definition(n_rows, n_bits, n_out, kind):
     "n_rows, n_bits, n_out",
     # the trainer's shapes, scaled down: whole blocks of rows inside whole
     # column chunks (the AVX2 loop's specialised path) beside partial ones;
-    # 192 bits: chunks of 32 and 16 groups, whole words; 1000 bits: 250
-    # groups, the last chunk ending inside a word
-    [(64, 192, 48), (66, 192, 40), (48, 1000, 32), (47, 1000, 35)],
+    # 192 bits: 48 groups, whole words (AVX2: one chunk of all groups; the
+    # AVX-512 loop: chunks of 32 and 16); 188 bits: one chunk ending inside a
+    # word; 196 bits: 49 groups, past the AVX2 loop's one chunk (32 and 17);
+    # 1000 bits: 250 groups, the last chunk ending inside a word
+    [(64, 192, 48), (66, 192, 40), (40, 188, 33), (64, 196, 48), (48, 1000, 32),
+     (47, 1000, 35)],
 )
 def test_binary_product_loops_agree_on_the_trainers_shapes(n_rows, n_bits, n_out):
     rng = np.random.default_rng(n_rows + n_bits + n_out)

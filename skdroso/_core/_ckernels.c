@@ -1977,16 +1977,21 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 #ifndef AVX2_PREFETCH /* groups ahead whose rows of D the AVX2 loop's tables prefetch */
 #define AVX2_PREFETCH 16
 #endif
+#ifndef AVX2_WHOLE_GROUPS /* up to this many groups, the AVX2 loop takes all in one chunk */
+#define AVX2_WHOLE_GROUPS 48
+#endif
 #define AVX2_COLUMNS (8 * AVX2_VECTORS)
 #define AVX2_ROW_BYTES ((uint32_t)(AVX2_COLUMNS * sizeof(float)))
 /* the groups whose tables the scratch of binary_product holds */
-#define TABLE_GROUPS (GROUP_CHUNK > AVX2_GROUP_CHUNK * AVX2_VECTORS / 2 ? GROUP_CHUNK \
-                      : AVX2_GROUP_CHUNK * AVX2_VECTORS / 2)
+#define AVX2_MAX_CHUNK (AVX2_GROUP_CHUNK > AVX2_WHOLE_GROUPS ? AVX2_GROUP_CHUNK : AVX2_WHOLE_GROUPS)
+#define TABLE_GROUPS (GROUP_CHUNK > AVX2_MAX_CHUNK * AVX2_VECTORS / 2 ? GROUP_CHUNK \
+                      : AVX2_MAX_CHUNK * AVX2_VECTORS / 2)
 #if defined(SKD_AVX2_PRODUCT)
 /* The same additions with AVX2: a table row's AVX2_COLUMNS (16) columns in
  * AVX2_VECTORS vectors of 8 (masked at the last columns only: masked stores
  * are slow on AMD's cores), AVX2_ROWS rows side by side (8 sums in flight),
- * the tables of AVX2_GROUP_CHUNK groups at a time; each row's nibbles are
+ * the tables of AVX2_GROUP_CHUNK groups at a time (all of them up to
+ * AVX2_WHOLE_GROUPS); each row's nibbles are
  * shifted out of 64-bit words of its packed codes (rows_B: the rows padded
  * with zeros to `stride` bytes, a multiple of 8, and to whole blocks of
  * AVX2_ROWS rows). On the AMD EPYC (Zen 3) of docs/results.rst, the plain
@@ -2126,6 +2131,12 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
     const char *base = (const char *)tables;
     const __m256i index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256 zero = _mm256_setzero_ps();
+    /* the trainer's logits (48 groups for 192 neurons) in one chunk: their
+     * tables (48 KB) are larger than Zen 3's L1, but the partial sums of the
+     * 1000 rows are not stored and loaded again between chunks (0.93 times
+     * the time of chunks of 32, separate processes); the gradient's 250
+     * groups in chunks of AVX2_GROUP_CHUNK (32 KB of tables) */
+    Py_ssize_t chunk = n_groups <= AVX2_WHOLE_GROUPS ? n_groups : AVX2_GROUP_CHUNK;
     for (Py_ssize_t c0 = 0; c0 < n_out; c0 += AVX2_COLUMNS) {
         Py_ssize_t left = n_out - c0;
         int full = left >= AVX2_COLUMNS;
@@ -2138,8 +2149,8 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
                                           index);
             b[u] = bias == NULL ? zero : _mm256_maskload_ps(bias + c0 + 8 * u, lanes[u]);
         }
-        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += AVX2_GROUP_CHUNK) {
-            Py_ssize_t g1 = g0 + AVX2_GROUP_CHUNK < n_groups ? g0 + AVX2_GROUP_CHUNK : n_groups;
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += chunk) {
+            Py_ssize_t g1 = g0 + chunk < n_groups ? g0 + chunk : n_groups;
             int first = g0 == 0, last = g1 == n_groups;
             for (Py_ssize_t g = g0; g < g1; g++) {
                 float *T = tables + (g - g0) * GROUP_VALUES * AVX2_COLUMNS;
