@@ -2064,6 +2064,26 @@ avx2_word16_sums(const uint64_t *word, const char *T, __m256 acc[AVX2_ROWS][AVX2
 #define SKD_AVX2_WORD16 1
 #endif
 
+/* The 16 subset sums of one group's rows w[0..3] (8 columns of them) into
+ * the table rows at T (AVX2_COLUMNS floats apart), by the highest bit as
+ * everywhere (e[v] = e[v - 2^t] + w[t]), the sums kept in registers and
+ * stored, not read back from the table (0.97 to 0.99 times the gradient's
+ * time of the loop that read them back, in three alternations) */
+__attribute__((target("avx2"))) SKD_INLINE void avx2_group_table(float *T, const __m256 *w)
+{
+    __m256 e[GROUP_VALUES];
+    e[0] = _mm256_setzero_ps();
+    _mm256_storeu_ps(T, e[0]);
+#pragma GCC unroll 4
+    for (int t = 0; t < GROUP_BITS; t++) {
+#pragma GCC unroll 8
+        for (int v = 1 << t; v < 2 << t; v++) {
+            e[v] = _mm256_add_ps(e[v - (1 << t)], w[t]);
+            _mm256_storeu_ps(T + v * AVX2_COLUMNS, e[v]);
+        }
+    }
+}
+
 /* One block of the AVX2 loop (below): rows q AVX2_ROWS + s (s < `rows`) of
  * `out` at z, columns c0.. (`full`: all AVX2_COLUMNS inside, else `lanes`),
  * continued over the `n_chunk` groups of one chunk, whose tables start at
@@ -2170,27 +2190,18 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
                     }
                 }
                 for (int u = 0; u < AVX2_VECTORS; u++) {
-                    _mm256_storeu_ps(T + 8 * u, zero);
-                }
-                for (int t = 0; t < GROUP_BITS; t++) {
-                    Py_ssize_t k = g * GROUP_BITS + t;
-                    __m256 w[AVX2_VECTORS];
-                    for (int u = 0; u < AVX2_VECTORS; u++) {
+                    __m256 w[GROUP_BITS];
+                    for (int t = 0; t < GROUP_BITS; t++) {
+                        Py_ssize_t k = g * GROUP_BITS + t;
                         const float *d = D + k * n_out + c0 + 8 * u;
-                        w[u] = k >= n_bits ? zero
+                        w[t] = k >= n_bits ? zero
                                : full      ? _mm256_loadu_ps(d)
                                            : _mm256_maskload_ps(d, lanes[u]);
                         if (row_scale != NULL && k < n_bits) {
-                            w[u] = _mm256_mul_ps(w[u], _mm256_set1_ps(row_scale[k]));
+                            w[t] = _mm256_mul_ps(w[t], _mm256_set1_ps(row_scale[k]));
                         }
                     }
-                    for (int v = 1 << t; v < 2 << t; v++) {
-                        const float *from = T + (v - (1 << t)) * AVX2_COLUMNS;
-                        for (int u = 0; u < AVX2_VECTORS; u++) {
-                            _mm256_storeu_ps(T + v * AVX2_COLUMNS + 8 * u,
-                                             _mm256_add_ps(_mm256_loadu_ps(from + 8 * u), w[u]));
-                        }
-                    }
+                    avx2_group_table(T + 8 * u, w);
                 }
             }
             for (Py_ssize_t q = 0; q < n_blocks; q++) {
