@@ -2084,6 +2084,24 @@ __attribute__((target("avx2"))) SKD_INLINE void avx2_group_table(float *T, const
     }
 }
 
+/* The table of a group whose 4 rows of D (at d, n_out floats apart) and
+ * AVX2_COLUMNS columns are all inside, each row multiplied by its scale
+ * (scale[t], or none where NULL) */
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_whole_group_table(float *T, const float *d, Py_ssize_t n_out, const float *scale)
+{
+    for (int u = 0; u < AVX2_VECTORS; u++) {
+        __m256 w[GROUP_BITS];
+        for (int t = 0; t < GROUP_BITS; t++) {
+            w[t] = _mm256_loadu_ps(d + t * n_out + 8 * u);
+            if (scale != NULL) {
+                w[t] = _mm256_mul_ps(w[t], _mm256_set1_ps(scale[t]));
+            }
+        }
+        avx2_group_table(T + 8 * u, w);
+    }
+}
+
 /* One block of the AVX2 loop (below): rows q AVX2_ROWS + s (s < `rows`) of
  * `out` at z, columns c0.. (`full`: all AVX2_COLUMNS inside, else `lanes`),
  * continued over the `n_chunk` groups of one chunk, whose tables start at
@@ -2188,6 +2206,16 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
                         _mm_prefetch(d, _MM_HINT_T0);
                         _mm_prefetch(d + AVX2_ROW_BYTES - sizeof(float), _MM_HINT_T0);
                     }
+                }
+                if (full && (g + 1) * GROUP_BITS <= n_bits) {
+                    /* (the rows and columns all inside: no branch between them) */
+                    const float *d = D + g * GROUP_BITS * n_out + c0;
+                    if (row_scale == NULL) {
+                        avx2_whole_group_table(T, d, n_out, NULL);
+                    } else {
+                        avx2_whole_group_table(T, d, n_out, row_scale + g * GROUP_BITS);
+                    }
+                    continue;
                 }
                 for (int u = 0; u < AVX2_VECTORS; u++) {
                     __m256 w[GROUP_BITS];
