@@ -1204,7 +1204,7 @@ def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
     one table row per group, the groups in order, starting from 0 (from
     ``0 + out`` when ``out`` is given), then ``bias``: 48 row additions instead
     of 192 multiply-adds for 192 columns.
-    Compiled (AVX-512 where the processor has it, else AVX2, a portable loop
+    Compiled (AVX-512 where the processor has it, else AVX2 with BMI2, a portable loop
     elsewhere) and numpy make these float32 additions in this order: the same bits on
     every machine and for any number of threads.
 
@@ -1284,7 +1284,8 @@ def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
 
 # the compiled loops of binary_product that _binary_product_compiled can be
 # asked for (the tests compare them): the best the machine runs (AVX-512, else
-# AVX2, else portable), the portable one, the AVX2 one (where the CPU has AVX2)
+# AVX2, else portable), the portable one, the AVX2 one (where the CPU has AVX2
+# and BMI2)
 _PRODUCT_LOOPS = {"best": 0, "portable": 1, "avx2": 2}
 
 
