@@ -1204,9 +1204,9 @@ def binary_product(packed, n_bits, D, bias=None, out=None, row_scale=None):
     one table row per group, the groups in order, starting from 0 (from
     ``0 + out`` when ``out`` is given), then ``bias``: 48 row additions instead
     of 192 multiply-adds for 192 columns.
-    Compiled (AVX-512 where the processor has it, else AVX2 with BMI2, a portable loop
-    elsewhere) and numpy make these float32 additions in this order: the same bits on
-    every machine and for any number of threads.
+    Compiled (AVX-512 where the processor has it, else AVX2 with BMI2, a
+    portable loop elsewhere) and numpy make these float32 additions in this
+    order: the same bits on every machine and for any number of threads.
 
     The trainer's two products: the logits ``O @ W + b`` are
     ``binary_product(pack_codes(O), n_neurons, W, b)``, the gradient
