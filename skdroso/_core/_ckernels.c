@@ -2033,7 +2033,7 @@ avx2_word_sums(uint64_t *word, const char *T, Py_ssize_t n, __m256 acc[AVX2_ROWS
  * the row's two vectors are added to the row's sums (the same additions, in
  * the same order). Two scalar operations a lookup instead of four (mov, shr,
  * and, shl), and no spills: written in C with rotations, GCC computed every
- * group's offsets first and kept them on the stack (1.2 to 1.9 times slower).
+ * group's offsets first and kept them on the stack (1.1 to 1.9 times slower).
  * In a C harness (tables in L1) 4.5 cycles a group of 4 rows against 5.7 for
  * the C loop; the 8 additions need 4 on Zen 3's two adders. */
 #define AVX2_LOOKUP(S, G)                                                                   \
