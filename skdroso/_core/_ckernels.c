@@ -2495,16 +2495,21 @@ static void binary_product_avx512(const uint32_t *offsets, Py_ssize_t n_rows,
 #ifndef AVX2_PREFETCH /* groups ahead whose rows of D the AVX2 loop's tables prefetch */
 #define AVX2_PREFETCH 16
 #endif
+#ifndef AVX2_WHOLE_GROUPS /* up to this many groups, the AVX2 loop takes all in one chunk */
+#define AVX2_WHOLE_GROUPS 48
+#endif
 #define AVX2_COLUMNS (8 * AVX2_VECTORS)
 #define AVX2_ROW_BYTES ((uint32_t)(AVX2_COLUMNS * sizeof(float)))
 /* the groups whose tables the scratch of binary_product holds */
-#define TABLE_GROUPS (GROUP_CHUNK > AVX2_GROUP_CHUNK * AVX2_VECTORS / 2 ? GROUP_CHUNK \
-                      : AVX2_GROUP_CHUNK * AVX2_VECTORS / 2)
+#define AVX2_MAX_CHUNK (AVX2_GROUP_CHUNK > AVX2_WHOLE_GROUPS ? AVX2_GROUP_CHUNK : AVX2_WHOLE_GROUPS)
+#define TABLE_GROUPS (GROUP_CHUNK > AVX2_MAX_CHUNK * AVX2_VECTORS / 2 ? GROUP_CHUNK \
+                      : AVX2_MAX_CHUNK * AVX2_VECTORS / 2)
 #if defined(SKD_AVX2_PRODUCT)
 /* The same additions with AVX2: a table row's AVX2_COLUMNS (16) columns in
  * AVX2_VECTORS vectors of 8 (masked at the last columns only: masked stores
  * are slow on AMD's cores), AVX2_ROWS rows side by side (8 sums in flight),
- * the tables of AVX2_GROUP_CHUNK groups at a time; each row's nibbles are
+ * the tables of AVX2_GROUP_CHUNK groups at a time (all of them up to
+ * AVX2_WHOLE_GROUPS); each row's nibbles are
  * shifted out of 64-bit words of its packed codes (rows_B: the rows padded
  * with zeros to `stride` bytes, a multiple of 8, and to whole blocks of
  * AVX2_ROWS rows). On the AMD EPYC (Zen 3) of docs/results.rst, the plain
@@ -2535,6 +2540,83 @@ avx2_word_sums(uint64_t *word, const char *T, Py_ssize_t n, __m256 acc[AVX2_ROWS
             }
         }
         T += GROUP_VALUES * AVX2_ROW_BYTES;
+    }
+}
+
+#if AVX2_ROWS == 4 && AVX2_VECTORS == 2
+/* avx2_word_sums of a whole word's 16 groups, in inline assembly: the byte
+ * offset of group g's table row (nibble g times AVX2_ROW_BYTES, 64) is the
+ * word rotated so that nibble g lands at bit 6 (BMI2's rorx, which leaves the
+ * word as it is; binary_product_avx2_available checks for BMI2), masked; then
+ * the row's two vectors are added to the row's sums (the same additions, in
+ * the same order). Two scalar operations a lookup instead of four (mov, shr,
+ * and, shl), and no spills: written in C with rotations, GCC computed every
+ * group's offsets first and kept them on the stack (1.1 to 1.9 times slower).
+ * In a C harness (tables in L1) 4.5 cycles a group of 4 rows against 5.7 for
+ * the C loop; the 8 additions need 4 on Zen 3's two adders. */
+#define AVX2_LOOKUP(S, G)                                                                   \
+    __asm__("rorx %[r], %[w], %[t]\n\t"                                                     \
+            "and %[m], %k[t]\n\t"                                                           \
+            "vaddps %c[d](%[T],%[t]), %[a0], %[a0]\n\t"                                     \
+            "vaddps %c[d2](%[T],%[t]), %[a1], %[a1]"                                        \
+            : [a0] "+x"(acc[S][0]), [a1] "+x"(acc[S][1]), [t] "=&r"(t)                      \
+            : [w] "r"(word[S]), [T] "r"(T), [tab] "m"(*(const Word16Tables *)T),            \
+              [r] "i"((4 * (G) - 6) & 63), [m] "i"((GROUP_VALUES - 1) << 6),                \
+              [d] "i"((G) * GROUP_VALUES * 64), [d2] "i"((G) * GROUP_VALUES * 64 + 32)      \
+            : "cc")
+#define AVX2_GROUP(G) AVX2_LOOKUP(0, G); AVX2_LOOKUP(1, G); AVX2_LOOKUP(2, G); AVX2_LOOKUP(3, G)
+/* what the assembly reads: the tables of 16 groups */
+typedef struct {
+    char bytes[16 * GROUP_VALUES * 64];
+} Word16Tables;
+
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_word16_sums(const uint64_t *word, const char *T, __m256 acc[AVX2_ROWS][AVX2_VECTORS])
+{
+    uint64_t t;
+    AVX2_GROUP(0); AVX2_GROUP(1); AVX2_GROUP(2); AVX2_GROUP(3);
+    AVX2_GROUP(4); AVX2_GROUP(5); AVX2_GROUP(6); AVX2_GROUP(7);
+    AVX2_GROUP(8); AVX2_GROUP(9); AVX2_GROUP(10); AVX2_GROUP(11);
+    AVX2_GROUP(12); AVX2_GROUP(13); AVX2_GROUP(14); AVX2_GROUP(15);
+}
+#define SKD_AVX2_WORD16 1
+#endif
+
+/* The 16 subset sums of one group's rows w[0..3] (8 columns of them) into
+ * the table rows at T (AVX2_COLUMNS floats apart), by the highest bit as
+ * everywhere (e[v] = e[v - 2^t] + w[t]), the sums kept in registers and
+ * stored, not read back from the table (0.97 to 0.99 times the gradient's
+ * time of the loop that read them back, in three alternations) */
+__attribute__((target("avx2"))) SKD_INLINE void avx2_group_table(float *T, const __m256 *w)
+{
+    __m256 e[GROUP_VALUES];
+    e[0] = _mm256_setzero_ps();
+    _mm256_storeu_ps(T, e[0]);
+#pragma GCC unroll 4
+    for (int t = 0; t < GROUP_BITS; t++) {
+#pragma GCC unroll 8
+        for (int v = 1 << t; v < 2 << t; v++) {
+            e[v] = _mm256_add_ps(e[v - (1 << t)], w[t]);
+            _mm256_storeu_ps(T + v * AVX2_COLUMNS, e[v]);
+        }
+    }
+}
+
+/* The table of a group whose 4 rows of D (at d, n_out floats apart) and
+ * AVX2_COLUMNS columns are all inside, each row multiplied by its scale
+ * (scale[t], or none where NULL) */
+__attribute__((target("avx2"))) SKD_INLINE void
+avx2_whole_group_table(float *T, const float *d, Py_ssize_t n_out, const float *scale)
+{
+    for (int u = 0; u < AVX2_VECTORS; u++) {
+        __m256 w[GROUP_BITS];
+        for (int t = 0; t < GROUP_BITS; t++) {
+            w[t] = _mm256_loadu_ps(d + t * n_out + 8 * u);
+            if (scale != NULL) {
+                w[t] = _mm256_mul_ps(w[t], _mm256_set1_ps(scale[t]));
+            }
+        }
+        avx2_group_table(T + 8 * u, w);
     }
 }
 
@@ -2572,7 +2654,11 @@ avx2_block_sums(const uint8_t *codes, Py_ssize_t stride, Py_ssize_t n_chunk, con
         /* a whole word's 16 groups (a constant count, unrolled), or the last ones */
         Py_ssize_t n_word = n_chunk - w0 >= 16 ? 16 : n_chunk - w0;
         if (n_word == 16) {
+#ifdef SKD_AVX2_WORD16
+            avx2_word16_sums(word, T, acc);
+#else
             avx2_word_sums(word, T, 16, acc);
+#endif
         } else {
             avx2_word_sums(word, T, n_word, acc);
         }
@@ -2601,6 +2687,12 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
     const char *base = (const char *)tables;
     const __m256i index = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     const __m256 zero = _mm256_setzero_ps();
+    /* the trainer's logits (48 groups for 192 neurons) in one chunk: their
+     * tables (48 KB) are larger than Zen 3's L1, but the partial sums of the
+     * 1000 rows are not stored and loaded again between chunks (0.93 times
+     * the time of chunks of 32, separate processes); the gradient's 250
+     * groups in chunks of AVX2_GROUP_CHUNK (32 KB of tables) */
+    Py_ssize_t chunk = n_groups <= AVX2_WHOLE_GROUPS ? n_groups : AVX2_GROUP_CHUNK;
     for (Py_ssize_t c0 = 0; c0 < n_out; c0 += AVX2_COLUMNS) {
         Py_ssize_t left = n_out - c0;
         int full = left >= AVX2_COLUMNS;
@@ -2613,43 +2705,49 @@ static void binary_product_avx2(const uint8_t *rows_B, Py_ssize_t stride, Py_ssi
                                           index);
             b[u] = bias == NULL ? zero : _mm256_maskload_ps(bias + c0 + 8 * u, lanes[u]);
         }
-        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += AVX2_GROUP_CHUNK) {
-            Py_ssize_t g1 = g0 + AVX2_GROUP_CHUNK < n_groups ? g0 + AVX2_GROUP_CHUNK : n_groups;
+        for (Py_ssize_t g0 = 0; g0 < n_groups; g0 += chunk) {
+            Py_ssize_t g1 = g0 + chunk < n_groups ? g0 + chunk : n_groups;
             int first = g0 == 0, last = g1 == n_groups;
             for (Py_ssize_t g = g0; g < g1; g++) {
                 float *T = tables + (g - g0) * GROUP_VALUES * AVX2_COLUMNS;
                 /* the rows of D of the group AVX2_PREFETCH groups ahead, asked for
-                 * now: they lie n_out floats apart, and waited on otherwise */
-                Py_ssize_t ahead = (g + AVX2_PREFETCH) * GROUP_BITS;
-                if (full && ahead + GROUP_BITS <= n_bits) {
+                 * now: they lie n_out floats apart, and waited on otherwise;
+                 * past the last group, the first groups of the next columns */
+                Py_ssize_t ahead = (g + AVX2_PREFETCH) * GROUP_BITS, next = c0;
+                if (ahead >= n_groups * GROUP_BITS) {
+                    ahead -= n_groups * GROUP_BITS;
+                    next += AVX2_COLUMNS;
+                }
+                if (next + AVX2_COLUMNS <= n_out && ahead + GROUP_BITS <= n_bits) {
                     for (int t = 0; t < GROUP_BITS; t++) {
-                        const char *d = (const char *)(D + (ahead + t) * n_out + c0);
+                        const char *d = (const char *)(D + (ahead + t) * n_out + next);
                         _mm_prefetch(d, _MM_HINT_T0);
                         _mm_prefetch(d + AVX2_ROW_BYTES - sizeof(float), _MM_HINT_T0);
                     }
                 }
-                for (int u = 0; u < AVX2_VECTORS; u++) {
-                    _mm256_storeu_ps(T + 8 * u, zero);
+                if (full && (g + 1) * GROUP_BITS <= n_bits) {
+                    /* (the rows and columns all inside: no branch between them) */
+                    const float *d = D + g * GROUP_BITS * n_out + c0;
+                    if (row_scale == NULL) {
+                        avx2_whole_group_table(T, d, n_out, NULL);
+                    } else {
+                        avx2_whole_group_table(T, d, n_out, row_scale + g * GROUP_BITS);
+                    }
+                    continue;
                 }
-                for (int t = 0; t < GROUP_BITS; t++) {
-                    Py_ssize_t k = g * GROUP_BITS + t;
-                    __m256 w[AVX2_VECTORS];
-                    for (int u = 0; u < AVX2_VECTORS; u++) {
+                for (int u = 0; u < AVX2_VECTORS; u++) {
+                    __m256 w[GROUP_BITS];
+                    for (int t = 0; t < GROUP_BITS; t++) {
+                        Py_ssize_t k = g * GROUP_BITS + t;
                         const float *d = D + k * n_out + c0 + 8 * u;
-                        w[u] = k >= n_bits ? zero
+                        w[t] = k >= n_bits ? zero
                                : full      ? _mm256_loadu_ps(d)
                                            : _mm256_maskload_ps(d, lanes[u]);
                         if (row_scale != NULL && k < n_bits) {
-                            w[u] = _mm256_mul_ps(w[u], _mm256_set1_ps(row_scale[k]));
+                            w[t] = _mm256_mul_ps(w[t], _mm256_set1_ps(row_scale[k]));
                         }
                     }
-                    for (int v = 1 << t; v < 2 << t; v++) {
-                        const float *from = T + (v - (1 << t)) * AVX2_COLUMNS;
-                        for (int u = 0; u < AVX2_VECTORS; u++) {
-                            _mm256_storeu_ps(T + v * AVX2_COLUMNS + 8 * u,
-                                             _mm256_add_ps(_mm256_loadu_ps(from + 8 * u), w[u]));
-                        }
-                    }
+                    avx2_group_table(T + 8 * u, w);
                 }
             }
             for (Py_ssize_t q = 0; q < n_blocks; q++) {
@@ -2685,7 +2783,9 @@ static int binary_product_avx512_used(void)
 static int binary_product_avx2_available(void)
 {
 #ifdef SKD_AVX2_PRODUCT
-    return __builtin_cpu_supports("avx2") != 0;
+    /* BMI2: the rorx of avx2_word16_sums (every AVX2 processor of Intel's and
+     * AMD's has it) */
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("bmi2");
 #else
     return 0;
 #endif
