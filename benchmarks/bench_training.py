@@ -163,18 +163,15 @@ def member_parts(X, y):
     w = np.ones(n_samples, dtype=np.float32)
     target_W, target_b = _target_part(codes.values, y_index, w / n_samples, n_classes)
     logits = codes.logits(W, b)
-    shifted = logits.copy()
-    kernels.shift_rows(shifted)
-    expd = np.exp(shifted)
-    total = expd.sum(axis=1)
+    expd = logits.copy()
+    total = kernels.shifted_exp(expd)[1]
     grad = codes.gradient(expd, row_weight=(w / n_samples / total).astype(np.float32))
     optimizer = _Adam([W.copy(), b.copy()], 0.01)
 
-    def row_sums_and_weights():
-        t = expd.sum(axis=1)
-        own = expd[np.arange(n_samples), y_index] / t
+    def loss_and_weights():  # as training._softmax_part, after the row sums
+        own = expd[np.arange(n_samples), y_index] / total
         float(-(w * np.log(own + 1e-12)).sum())
-        (w / n_samples / t).astype(np.float32)
+        (w / n_samples / total).astype(np.float32)
 
     with one_blas_thread():
         with kernels.shared_rows(X):
@@ -185,10 +182,10 @@ def member_parts(X, y):
             "encode": median_time(lambda: fly_encode(X, projection, k), 5),
             "encode_shared": shared,
             "forward": median_time(lambda: codes.logits(W, b)),
-            "shift": median_time(lambda: kernels.shift_rows(logits.copy())),
+            # the trainer's pass: the shift, exp and row sums of each row at once
+            "exp": median_time(lambda: kernels.shifted_exp(logits.copy())),
             "copy": median_time(lambda: logits.copy()),
-            "exp": median_time(lambda: np.exp(shifted, out=logits)),
-            "sums": median_time(row_sums_and_weights),
+            "sums": median_time(loss_and_weights),
             "gradient": median_time(
                 lambda: codes.gradient(expd, row_weight=(w / n_samples / total).astype(np.float32))
             ),
@@ -197,9 +194,8 @@ def member_parts(X, y):
                 lambda: optimizer.step([grad[:-1], grad[-1]], [target_W, target_b])
             ),
         }
-    parts["shift"] -= parts.pop("copy")
-    step = sum(parts[key] for key in
-               ("forward", "shift", "exp", "sums", "gradient", "adam"))
+    parts["exp"] -= parts.pop("copy")
+    step = sum(parts[key] for key in ("forward", "exp", "sums", "gradient", "adam"))
     parts["steps"] = model.max_iter * step
     parts["rest"] = parts["fit"] - parts["steps"] - parts["encode"]
     return {key: 1e3 * value for key, value in parts.items()}
@@ -263,8 +259,8 @@ def main():
     print(markdown_table(parts, [
         ("data", "data", ""), ("fit", "fit", ".0f"),
         ("encode", "projection", ".1f"), ("encode_shared", "shared pixels", ".1f"),
-        ("forward", "O W + b", ".2f"), ("shift", "shift", ".2f"), ("exp", "exp", ".2f"),
-        ("sums", "sums, loss", ".2f"), ("gradient", "O^T G", ".2f"),
+        ("forward", "O W + b", ".2f"), ("exp", "shift, exp, row sums", ".2f"),
+        ("sums", "loss, weights", ".2f"), ("gradient", "O^T G", ".2f"),
         ("adam", "- O^T Y, Adam", ".2f"),
         ("steps", "30 steps", ".0f"), ("rest", "rest", ".0f"), ("load", "load", ".1f"),
     ]))
