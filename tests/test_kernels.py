@@ -303,7 +303,8 @@ def test_frame_projection_groups_and_parts_are_the_sparse_product(n_neurons):
 @pytest.mark.parametrize("values", ["uniform", "signed zeros", "wide"])
 def test_frame_projection_loops_give_the_same_bits(n_neurons, values):
     # each loop of project_one, whichever this CPU runs: the portable loop,
-    # AVX2 gathers and AVX2 loads (where the CPU has AVX2), the scalar loop,
+    # AVX2 gathers and AVX2 loads (where the CPU has AVX2), the scalar loop
+    # and its bextr twin (where the CPU has BMI1),
     # against the sparse product, signed zeros and sums that cancel included
     from skdroso._core import _ckernels
 
@@ -319,14 +320,14 @@ def test_frame_projection_loops_give_the_same_bits(n_neurons, values):
     with np.errstate(over="ignore"):
         expected = np.asarray(numpy_reference(Projection, parts, 300)(X))
     n_groups = projection.n_groups
-    assert _ckernels.FRAME_PATH in (1, 2, 4)
-    for path in (0, 1, 2, 3, 4):
+    assert _ckernels.FRAME_PATH in (1, 2, 4, 5)
+    for path in (0, 1, 2, 3, 4, 5):
         F = np.empty((3, n_groups * _ckernels.LANES), np.float32)
         _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, path)
         np.testing.assert_array_equal(F[:, : 2 * n_neurons], expected)
         np.testing.assert_array_equal(np.signbit(F[:, : 2 * n_neurons]), np.signbit(expected))
-    with pytest.raises(ValueError, match="path must be 0 to 4"):
-        _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, 5)
+    with pytest.raises(ValueError, match="path must be 0 to 5"):
+        _ckernels.project_one(X, 3, 300, projection._layout, projection.c, n_groups, F, 6)
 
 
 @needs_kernels

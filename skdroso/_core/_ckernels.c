@@ -164,7 +164,7 @@ DEFINE_PROJECT_GROUPS(project_groups_loads, loaded)
 #endif
 
 /* The loops of project_one: the CPU's choice, or one forced (tests). */
-enum { FRAME_AUTO, FRAME_PORTABLE, FRAME_GATHERS, FRAME_LOADS, FRAME_SCALAR };
+enum { FRAME_AUTO, FRAME_PORTABLE, FRAME_GATHERS, FRAME_LOADS, FRAME_SCALAR, FRAME_BEXTR };
 
 /* The indices of a step of a group as two 64-bit words (the loads serve the
  * pixels then; on AMD's Zen 3 the step's eight 16-bit loads cost 1.25 times
@@ -180,57 +180,85 @@ enum { FRAME_AUTO, FRAME_PORTABLE, FRAME_GATHERS, FRAME_LOADS, FRAME_SCALAR };
  * a vector bound them: 0.54 against 0.62 ms a frame of the benchmark model
  * for the loads, 0.81 for project_groups (paired, load 1.4). GCC's SLP
  * vectoriser would pack the eight additions into SSE with shuffles, as slow
- * as the loads: not here. */
+ * as the loads: not here. Two steps a turn of the loop. */
 #if defined(__GNUC__) && !defined(__clang__)
 #define SKD_NO_SLP __attribute__((optimize("no-tree-slp-vectorize")))
 #else
 #define SKD_NO_SLP
 #endif
-SKD_NO_SLP
-static Py_ssize_t project_groups_scalar(const float *restrict x, const uint16_t *restrict lanes,
-                                        Py_ssize_t c, Py_ssize_t n_groups, float *restrict f)
-{
-    for (Py_ssize_t g = 0; g < n_groups; g++) {
-        const uint16_t *ix = lanes + g * c * LANES;
-        float a0 = 0.0f, a1 = 0.0f, a2 = 0.0f, a3 = 0.0f, a4 = 0.0f, a5 = 0.0f, a6 = 0.0f,
-              a7 = 0.0f;
-        for (Py_ssize_t j = 0; j < c; j++) {
-            const uint16_t *step = ix + j * LANES;
+
+/* The 16-bit index at bit `at` (16 or 32) of a step's word: a shift and a
+ * mask, or BMI1's bextr (one instruction: on Zen 3 the shifts, masks and
+ * copies of the plain loop bound it with the loads; a half of the benchmark
+ * model's members 0.264 -> 0.230 ms, with the two steps a turn). */
+#define FIELD_SHIFT(word, at) ((word) >> (at) & 0xffff)
+#define FIELD_BEXTR(word, at) _bextr_u64((word), (at), 16)
+
 #if defined(SKD_STEP_WORDS)
-            uint64_t lo, hi;
-            memcpy(&lo, step, sizeof lo);
-            memcpy(&hi, step + 4, sizeof hi);
-            a0 += x[lo & 0xffff];
-            a1 += x[lo >> 16 & 0xffff];
-            a2 += x[lo >> 32 & 0xffff];
-            a3 += x[lo >> 48];
-            a4 += x[hi & 0xffff];
-            a5 += x[hi >> 16 & 0xffff];
-            a6 += x[hi >> 32 & 0xffff];
-            a7 += x[hi >> 48];
+#define SCALAR_STEP(step, FIELD)                                                                \
+    do {                                                                                        \
+        uint64_t lo, hi;                                                                        \
+        memcpy(&lo, (step), sizeof lo);                                                         \
+        memcpy(&hi, (step) + 4, sizeof hi);                                                     \
+        a0 += x[(uint16_t)lo];                                                                  \
+        a1 += x[FIELD(lo, 16)];                                                                 \
+        a2 += x[FIELD(lo, 32)];                                                                 \
+        a3 += x[lo >> 48];                                                                      \
+        a4 += x[(uint16_t)hi];                                                                  \
+        a5 += x[FIELD(hi, 16)];                                                                 \
+        a6 += x[FIELD(hi, 32)];                                                                 \
+        a7 += x[hi >> 48];                                                                      \
+    } while (0)
 #else
-            a0 += x[step[0]];
-            a1 += x[step[1]];
-            a2 += x[step[2]];
-            a3 += x[step[3]];
-            a4 += x[step[4]];
-            a5 += x[step[5]];
-            a6 += x[step[6]];
-            a7 += x[step[7]];
+#define SCALAR_STEP(step, FIELD)                                                                \
+    do {                                                                                        \
+        const uint16_t *s_ = (step);                                                            \
+        a0 += x[s_[0]];                                                                         \
+        a1 += x[s_[1]];                                                                         \
+        a2 += x[s_[2]];                                                                         \
+        a3 += x[s_[3]];                                                                         \
+        a4 += x[s_[4]];                                                                         \
+        a5 += x[s_[5]];                                                                         \
+        a6 += x[s_[6]];                                                                         \
+        a7 += x[s_[7]];                                                                         \
+    } while (0)
 #endif
-        }
-        float *o = f + g * LANES;
-        o[0] = a0;
-        o[1] = a1;
-        o[2] = a2;
-        o[3] = a3;
-        o[4] = a4;
-        o[5] = a5;
-        o[6] = a6;
-        o[7] = a7;
+
+#define DEFINE_PROJECT_SCALAR(NAME, TARGET, FIELD)                                              \
+    SKD_NO_SLP TARGET static Py_ssize_t NAME(const float *restrict x,                           \
+                                             const uint16_t *restrict lanes, Py_ssize_t c,      \
+                                             Py_ssize_t n_groups, float *restrict f)            \
+    {                                                                                           \
+        for (Py_ssize_t g = 0; g < n_groups; g++) {                                             \
+            const uint16_t *ix = lanes + g * c * LANES;                                         \
+            float a0 = 0.0f, a1 = 0.0f, a2 = 0.0f, a3 = 0.0f, a4 = 0.0f, a5 = 0.0f,             \
+                  a6 = 0.0f, a7 = 0.0f;                                                         \
+            Py_ssize_t j = 0;                                                                   \
+            for (; j + 2 <= c; j += 2) {                                                        \
+                SCALAR_STEP(ix + j * LANES, FIELD);                                             \
+                SCALAR_STEP(ix + (j + 1) * LANES, FIELD);                                       \
+            }                                                                                   \
+            if (j < c) {                                                                        \
+                SCALAR_STEP(ix + j * LANES, FIELD);                                             \
+            }                                                                                   \
+            float *o = f + g * LANES;                                                           \
+            o[0] = a0;                                                                          \
+            o[1] = a1;                                                                          \
+            o[2] = a2;                                                                          \
+            o[3] = a3;                                                                          \
+            o[4] = a4;                                                                          \
+            o[5] = a5;                                                                          \
+            o[6] = a6;                                                                          \
+            o[7] = a7;                                                                          \
+        }                                                                                       \
+        return n_groups;                                                                        \
     }
-    return n_groups;
-}
+
+DEFINE_PROJECT_SCALAR(project_groups_scalar, , FIELD_SHIFT)
+#if defined(SKD_X86) && defined(SKD_STEP_WORDS)
+DEFINE_PROJECT_SCALAR(project_groups_bextr, __attribute__((target("bmi"))), FIELD_BEXTR)
+#define SKD_BEXTR 1
+#endif
 
 /* The frame loop this CPU runs: AVX2 gathers where the CPU has AVX2 (on the
  * Xeon they beat the portable loop, 0.45 against 0.55 ms a frame; see
@@ -242,7 +270,15 @@ static int frame_path(void)
 {
 #if defined(SKD_X86)
     if (__builtin_cpu_supports("avx2")) {
-        return __builtin_cpu_is("amd") ? FRAME_SCALAR : FRAME_GATHERS;
+        if (!__builtin_cpu_is("amd")) {
+            return FRAME_GATHERS;
+        }
+#if defined(SKD_BEXTR)
+        if (__builtin_cpu_supports("bmi")) {
+            return FRAME_BEXTR;
+        }
+#endif
+        return FRAME_SCALAR;
     }
 #endif
     return FRAME_PORTABLE;
@@ -260,6 +296,15 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
         path = FRAME_PORTABLE;
     }
 #endif
+#if defined(SKD_BEXTR)
+    if (path == FRAME_BEXTR && !__builtin_cpu_supports("bmi")) {
+        path = FRAME_SCALAR;
+    }
+#else
+    if (path == FRAME_BEXTR) {
+        path = FRAME_SCALAR;
+    }
+#endif
     for (Py_ssize_t s = 0; s < n_samples; s++) {
         const float *x = X + s * n_features;
         float *f = F + s * n_groups * LANES;
@@ -274,6 +319,11 @@ static void project_one(const float *restrict X, Py_ssize_t n_samples, Py_ssize_
         if (path == FRAME_SCALAR) {
             done = project_groups_scalar(x, lanes, c, n_groups, f);
         }
+#if defined(SKD_BEXTR)
+        if (path == FRAME_BEXTR) {
+            done = project_groups_bextr(x, lanes, c, n_groups, f);
+        }
+#endif
         project_groups(x, lanes, c, done, n_groups, f);
     }
 }
@@ -3023,8 +3073,8 @@ static PyObject *run_projection(PyObject *args, int many)
                           &n_features, lanes, &c, &n_groups, F, &path)) {
         return NULL;
     }
-    if (path < FRAME_AUTO || path > FRAME_SCALAR) {
-        PyErr_Format(PyExc_ValueError, "path must be 0 to %d, got %d", FRAME_SCALAR, path);
+    if (path < FRAME_AUTO || path > FRAME_BEXTR) {
+        PyErr_Format(PyExc_ValueError, "path must be 0 to %d, got %d", FRAME_BEXTR, path);
         return NULL;
     }
     Py_ssize_t stride = (n_samples + SAMPLE_BLOCK - 1) / SAMPLE_BLOCK * SAMPLE_BLOCK;
