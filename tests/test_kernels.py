@@ -1553,6 +1553,129 @@ def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
     assert queue.get(timeout=5)
 
 
+# ---- one frame's vote in one call (frame_vote) ----
+
+
+@needs_kernels
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_members=st.sampled_from([1, 7, 8, 13, 24]),  # one block, a part block, several
+    n_neurons=st.sampled_from([8, 16, 40]),
+    n_classes=st.integers(1, 70),
+    r=st.sampled_from([0, 1, 3, 10**6]),  # 10**6: the unbounded soft vote
+    k_fraction=st.floats(0.0, 1.0),
+    threads=st.sampled_from([1, 2]),
+)
+def test_frame_vote_gives_the_bits_of_the_calls_it_stands_for(
+    seed, n_members, n_neurons, n_classes, r, k_fraction, threads
+):
+    # the fused call against the numpy references of every step, and against
+    # the compiled steps made one by one (softmax of every member, range_vote)
+    rng = np.random.default_rng(seed)
+    k = 1 + int(k_fraction * (n_neurons - 2))
+    fast, reference = _stack(rng, n_members, 90, n_neurons, 0.2, n_classes, k)
+    assert kernels.frame_vote_fits(fast._projection, fast._layers, k)
+    x = rng.random((1, 90), dtype=np.float32)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+        voted = fast.vote(x, r, n_threads=threads)
+    _assert_same_bits(voted, numpy_reference(reference.vote, x, r))
+    _assert_same_bits(voted, range_vote(fast.proba(x), r))
+
+
+@needs_kernels
+@pytest.mark.parametrize("threads", [1, 2])
+def test_frame_vote_is_what_one_frame_runs(threads, monkeypatch):
+    # one call for one core; two calls, the members split at a block of the
+    # vote, for two cores; batches do not take it
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(threads)
+    fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
+    calls = []
+    real = kernels.frame_vote
+    monkeypatch.setattr(
+        "skdroso._core.stack.frame_vote",
+        lambda *args: calls.append(args[5]) or real(*args),
+    )
+    X = rng.random((4, 120), dtype=np.float32)  # two threads: two rows each
+    expected = range_vote(fast.proba(X), 3)
+    _assert_same_bits(fast.vote(X[:1], 3, n_threads=threads), expected[:1])
+    # 20 members, blocks of 8: the split at member 8 (blocks 1 | 2 and 3)
+    assert sorted(calls) == ([(0, 20)] if threads == 1 else [(0, 8), (8, 20)])
+    calls.clear()
+    _assert_same_bits(fast.vote(X, 3, n_threads=threads), expected)
+    assert calls == []
+
+
+@needs_kernels
+@pytest.mark.parametrize("threads", [1, 2])
+def test_frame_vote_overflow_is_the_projections_error(threads, monkeypatch):
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(0)
+    fast, _ = _stack(rng, 16, 120, 16, 0.2, 30, 8)
+    x = np.full((1, 120), 3e37, np.float32)
+    with pytest.raises(ValueError, match="Pixel values are too large"):
+        fast.vote(x, 3, n_threads=threads)
+    # and the next frame is voted as if nothing happened
+    y = rng.random((1, 120), dtype=np.float32)
+    _assert_same_bits(fast.vote(y, 3, n_threads=threads), range_vote(fast.proba(y), 3))
+
+
+@needs_kernels
+def test_frame_vote_fits_only_what_it_computes_exactly(monkeypatch):
+    rng = np.random.default_rng(1)
+    fast, _ = _stack(rng, 3, 120, 16, 0.2, 30, 8)
+    projection, layers = fast._projection, fast._layers
+    assert kernels.frame_vote_fits(projection, layers, 8)
+    assert not kernels.frame_vote_fits(projection, layers, 16)  # every neuron on: no top_k
+    assert not kernels.frame_vote_fits(projection, layers, 0)
+    odd, _ = _stack(rng, 3, 120, 12, 0.2, 30, 6)  # members' neurons across groups of 8
+    assert not kernels.frame_vote_fits(odd._projection, odd._layers, 6)
+    wide, _ = _stack(rng, 1, 400, 512, 0.2, 5, 300)  # 300 ones: int16 sums could overflow
+    assert not kernels.frame_vote_fits(wide._projection, wide._layers, 300)
+    monkeypatch.setattr(kernels, "_exp_found", [0])  # a numpy whose exp is neither variant
+    assert not kernels.frame_vote_fits(projection, layers, 8)
+    x = rng.random((1, 120), dtype=np.float32)
+    _assert_same_bits(fast.vote(x, 3), range_vote(fast.proba(x), 3))
+    with kernels.backend("numpy"):
+        assert not kernels.frame_vote_fits(projection, layers, 8)
+
+
+@needs_kernels
+def test_compiled_frame_vote_checks_its_arguments():
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(2)
+    fast, _ = _stack(rng, 2, 120, 16, 0.2, 30, 8)
+    projection, layers = fast._projection, fast._layers
+    x = rng.random(120, dtype=np.float32)
+    blocks = np.empty((1, 30), np.float32)
+
+    def call(**changes):
+        args = dict(x=x, n_features=120, lanes=projection._layout, c=projection.c,
+                    n_groups=projection.n_groups, first=0, n_members=2, n_neurons=16, k=8,
+                    W=layers._padded, n_classes=30, stride=layers._padded.shape[2],
+                    scale=layers.scale, bias=layers.bias, r=3, per_block=8,
+                    exp_variant=kernels.exp_variant(), stream=kernels._STREAM, blocks=blocks)
+        args.update(changes)
+        return _ckernels.frame_vote(*args.values())
+
+    assert call() is True
+    for bad in (dict(k=16), dict(k=0), dict(per_block=0), dict(r=-1), dict(first=1),
+                dict(n_classes=0), dict(stride=30)):
+        with pytest.raises(ValueError, match="frame_vote: need"):
+            call(**bad)
+    with pytest.raises(ValueError, match="exp variant"):
+        call(exp_variant=0)
+    with pytest.raises(ValueError, match="blocks has"):
+        call(blocks=np.empty((2, 30), np.float32))
+    with pytest.raises(ValueError, match="x has"):
+        call(x=x[:100])
+    x[0] = np.inf
+    assert call() is False
+
+
 # ---- the multi-candidate vote ----
 
 

@@ -2309,6 +2309,71 @@ static void vote_members(float *scores, Py_ssize_t n_members, Py_ssize_t n_queri
     }
 }
 
+/* ---- One frame's vote, one call ----
+ *
+ * A thread that votes half of a frame's members in several calls returns to
+ * the interpreter between them, and where the other thread holds the GIL
+ * then, it waits for it and for the wake-up of a sleeping core (tens of
+ * microseconds each time on a virtual machine): measured on AMD's Zen 3 (2
+ * cores), the helper thread's half took 0.70 ms against 0.50 for the
+ * caller's and 0.47 alone. frame_vote runs the same functions in the same
+ * order as those calls, with the GIL released once. */
+
+/* The scratch of frame_vote: the activations, top_k's keys, the codes, the
+ * scores, and the row kernels' own scratch (logits_stream's, or logits16's
+ * offsets and counts). */
+typedef struct {
+    float *F;
+    uint32_t *keys;
+    uint8_t *codes;
+    float *scores;
+    const int8_t **rows;
+    Py_ssize_t *starts;
+    int16_t *acc;
+    const int8_t *zeros;
+    Py_ssize_t *offsets;
+} FrameScratch;
+
+/* The vote of one frame x by members [0, n_members) of a stack (their
+ * neurons from `first` in the activations of the n_groups groups of
+ * `lanes`; W, scale and bias theirs): project_one, top_k, the logits of
+ * the int16 row kernel the caller names (`stream`: logits_stream, else
+ * logits16), then vote_members with the exp for each block of `per_block`
+ * members, whose sum goes to its row of `blocks` (zeroed first): the calls
+ * skdroso._core.kernels makes for one frame, so the same bits. Returns 0,
+ * or -1 (nothing voted) where an activation is not finite. */
+static int frame_vote(const float *x, Py_ssize_t n_features, const uint16_t *lanes, Py_ssize_t c,
+                      Py_ssize_t n_groups, Py_ssize_t first, Py_ssize_t n_members,
+                      Py_ssize_t n_neurons, Py_ssize_t k, const int8_t *W, Py_ssize_t n_classes,
+                      Py_ssize_t stride, const float *scale, const float *bias, Py_ssize_t r,
+                      Py_ssize_t per_block, int exp_variant, int stream, FrameScratch *s,
+                      float *blocks)
+{
+    project_one(x, 1, n_features, lanes, c, n_groups, FRAME_AUTO, s->F);
+    const float *F = s->F + first;
+    Py_ssize_t n_active = n_members * n_neurons;
+    for (Py_ssize_t i = 0; i < n_active; i++) {
+        if (!isfinite(F[i])) {
+            return -1;
+        }
+    }
+    top_k(F, n_members, n_neurons, k, s->keys, 0, s->codes);
+    if (stream) {
+        logits_stream(W, n_members, n_neurons, n_classes, stride, s->codes, 1, scale, bias, 0,
+                      s->rows, s->starts, s->acc, s->zeros, s->scores);
+    } else {
+        logits16(W, n_members, n_neurons, n_classes, stride, s->codes, 1, scale, bias,
+                 s->offsets, s->offsets + n_neurons, s->scores);
+    }
+    for (Py_ssize_t lo = 0, b = 0; lo < n_members; lo += per_block, b++) {
+        Py_ssize_t n = n_members - lo < per_block ? n_members - lo : per_block;
+        float *block = blocks + b * n_classes;
+        memset(block, 0, (size_t)n_classes * sizeof *block);
+        vote_members(s->scores + lo * n_classes, n, 1, n_classes, r, 2, exp_variant, 0, block);
+    }
+    return 0;
+}
+
 /* SplitMix64's constants, as the caller passes them: the increment applied
  * to a seed, the finaliser's two multipliers and its three shifts. */
 typedef struct {
@@ -3561,6 +3626,82 @@ static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
     return run_vote(args, 1);
 }
 
+/* Parse (x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k,
+ * W, n_classes, stride, scale, bias, r, per_block, exp_variant, stream,
+ * blocks) and run frame_vote; True, or False where an activation is not
+ * finite. */
+static PyObject *py_frame_vote(PyObject *self, PyObject *args)
+{
+    Call call = {.n_args = 6};
+    Arg *a = call.args;
+    Py_ssize_t n_features, c, n_groups, first, n_members, n_neurons, k, n_classes, stride, r;
+    Py_ssize_t per_block;
+    int exp_variant, stream;
+    if (!PyArg_ParseTuple(args, "y*ny*nnnnnny*nny*y*nnipw*", &a[0].view, &n_features,
+                          &a[1].view, &c, &n_groups, &first, &n_members, &n_neurons, &k,
+                          &a[2].view, &n_classes, &stride, &a[3].view, &a[4].view, &r,
+                          &per_block, &exp_variant, &stream, &a[5].view)) {
+        return NULL;
+    }
+    Py_ssize_t n_blocks = per_block > 0 ? (n_members + per_block - 1) / per_block : 0;
+    expect(&call, 0, "x", n_features, sizeof(float));
+    expect(&call, 1, "lanes", n_groups * c * LANES, sizeof(uint16_t));
+    expect(&call, 2, "W", n_members * n_neurons * stride, 1);
+    expect(&call, 3, "scale", n_members, sizeof(float));
+    expect(&call, 4, "bias", n_members * n_classes, sizeof(float));
+    expect(&call, 5, "blocks", n_blocks * n_classes, sizeof(float));
+    if (n_members < 1 || n_neurons < 2 || k < 1 || k >= n_neurons || k > INT16_MAX / 128 ||
+        first < 0 || first + n_members * n_neurons > n_groups * LANES || n_classes < 1 ||
+        stride < n_classes || stride % NARROW != 0 || r < 0 || per_block < 1) {
+        PyErr_Format(PyExc_ValueError, "frame_vote: need 1 <= k < n_neurons, k <= %d, the"
+                     " members' neurons inside the groups, 1 <= n_classes <= stride (a multiple"
+                     " of %d), r >= 0, per_block >= 1", INT16_MAX / 128, NARROW);
+        return finish(&call, 0);
+    }
+    if (check_exp_variant(exp_variant) < 0 || exp_variant == 0) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "frame_vote needs an exp variant (1 or 2)");
+        }
+        return finish(&call, 0);
+    }
+    if (r > n_classes) {
+        r = n_classes;
+    }
+    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
+    Py_ssize_t words = n_pointers + (n_members + 1) + n_neurons + 1; /* rows, starts, offsets */
+    Py_ssize_t floats = n_groups * LANES + n_members * n_classes;
+    Py_ssize_t bytes = words * (Py_ssize_t)sizeof(void *) + floats * (Py_ssize_t)sizeof(float) +
+                       n_neurons * (Py_ssize_t)sizeof(uint32_t) + n_members * n_neurons +
+                       3 * stride;
+    if (prepare(&call, bytes) < 0) {
+        return finish(&call, 0);
+    }
+    /* widest items first (each part aligned for its type): pointers, floats,
+     * keys, the int16 sums, the zero row (calloc'd), the codes */
+    FrameScratch s;
+    s.rows = call.scratch;
+    s.starts = (Py_ssize_t *)(s.rows + n_pointers);
+    s.offsets = s.starts + n_members + 1;
+    s.F = (float *)(s.offsets + n_neurons + 1);
+    s.scores = s.F + n_groups * LANES;
+    s.keys = (uint32_t *)(s.scores + n_members * n_classes);
+    s.acc = (int16_t *)(s.keys + n_neurons);
+    s.zeros = (const int8_t *)(s.acc + stride);
+    s.codes = (uint8_t *)(s.zeros + stride);
+    int ok;
+    Py_BEGIN_ALLOW_THREADS
+    ok = frame_vote(a[0].view.buf, n_features, a[1].view.buf, c, n_groups, first, n_members,
+                    n_neurons, k, a[2].view.buf, n_classes, stride, a[3].view.buf,
+                    a[4].view.buf, r, per_block, exp_variant, stream, &s, a[5].view.buf) == 0;
+    Py_END_ALLOW_THREADS
+    PyObject *released = finish(&call, 1);
+    if (released == NULL) {
+        return NULL;
+    }
+    Py_DECREF(released);
+    return PyBool_FromLong(ok);
+}
+
 /* Parse (A, n_rows, n) and run `op` on the rows of A, in place. */
 static PyObject *run_rows(PyObject *args, void (*op)(float *, Py_ssize_t, Py_ssize_t))
 {
@@ -4033,6 +4174,11 @@ static PyMethodDef methods[] = {
      "shift_rows_peak(A, n_rows, n, floor, has_floor, peak, total, variant[, portable]):"
      " peak = each row's maximum (at least floor), subtracted from the row in place; with"
      " variant, the row's exp and total = its sum too."},
+    {"frame_vote", py_frame_vote, METH_VARARGS,
+     "frame_vote(x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k, W,"
+     " n_classes, stride, scale, bias, r, per_block, exp_variant, stream, blocks): one frame's"
+     " projection, codes, logits, softmax and vote by blocks of members, in one call; False"
+     " where an activation is not finite."},
     {"candidate_votes", py_candidate_votes, METH_VARARGS,
      "candidate_votes(scores, n_members, n_queries, n_places, r, n_candidates, weights,"
      " member_block, f): adds every member's candidates after the first, each with its window"

@@ -1078,7 +1078,7 @@ def _compiled_vote(member_scores, shape, r, normalise, keep=True):
     # without keep, the parts are scratch: only the windows' scores are divided
     n_members, n_queries, n_places = shape
     r = min(r, n_places)
-    members_per_block = max(1, n_members) if r >= n_places - 1 else _MEMBER_BLOCK
+    members_per_block = vote_block(n_members, n_places, r)
     part = max(1, _PART_BYTES // max(1, 4 * n_queries * n_places))
     f = np.zeros((n_queries, n_places), dtype=np.float32)
     block = np.empty_like(f)
@@ -1103,6 +1103,96 @@ def _compiled_vote(member_scores, shape, r, normalise, keep=True):
                 f += block
             lo = hi
     return f
+
+
+def vote_block(n_members, n_places, r):
+    """Members per block of the compiled vote: each block is summed apart, then added to the total.
+
+    The blocks of the reference's window mask (``_MEMBER_BLOCK`` members), or
+    one block of every member where the window is the whole route (the
+    unbounded soft vote). The float additions of any vote path follow them.
+
+    Parameters
+    ----------
+    n_members, n_places : int
+    r : int
+        Window half-width in places, at least 0.
+
+    Returns
+    -------
+    per_block : int
+    """
+    return max(1, n_members) if min(r, n_places) >= n_places - 1 else _MEMBER_BLOCK
+
+
+def frame_vote_fits(projection, layers, k):
+    """Whether :func:`frame_vote` can vote one frame of these layers in one compiled call.
+
+    It needs the compiled projection and int8 layers, codes of ``1 <= k <
+    n_neurons`` ones whose sums fit int16 (``k <= 255``), members whose
+    neurons fill whole groups of ``LANES`` (``n_neurons`` a multiple of it),
+    and a compiled exp with numpy's bits (:func:`exp_variant`). Elsewhere
+    the frame takes the calls :func:`frame_vote` stands for, one by one.
+    """
+    n_neurons = layers.weights.shape[1]
+    return (
+        compiled()
+        and projection.compiled
+        and layers.compiled
+        and 1 <= k < n_neurons
+        and k * -int(np.iinfo(np.int8).min) <= np.iinfo(np.int16).max
+        and n_neurons % LANES == 0
+        and exp_variant() != 0
+    )
+
+
+def frame_vote(projection, layers, x, k, r, members, blocks):
+    """The vote blocks of one frame by members ``lo`` to ``hi - 1``, in one compiled call.
+
+    The calls a frame's vote makes one by one (:class:`Projection`,
+    :func:`top_k`, :class:`Int8Layers`, then :func:`streamed_softmax_vote`'s
+    softmax and window sums, block by block of :func:`vote_block` members),
+    made in C with the GIL released once: the same functions in the same
+    order, so the same bits. Two threads that share a frame's members each
+    make one such call instead of waiting on each other for the interpreter
+    between the steps. Check :func:`frame_vote_fits` first.
+
+    Parameters
+    ----------
+    projection : Projection
+        The stack's projection.
+    layers : Int8Layers
+        The stack's output layers.
+    x : ndarray of shape (1, n_features), float32, C-contiguous
+        The frame.
+    k : int
+        Ones per code.
+    r : int
+        Window half-width of the vote, in places.
+    members : tuple of int
+        ``(lo, hi)``; ``lo`` starts a block of :func:`vote_block` members
+        of the whole stack, and ``hi`` ends one or is the last member.
+    blocks : ndarray of shape (n_blocks, n_classes), float32
+        Overwritten with the sum of each block's votes, in order (the
+        ``block`` that :func:`streamed_softmax_vote` adds to its total).
+
+    Returns
+    -------
+    finite : bool
+        False where an activation overflowed float32; nothing is voted then
+        (:func:`skdroso._core.encoding.project` of the frame raises the error).
+    """
+    n_members, n_neurons, n_classes = layers.weights.shape
+    lo, hi = members
+    r = min(r, n_classes)
+    g0, g1 = lo * n_neurons // LANES, hi * n_neurons // LANES
+    part = slice(lo, hi)
+    return _ckernels.frame_vote(
+        x, projection.n_features, projection._layout[g0:g1], projection.c, g1 - g0, 0, hi - lo,
+        n_neurons, k, layers._padded[part], n_classes, layers._padded.shape[2],
+        layers.scale[part], layers.bias[part], r, vote_block(n_members, n_classes, r),
+        exp_variant(), _STREAM, blocks,
+    )
 
 
 def _range_vote_numpy(scores, r, unbounded):

@@ -30,10 +30,13 @@ from .kernels import (
     _SPLIT_MIN_CONNECTIONS,
     Int8Layers,
     Projection,
+    frame_vote,
+    frame_vote_fits,
     range_vote,
     softmax_rows,
     softmax_vote,
     streamed_softmax_vote,
+    vote_block,
 )
 from .softmax import softmax
 
@@ -239,7 +242,23 @@ class FlyStack:
             split in two, or one row's members where the stack is large
             (at least ``kernels._SPLIT_MIN_CONNECTIONS`` connections). The
             same bits with any number.
+
+        Notes
+        -----
+        One frame takes one compiled call a thread where the kernels allow
+        (:func:`~skdroso._core.kernels.frame_vote`): its projection, codes,
+        logits, softmax and vote without a return to the interpreter between
+        them, the two threads' members split at a block of the vote, whose
+        blocks' sums are then added in order.
         """
+        if len(X) == 1 and self._layers is not None and frame_vote_fits(
+            self._projection, self._layers, self.n_active
+        ):
+            two = (n_threads > 1 and self.n_members > 1
+                   and self._projection.n_connections >= _SPLIT_MIN_CONNECTIONS)
+            split = self._frame_split(r)
+            if not two or split:
+                return self._frame_vote(X, r, split if two else 0)
         if n_threads > 1 and self._layers is not None:
             if len(X) > 1:
                 # rows are independent: each half gets the bits it gets alone
@@ -260,6 +279,36 @@ class FlyStack:
         return streamed_softmax_vote(
             lambda lo, hi: self._layers(codes[:, lo:hi], (lo, hi)), shape, r
         )
+
+    def _frame_split(self, r):
+        # where two threads share one frame's members: the block boundary of
+        # the vote nearest the middle (0: one block, nothing to share)
+        per_block = vote_block(self.n_members, self.n_classes, r)
+        n_blocks = -(-self.n_members // per_block)
+        return (n_blocks // 2) * per_block
+
+    def _frame_vote(self, X, r, split):
+        # one frame's vote by compiled frame_vote calls: all members, or (split)
+        # members [0, split) here and the rest on the helper thread; each call
+        # gives its blocks' sums, added here in order as _compiled_vote does
+        per_block = vote_block(self.n_members, self.n_classes, r)
+        blocks = np.empty((-(-self.n_members // per_block), self.n_classes), np.float32)
+        x = np.ascontiguousarray(X, dtype=np.float32)
+        if split:
+            b = split // per_block
+            done = _shared(self._frame_part, (x, r, (0, split), blocks[:b]),
+                           (x, r, (split, self.n_members), blocks[b:]))
+        else:
+            done = (self._frame_part(x, r, (0, self.n_members), blocks),)
+        if not all(done):
+            project(x, self._projection)  # raises: an activation overflowed
+        f = np.zeros((1, self.n_classes), np.float32)
+        for block in blocks:
+            f += block
+        return f
+
+    def _frame_part(self, x, r, members, blocks):
+        return frame_vote(self._projection, self._layers, x, self.n_active, r, members, blocks)
 
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
