@@ -612,9 +612,11 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         # chunks of a few hundred queries also keep it near the cache and give
         # threads work to share
         n_jobs = effective_n_jobs(self.n_jobs)
-        chunks = chunk_slices(len(X), self._vote_row_bytes(), max_rows=_CHUNK_ROWS, even=True,
-                              multiple_of=n_jobs)
-        if len(chunks) == 1:
+        # one frame is one chunk (chunk_slices would take 3.5 us to say so)
+        chunks = [] if len(X) == 1 else chunk_slices(
+            len(X), self._vote_row_bytes(), max_rows=_CHUNK_ROWS, even=True, multiple_of=n_jobs
+        )
+        if len(chunks) <= 1:
             # one chunk, even one frame, can still share two cores (n_jobs allowing)
             return self._vote_rows(X, n_threads=n_jobs)
         stack = self._stack()  # built once here, not by every thread

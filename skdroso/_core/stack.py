@@ -302,10 +302,12 @@ class FlyStack:
             done = (self._frame_part(x, r, (0, self.n_members), blocks),)
         if not all(done):
             project(x, self._projection)  # raises: an activation overflowed
-        f = np.zeros((1, self.n_classes), np.float32)
-        for block in blocks:
-            f += block
-        return f
+        # the blocks added in order, as _compiled_vote's f += block: numpy adds
+        # the rows one after the other when the sum is not along the
+        # contiguous axis (its documented precision note of np.sum), and 0 +
+        # b is b for the blocks' nonnegative sums; 2.5 us against 11 for the
+        # loop of eight
+        return np.add.reduce(blocks, axis=0, keepdims=True)
 
     def _frame_part(self, x, r, members, blocks):
         return frame_vote(self._projection, self._layers, x, self.n_active, r, members, blocks)
