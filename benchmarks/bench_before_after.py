@@ -14,14 +14,15 @@ of its package renamed ``skdroso_old`` (its extension built in place)::
         /tmp/before/skdroso_old/_core/_ckernels.c \\
         -o /tmp/before/skdroso_old/_core/_ckernels$(python3-config --extension-suffix)
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/bench_before_after.py \\
-        --before /tmp/before
+        --before /tmp/before [--block 100]
 
 Both fit the same 64-member ensemble on 1000 random rows of 2048 pixels (as
 ``bench_resources.py``); the script checks that they predict the same places
 and decision scores to the bit, then times ``predict`` on single frames
 (``n_jobs=1``, and ``n_jobs=2`` for this version: the frame shared by two
 threads), on chunks of 128 rows (``n_jobs=1``) and on all 1000 rows
-(``n_jobs=2``), the two versions alternating. Medians, the best of each,
+(``n_jobs=2``), the two versions alternating (single frames ``--block`` at
+a time). Medians, the best of each,
 and the median of the per-pair ratios (before / after).
 """
 
@@ -48,14 +49,22 @@ def clone_fitted(model, n_jobs):
     return copy.deepcopy(model).set_params(n_jobs=n_jobs)
 
 
-def _paired(calls, n):
-    """Seconds of each call, ``n`` rounds, the calls alternating within a round."""
+def _paired(calls, n, block=1):
+    """Seconds of each call, ``n`` calls each, the calls alternating.
+
+    Each call runs ``block`` times in a row before the other takes its turn
+    (1: call by call), the order of the two reversed every turn; both see
+    the same arguments (``i``) in the same order, so that ``times[0][j]``
+    and ``times[1][j]`` pair.
+    """
     times = [[] for _ in calls]
-    for i in range(n):
-        for k, call in enumerate(calls if i % 2 == 0 else calls[::-1]):
-            start = time.perf_counter()
-            call(i)
-            times[k if i % 2 == 0 else len(calls) - 1 - k].append(time.perf_counter() - start)
+    for turn in range(-(-n // block)):
+        order = range(len(calls)) if turn % 2 == 0 else range(len(calls) - 1, -1, -1)
+        for k in order:
+            for i in range(turn * block, min(n, (turn + 1) * block)):
+                start = time.perf_counter()
+                calls[k](i)
+                times[k].append(time.perf_counter() - start)
     return [np.array(t) for t in times]
 
 
@@ -68,6 +77,12 @@ def main():
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--chunks", type=int, default=20)
     parser.add_argument("--batches", type=int, default=7)
+    parser.add_argument(
+        "--block", type=int, default=1,
+        help="single frames: each version predicts this many in a row before the other"
+        " (1: call by call, each call after the other version's, whose model evicts part of"
+        " this one's from the caches; 100: each model warm, as on a robot)",
+    )
     args = parser.parse_args()
     sys.path.insert(0, args.before)
     old = importlib.import_module("skdroso_old")
@@ -94,20 +109,20 @@ def main():
     every = lambda i: Xq  # noqa: E731
     cases = [
         ("one frame, n_jobs=1", 1, [predictor(before, 1, frame), predictor(after, 1, frame)],
-         args.frames),
+         args.frames, args.block),
         ("one frame, n_jobs=2", 1, [predictor(before, 2, frame), predictor(after, 2, frame)],
-         args.frames),
+         args.frames, args.block),
         ("chunk of 128, n_jobs=1", 128,
-         [predictor(before, 1, chunk), predictor(after, 1, chunk)], args.chunks),
+         [predictor(before, 1, chunk), predictor(after, 1, chunk)], args.chunks, 1),
         (f"{args.n_places} rows, n_jobs=2", args.n_places,
-         [predictor(before, 2, every), predictor(after, 2, every)], args.batches),
+         [predictor(before, 2, every), predictor(after, 2, every)], args.batches, 1),
     ]
     rows = []
     with threadpool_limits(limits=1, user_api="blas"):
-        for label, n_rows, calls, n in cases:
+        for label, n_rows, calls, n, block in cases:
             for call in calls:
                 call(0)  # caches built, threads started
-            slow, fast = _paired(calls, n)
+            slow, fast = _paired(calls, n, block)
             loads.append(os.getloadavg()[0])
             rows.append({
                 "case": label,
@@ -120,7 +135,8 @@ def main():
     print(
         f"\n{args.n_estimators} members, {args.n_places} places, {args.n_pixels} pixels; "
         f"before: {os.path.dirname(old.__file__)}; ms per frame, medians of {args.frames} "
-        f"frames, {args.chunks} chunks, {args.batches} batches, the versions alternating; "
+        f"frames, {args.chunks} chunks, {args.batches} batches, the versions alternating"
+        + (f" (frames {args.block} at a time)" if args.block > 1 else "") + "; "
         "best: the fastest call; ratio: median of before / after over the pairs; the same "
         "places and decision scores checked; load "
         + " -> ".join(f"{v:.1f}" for v in loads) + ".\n"
