@@ -1566,9 +1566,10 @@ def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
     r=st.sampled_from([0, 1, 3, 10**6]),  # 10**6: the unbounded soft vote
     k_fraction=st.floats(0.0, 1.0),
     threads=st.sampled_from([1, 2]),
+    lead=st.integers(0, 9),  # the helper's last block whole, begun, or all pending
 )
 def test_frame_vote_gives_the_bits_of_the_calls_it_stands_for(
-    seed, n_members, n_neurons, n_classes, r, k_fraction, threads
+    seed, n_members, n_neurons, n_classes, r, k_fraction, threads, lead
 ):
     # the fused call against the numpy references of every step, and against
     # the compiled steps made one by one (softmax of every member, range_vote)
@@ -1579,6 +1580,7 @@ def test_frame_vote_gives_the_bits_of_the_calls_it_stands_for(
     x = rng.random((1, 90), dtype=np.float32)
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+        patch.setattr("skdroso._core.stack._FRAME_LEAD", lead)
         voted = fast.vote(x, r, n_threads=threads)
     _assert_same_bits(voted, numpy_reference(reference.vote, x, r))
     _assert_same_bits(voted, range_vote(fast.proba(x), r))
@@ -1596,13 +1598,18 @@ def test_frame_vote_is_what_one_frame_runs(threads, monkeypatch):
     real = kernels.frame_vote
     monkeypatch.setattr(
         "skdroso._core.stack.frame_vote",
-        lambda *args: calls.append(args[5]) or real(*args),
+        lambda plan, x, blocks, pending=None: calls.append(
+            (plan[5], len(blocks), 0 if pending is None else len(pending))
+        ) or real(plan, x, blocks, pending),
     )
+    monkeypatch.setattr("skdroso._core.stack._FRAME_LEAD", 3)
     X = rng.random((4, 120), dtype=np.float32)  # two threads: two rows each
     expected = range_vote(fast.proba(X), 3)
     _assert_same_bits(fast.vote(X[:1], 3, n_threads=threads), expected[:1])
-    # 20 members, blocks of 8: the split at member 8 (blocks 1 | 2 and 3)
-    assert sorted(calls) == ([(0, 20)] if threads == 1 else [(0, 8), (8, 20)])
+    # (members, blocks, pending): 20 members in blocks of 8, one call; or the
+    # helper's 7 (10 - 3: block 1 begun), ours 13, the first of them pending
+    # (the end of block 1), blocks 2 and 3
+    assert sorted(calls) == ([(20, 3, 0)] if threads == 1 else [(7, 1, 0), (13, 2, 1)])
     calls.clear()
     _assert_same_bits(fast.vote(X, 3, n_threads=threads), expected)
     assert calls == []
@@ -1657,7 +1664,8 @@ def test_compiled_frame_vote_checks_its_arguments():
                     n_groups=projection.n_groups, first=0, n_members=2, n_neurons=16, k=8,
                     W=layers._padded, n_classes=30, stride=layers._padded.shape[2],
                     scale=layers.scale, bias=layers.bias, r=3, per_block=8,
-                    exp_variant=kernels.exp_variant(), stream=kernels._STREAM, blocks=blocks)
+                    exp_variant=kernels.exp_variant(), stream=kernels._STREAM, defer=0,
+                    pending=np.empty((0, 30), np.float32), blocks=blocks)
         args.update(changes)
         return _ckernels.frame_vote(*args.values())
 
@@ -1670,6 +1678,15 @@ def test_compiled_frame_vote_checks_its_arguments():
         call(exp_variant=0)
     with pytest.raises(ValueError, match="blocks has"):
         call(blocks=np.empty((2, 30), np.float32))
+    with pytest.raises(ValueError, match="frame_vote: need"):
+        call(defer=3, pending=np.empty((3, 30), np.float32))
+    with pytest.raises(ValueError, match="pending has"):
+        call(defer=1)
+    # one member pending, the other voted: its logits are the layers' own
+    pending = np.empty((1, 30), np.float32)
+    assert call(defer=1, pending=pending) is True
+    codes = top_k(projection(x[None])[:, :16], 8)[None]
+    np.testing.assert_array_equal(pending, layers(codes, (0, 1))[0])
     with pytest.raises(ValueError, match="x has"):
         call(x=x[:100])
     x[0] = np.inf

@@ -2340,14 +2340,17 @@ typedef struct {
  * the int16 row kernel the caller names (`stream`: logits_stream, else
  * logits16), then vote_members with the exp for each block of `per_block`
  * members, whose sum goes to its row of `blocks` (zeroed first): the calls
- * skdroso._core.kernels makes for one frame, so the same bits. Returns 0,
- * or -1 (nothing voted) where an activation is not finite. */
+ * skdroso._core.kernels makes for one frame, so the same bits. The first
+ * `defer` members are scored only, their logits copied to `pending`, for
+ * the thread that adds them to a block another thread started; the blocks
+ * start after them. Returns 0, or -1 (nothing voted) where an activation is
+ * not finite. */
 static int frame_vote(const float *x, Py_ssize_t n_features, const uint16_t *lanes, Py_ssize_t c,
                       Py_ssize_t n_groups, Py_ssize_t first, Py_ssize_t n_members,
                       Py_ssize_t n_neurons, Py_ssize_t k, const int8_t *W, Py_ssize_t n_classes,
                       Py_ssize_t stride, const float *scale, const float *bias, Py_ssize_t r,
-                      Py_ssize_t per_block, int exp_variant, int stream, FrameScratch *s,
-                      float *blocks)
+                      Py_ssize_t per_block, int exp_variant, int stream, Py_ssize_t defer,
+                      FrameScratch *s, float *pending, float *blocks)
 {
     project_one(x, 1, n_features, lanes, c, n_groups, FRAME_AUTO, s->F);
     const float *F = s->F + first;
@@ -2365,7 +2368,10 @@ static int frame_vote(const float *x, Py_ssize_t n_features, const uint16_t *lan
         logits16(W, n_members, n_neurons, n_classes, stride, s->codes, 1, scale, bias,
                  s->offsets, s->offsets + n_neurons, s->scores);
     }
-    for (Py_ssize_t lo = 0, b = 0; lo < n_members; lo += per_block, b++) {
+    if (defer > 0) {
+        memcpy(pending, s->scores, (size_t)(defer * n_classes) * sizeof *pending);
+    }
+    for (Py_ssize_t lo = defer, b = 0; lo < n_members; lo += per_block, b++) {
         Py_ssize_t n = n_members - lo < per_block ? n_members - lo : per_block;
         float *block = blocks + b * n_classes;
         memset(block, 0, (size_t)n_classes * sizeof *block);
@@ -3061,7 +3067,7 @@ typedef struct {
     const char *name;
 } Arg;
 
-#define MAX_ARGS 6
+#define MAX_ARGS 7
 
 /* What every wrapper does around its kernel: parse the arguments (with
  * `format`, buffers as y* or w*, into args[i].view in order, then the sizes),
@@ -3628,34 +3634,38 @@ static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
 
 /* Parse (x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k,
  * W, n_classes, stride, scale, bias, r, per_block, exp_variant, stream,
- * blocks) and run frame_vote; True, or False where an activation is not
- * finite. */
+ * defer, pending, blocks) and run frame_vote; True, or False where an
+ * activation is not finite. */
 static PyObject *py_frame_vote(PyObject *self, PyObject *args)
 {
-    Call call = {.n_args = 6};
+    Call call = {.n_args = 7};
     Arg *a = call.args;
     Py_ssize_t n_features, c, n_groups, first, n_members, n_neurons, k, n_classes, stride, r;
-    Py_ssize_t per_block;
+    Py_ssize_t per_block, defer;
     int exp_variant, stream;
-    if (!PyArg_ParseTuple(args, "y*ny*nnnnnny*nny*y*nnipw*", &a[0].view, &n_features,
+    if (!PyArg_ParseTuple(args, "y*ny*nnnnnny*nny*y*nnipnw*w*", &a[0].view, &n_features,
                           &a[1].view, &c, &n_groups, &first, &n_members, &n_neurons, &k,
                           &a[2].view, &n_classes, &stride, &a[3].view, &a[4].view, &r,
-                          &per_block, &exp_variant, &stream, &a[5].view)) {
+                          &per_block, &exp_variant, &stream, &defer, &a[5].view, &a[6].view)) {
         return NULL;
     }
-    Py_ssize_t n_blocks = per_block > 0 ? (n_members + per_block - 1) / per_block : 0;
+    Py_ssize_t voted = n_members - defer;
+    Py_ssize_t n_blocks = per_block > 0 && voted > 0 ? (voted + per_block - 1) / per_block : 0;
     expect(&call, 0, "x", n_features, sizeof(float));
     expect(&call, 1, "lanes", n_groups * c * LANES, sizeof(uint16_t));
     expect(&call, 2, "W", n_members * n_neurons * stride, 1);
     expect(&call, 3, "scale", n_members, sizeof(float));
     expect(&call, 4, "bias", n_members * n_classes, sizeof(float));
-    expect(&call, 5, "blocks", n_blocks * n_classes, sizeof(float));
+    expect(&call, 5, "pending", defer * n_classes, sizeof(float));
+    expect(&call, 6, "blocks", n_blocks * n_classes, sizeof(float));
     if (n_members < 1 || n_neurons < 2 || k < 1 || k >= n_neurons || k > INT16_MAX / 128 ||
         first < 0 || first + n_members * n_neurons > n_groups * LANES || n_classes < 1 ||
-        stride < n_classes || stride % NARROW != 0 || r < 0 || per_block < 1) {
+        stride < n_classes || stride % NARROW != 0 || r < 0 || per_block < 1 || defer < 0 ||
+        defer > n_members) {
         PyErr_Format(PyExc_ValueError, "frame_vote: need 1 <= k < n_neurons, k <= %d, the"
                      " members' neurons inside the groups, 1 <= n_classes <= stride (a multiple"
-                     " of %d), r >= 0, per_block >= 1", INT16_MAX / 128, NARROW);
+                     " of %d), r >= 0, per_block >= 1, 0 <= defer <= n_members",
+                     INT16_MAX / 128, NARROW);
         return finish(&call, 0);
     }
     if (check_exp_variant(exp_variant) < 0 || exp_variant == 0) {
@@ -3692,7 +3702,8 @@ static PyObject *py_frame_vote(PyObject *self, PyObject *args)
     Py_BEGIN_ALLOW_THREADS
     ok = frame_vote(a[0].view.buf, n_features, a[1].view.buf, c, n_groups, first, n_members,
                     n_neurons, k, a[2].view.buf, n_classes, stride, a[3].view.buf,
-                    a[4].view.buf, r, per_block, exp_variant, stream, &s, a[5].view.buf) == 0;
+                    a[4].view.buf, r, per_block, exp_variant, stream, defer, &s, a[5].view.buf,
+                    a[6].view.buf) == 0;
     Py_END_ALLOW_THREADS
     PyObject *released = finish(&call, 1);
     if (released == NULL) {
@@ -4176,9 +4187,10 @@ static PyMethodDef methods[] = {
      " variant, the row's exp and total = its sum too."},
     {"frame_vote", py_frame_vote, METH_VARARGS,
      "frame_vote(x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k, W,"
-     " n_classes, stride, scale, bias, r, per_block, exp_variant, stream, blocks): one frame's"
-     " projection, codes, logits, softmax and vote by blocks of members, in one call; False"
-     " where an activation is not finite."},
+     " n_classes, stride, scale, bias, r, per_block, exp_variant, stream, defer, pending,"
+     " blocks): one frame's projection, codes, logits, softmax and vote by blocks of members,"
+     " in one call (the first defer members' logits to pending, not voted); False where an"
+     " activation is not finite."},
     {"candidate_votes", py_candidate_votes, METH_VARARGS,
      "candidate_votes(scores, n_members, n_queries, n_places, r, n_candidates, weights,"
      " member_block, f): adds every member's candidates after the first, each with its window"

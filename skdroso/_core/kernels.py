@@ -1125,6 +1125,10 @@ def vote_block(n_members, n_places, r):
     return max(1, n_members) if min(r, n_places) >= n_places - 1 else _MEMBER_BLOCK
 
 
+#: The most ones a code may have for int16 sums of int8 rows: ``255 * -128 >= -2**15``.
+_INT16_MAX_ONES = np.iinfo(np.int16).max // -int(np.iinfo(np.int8).min)
+
+
 def frame_vote_fits(projection, layers, k):
     """Whether :func:`frame_vote` can vote one frame of these layers in one compiled call.
 
@@ -1140,14 +1144,49 @@ def frame_vote_fits(projection, layers, k):
         and projection.compiled
         and layers.compiled
         and 1 <= k < n_neurons
-        and k * -int(np.iinfo(np.int8).min) <= np.iinfo(np.int16).max
+        and k <= _INT16_MAX_ONES
         and n_neurons % LANES == 0
         and exp_variant() != 0
     )
 
 
-def frame_vote(projection, layers, x, k, r, members, blocks):
-    """The vote blocks of one frame by members ``lo`` to ``hi - 1``, in one compiled call.
+def frame_vote_plan(projection, layers, k, r, members):
+    """What :func:`frame_vote` passes the compiled kernel for members ``lo`` to ``hi - 1``.
+
+    The members' slices of the layouts and their sizes, made once per
+    stack and part (a frame's call then only adds the frame).
+
+    Parameters
+    ----------
+    projection : Projection
+        The stack's projection.
+    layers : Int8Layers
+        The stack's output layers.
+    k : int
+        Ones per code.
+    r : int
+        Window half-width of the vote, in places.
+    members : tuple of int
+        ``(lo, hi)``.
+
+    Returns
+    -------
+    plan : tuple
+    """
+    n_members, n_neurons, n_classes = layers.weights.shape
+    lo, hi = members
+    r = min(r, n_classes)
+    g0, g1 = lo * n_neurons // LANES, hi * n_neurons // LANES
+    part = slice(lo, hi)
+    return (
+        projection.n_features, projection._layout[g0:g1], projection.c, g1 - g0, 0, hi - lo,
+        n_neurons, k, layers._padded[part], n_classes, layers._padded.shape[2],
+        layers.scale[part], layers.bias[part], r, vote_block(n_members, n_classes, r),
+    )
+
+
+def frame_vote(plan, x, blocks, pending=None):
+    """One frame's vote by the members of a :func:`frame_vote_plan`, in one compiled call.
 
     The calls a frame's vote makes one by one (:class:`Projection`,
     :func:`top_k`, :class:`Int8Layers`, then :func:`streamed_softmax_vote`'s
@@ -1159,22 +1198,20 @@ def frame_vote(projection, layers, x, k, r, members, blocks):
 
     Parameters
     ----------
-    projection : Projection
-        The stack's projection.
-    layers : Int8Layers
-        The stack's output layers.
+    plan : tuple
+        :func:`frame_vote_plan` of the members ``lo`` to ``hi - 1``.
     x : ndarray of shape (1, n_features), float32, C-contiguous
         The frame.
-    k : int
-        Ones per code.
-    r : int
-        Window half-width of the vote, in places.
-    members : tuple of int
-        ``(lo, hi)``; ``lo`` starts a block of :func:`vote_block` members
-        of the whole stack, and ``hi`` ends one or is the last member.
     blocks : ndarray of shape (n_blocks, n_classes), float32
         Overwritten with the sum of each block's votes, in order (the
-        ``block`` that :func:`streamed_softmax_vote` adds to its total).
+        ``block`` that :func:`streamed_softmax_vote` adds to its total);
+        the first block starts at the first member voted (``lo``, or
+        after ``pending``'s), and the last may be part of one (a block
+        that another call goes on with, :func:`frame_vote_rest`).
+    pending : ndarray of shape (n_pending, n_classes), float32, default=None
+        Overwritten with the logits of the first ``n_pending`` members,
+        which this call scores but does not vote: the end of a block that
+        another call started (:func:`frame_vote_rest` adds them).
 
     Returns
     -------
@@ -1182,17 +1219,32 @@ def frame_vote(projection, layers, x, k, r, members, blocks):
         False where an activation overflowed float32; nothing is voted then
         (:func:`skdroso._core.encoding.project` of the frame raises the error).
     """
-    n_members, n_neurons, n_classes = layers.weights.shape
-    lo, hi = members
-    r = min(r, n_classes)
-    g0, g1 = lo * n_neurons // LANES, hi * n_neurons // LANES
-    part = slice(lo, hi)
-    return _ckernels.frame_vote(
-        x, projection.n_features, projection._layout[g0:g1], projection.c, g1 - g0, 0, hi - lo,
-        n_neurons, k, layers._padded[part], n_classes, layers._padded.shape[2],
-        layers.scale[part], layers.bias[part], r, vote_block(n_members, n_classes, r),
-        exp_variant(), _STREAM, blocks,
-    )
+    if pending is None:
+        pending = _NO_PENDING
+    return _ckernels.frame_vote(x, *plan, exp_variant(), _STREAM, len(pending), pending, blocks)
+
+
+_NO_PENDING = np.empty((0, 0), np.float32)
+
+
+def frame_vote_rest(pending, r, block):
+    """Add the votes of :func:`frame_vote`'s pending members to the block another call began.
+
+    The rest of that block's members, in order, after the ones the other
+    call added: the same additions as the block voted by one call.
+
+    Parameters
+    ----------
+    pending : ndarray of shape (n_pending, n_classes), float32
+        The logits :func:`frame_vote` left there (overwritten: scratch).
+    r : int
+        Window half-width of the vote, in places.
+    block : ndarray of shape (n_classes,), float32
+        The partial block, added to in place.
+    """
+    n, n_classes = pending.shape
+    _ckernels.normalise_vote_members(pending, n, 1, n_classes, r, block, exp_variant(), False,
+                                     False)
 
 
 def _range_vote_numpy(scores, r, unbounded):

@@ -32,6 +32,8 @@ from .kernels import (
     Projection,
     frame_vote,
     frame_vote_fits,
+    frame_vote_plan,
+    frame_vote_rest,
     range_vote,
     softmax_rows,
     softmax_vote,
@@ -118,6 +120,7 @@ class FlyStack:
         self.weights = weights if scale is None else self._layers.weights
         self.scale = scale
         self.bias = bias
+        self._frame_plans = {}
 
     @staticmethod
     def stackable(classifiers):
@@ -256,9 +259,9 @@ class FlyStack:
         ):
             two = (n_threads > 1 and self.n_members > 1
                    and self._projection.n_connections >= _SPLIT_MIN_CONNECTIONS)
-            split = self._frame_split(r)
-            if not two or split:
-                return self._frame_vote(X, r, split if two else 0)
+            parts = self._frame_parts(r, two)
+            if parts is not None:
+                return self._frame_vote(X, r, parts)
         if n_threads > 1 and self._layers is not None:
             if len(X) > 1:
                 # rows are independent: each half gets the bits it gets alone
@@ -280,28 +283,51 @@ class FlyStack:
             lambda lo, hi: self._layers(codes[:, lo:hi], (lo, hi)), shape, r
         )
 
-    def _frame_split(self, r):
-        # where two threads share one frame's members: the block boundary of
-        # the vote nearest the middle (0: one block, nothing to share)
-        per_block = vote_block(self.n_members, self.n_classes, r)
-        n_blocks = -(-self.n_members // per_block)
-        return (n_blocks // 2) * per_block
+    def _frame_parts(self, r, two):
+        # the plans of one frame's frame_vote calls (cached for each vote range
+        # and number of threads): (n_blocks, the helper's part or None, ours),
+        # a part (plan, its first block, members whose votes it leaves pending);
+        # None where two threads cannot share the frame's blocks (one block)
+        key = (r, two)
+        if key not in self._frame_plans:
+            self._frame_plans[key] = self._plan_frame(r, two)
+        return self._frame_plans[key]
 
-    def _frame_vote(self, X, r, split):
-        # one frame's vote by compiled frame_vote calls: all members, or (split)
-        # members [0, split) here and the rest on the helper thread; each call
-        # gives its blocks' sums, added here in order as _compiled_vote does
-        per_block = vote_block(self.n_members, self.n_classes, r)
-        blocks = np.empty((-(-self.n_members // per_block), self.n_classes), np.float32)
+    def _plan_frame(self, r, two):
+        n, per_block = self.n_members, vote_block(self.n_members, self.n_classes, r)
+        n_blocks = -(-n // per_block)
+
+        def plan(lo, hi):
+            return frame_vote_plan(self._projection, self._layers, self.n_active, r, (lo, hi))
+
+        if not two:
+            return n_blocks, None, (plan(0, n), 0, 0)
+        if n_blocks < 2:
+            return None
+        # the helper: members [0, split), its last block maybe begun only; we
+        # score the rest, leave that block's end pending and add it after the
+        # helper's part (the same additions in the same order)
+        split = max(1, n // 2 - _FRAME_LEAD)
+        helper_blocks = -(-split // per_block)
+        pending = min(n, helper_blocks * per_block) - split
+        return n_blocks, (plan(0, split), 0, 0), (plan(split, n), helper_blocks, pending)
+
+    def _frame_vote(self, X, r, parts):
+        # one frame's vote by compiled frame_vote calls: every member here, or
+        # the first members on the helper thread and the others here
+        n_blocks, helper, (plan, first, n_pending) = parts
+        blocks = np.empty((n_blocks, self.n_classes), np.float32)
+        pending = np.empty((n_pending, self.n_classes), np.float32)
         x = np.ascontiguousarray(X, dtype=np.float32)
-        if split:
-            b = split // per_block
-            done = _shared(self._frame_part, (x, r, (0, split), blocks[:b]),
-                           (x, r, (split, self.n_members), blocks[b:]))
+        if helper is None:
+            done = (frame_vote(plan, x, blocks),)
         else:
-            done = (self._frame_part(x, r, (0, self.n_members), blocks),)
+            done = _shared(frame_vote, (plan, x, blocks[first:], pending),
+                           (helper[0], x, blocks[:first]))
         if not all(done):
             project(x, self._projection)  # raises: an activation overflowed
+        if n_pending:
+            frame_vote_rest(pending, r, blocks[first - 1])
         # the blocks added in order, as _compiled_vote's f += block: numpy adds
         # the rows one after the other when the sum is not along the
         # contiguous axis (its documented precision note of np.sum), and 0 +
@@ -309,15 +335,19 @@ class FlyStack:
         # loop of eight
         return np.add.reduce(blocks, axis=0, keepdims=True)
 
-    def _frame_part(self, x, r, members, blocks):
-        return frame_vote(self._projection, self._layers, x, self.n_active, r, members, blocks)
-
     def proba(self, X):
         """Softmax scores of every member, shape (n_members, n_samples, n_classes)."""
         logits = self.logits(X)
         softmax(logits.reshape(-1, self.n_classes), copy=False)
         return logits
 
+
+#: One frame on two threads: members that the caller takes beyond half. The
+#: helper thread starts about 20 us after the caller (a sleeping core's
+#: wake-up on the 2-core AMD EPYC virtual machine; 1.4 members of the
+#: benchmark model), and a caller that ends last finds the helper's result
+#: ready instead of sleeping until it comes (35 us more there).
+_FRAME_LEAD = 1
 
 #: FlyStacks.proba: up to this many rows share their members between two
 #: threads rather than split the rows (3 rows would split 1 and 2).
