@@ -141,6 +141,22 @@ def chunk_slices(n_rows, row_bytes, max_rows=None, even=False, multiple_of=1):
     return [slice(start, min(start + step, n_rows)) for start in range(0, n_rows, step)]
 
 
+def check_fitted(estimator):
+    """``check_is_fitted(estimator)``, without its per-call overhead once fitted.
+
+    For a class without ``__sklearn_is_fitted__``, ``check_is_fitted``
+    passes whenever the instance holds an attribute whose name ends in an
+    underscore; every skdroso fit sets ``classes_``, so its presence answers
+    at once. ``check_is_fitted`` reads the estimator's tags first: 7 us a
+    call, 14 us after one frame of the 64-member ensemble has swept the
+    caches (the frame's vote takes 0.46 ms). Everything else goes through
+    ``check_is_fitted`` and gets its errors.
+    """
+    if "classes_" in vars(estimator) and not hasattr(type(estimator), "__sklearn_is_fitted__"):
+        return
+    check_is_fitted(estimator)
+
+
 def validate_rows(estimator, X):
     """``validate_data(estimator, X, dtype=np.float32, reset=False)``, fast for ndarrays.
 

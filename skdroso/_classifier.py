@@ -9,12 +9,12 @@ from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import (
     _check_sample_weight,
-    check_is_fitted,
     validate_data,
 )
 
 from ._base import (
     VersionedStateMixin,
+    check_fitted,
     check_first_classes,
     check_place_targets,
     chunk_slices,
@@ -317,7 +317,7 @@ class _BaseFlyClassifier(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         return FlyStack.from_classifiers([self], None if indices is None else [indices])
 
     def _validated(self, X):
-        check_is_fitted(self)
+        check_fitted(self)
         return validate_rows(self, X)
 
     def _logits(self, X):

@@ -16,7 +16,6 @@ from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import (
     _check_sample_weight,
-    check_is_fitted,
     check_memory,
     get_tags,
     validate_data,
@@ -24,6 +23,7 @@ from sklearn.utils.validation import (
 
 from ._base import (
     VersionedStateMixin,
+    check_fitted,
     check_first_classes,
     check_place_targets,
     chunk_slices,
@@ -606,7 +606,7 @@ class VotingDrosoEnsemble(VersionedStateMixin, ClassifierMixin, BaseEstimator):
         )
 
     def _vote(self, X):
-        check_is_fitted(self)
+        check_fitted(self)
         X = validate_rows(self, X)
         # the vote of a chunk (member scores and temporaries) fits in working_memory;
         # chunks of a few hundred queries also keep it near the cache and give
