@@ -3,6 +3,7 @@
 import multiprocessing
 import os
 import sys
+import warnings
 from contextlib import contextmanager
 
 import numpy as np
@@ -1567,9 +1568,10 @@ def test_two_thread_vote_works_in_a_forked_child(monkeypatch):
     k_fraction=st.floats(0.0, 1.0),
     threads=st.sampled_from([1, 2]),
     lead=st.integers(0, 9),  # the helper's last block whole, begun, or all pending
+    pair=st.booleans(),  # two threads: the module's helper thread, or a Python thread's
 )
 def test_frame_vote_gives_the_bits_of_the_calls_it_stands_for(
-    seed, n_members, n_neurons, n_classes, r, k_fraction, threads, lead
+    seed, n_members, n_neurons, n_classes, r, k_fraction, threads, lead, pair
 ):
     # the fused call against the numpy references of every step, and against
     # the compiled steps made one by one (softmax of every member, range_vote)
@@ -1581,6 +1583,8 @@ def test_frame_vote_gives_the_bits_of_the_calls_it_stands_for(
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
         patch.setattr("skdroso._core.stack._FRAME_LEAD", lead)
+        if not pair:
+            patch.setattr("skdroso._core.stack.frame_vote_pair_available", lambda: False)
         voted = fast.vote(x, r, n_threads=threads)
     _assert_same_bits(voted, numpy_reference(reference.vote, x, r))
     _assert_same_bits(voted, range_vote(fast.proba(x), r))
@@ -1590,8 +1594,9 @@ def test_frame_vote_gives_the_bits_of_the_calls_it_stands_for(
 @pytest.mark.parametrize("threads", [1, 2])
 def test_frame_vote_is_what_one_frame_runs(threads, monkeypatch):
     # one call for one core; two calls, the members split at a block of the
-    # vote, for two cores; batches do not take it
+    # vote, for two cores (here on Python threads); batches do not take it
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    monkeypatch.setattr("skdroso._core.stack.frame_vote_pair_available", lambda: False)
     rng = np.random.default_rng(threads)
     fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
     calls = []
@@ -1613,6 +1618,122 @@ def test_frame_vote_is_what_one_frame_runs(threads, monkeypatch):
     calls.clear()
     _assert_same_bits(fast.vote(X, 3, n_threads=threads), expected)
     assert calls == []
+
+
+needs_helper = pytest.mark.skipif(
+    not kernels.frame_vote_pair_available(), reason="the compiled module has no helper thread"
+)
+
+
+@needs_helper
+def test_frame_vote_pair_is_what_two_threads_run(monkeypatch):
+    # the same split as on Python threads, in one call: the helper's 7
+    # members, ours 13 with the first pending; no frame_vote call from Python
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    monkeypatch.setattr("skdroso._core.stack._FRAME_LEAD", 3)
+    rng = np.random.default_rng(5)
+    fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
+    pairs = []
+    real = kernels.frame_vote_pair
+    monkeypatch.setattr(
+        "skdroso._core.stack.frame_vote_pair",
+        lambda helper, plan, x, blocks, first, pending: pairs.append(
+            (helper[5], plan[5], len(blocks), first, len(pending))
+        ) or real(helper, plan, x, blocks, first, pending),
+    )
+    monkeypatch.setattr("skdroso._core.stack.frame_vote", None)  # not called
+    x = rng.random((1, 120), dtype=np.float32)
+    _assert_same_bits(fast.vote(x, 3, n_threads=2), range_vote(fast.proba(x), 3))
+    assert pairs == [(7, 13, 3, 1, 1)]
+
+
+@needs_helper
+def test_frame_vote_pair_shares_its_helper_between_callers(monkeypatch):
+    # frames voted at once by many Python threads, two stacks: the helper
+    # serves one pair at a time, the other callers run both parts, a caller
+    # done before the helper began takes its part back (likely with lead -10:
+    # the helper's 22 members against our 2, both pending); every vote has the
+    # bits of one thread's
+    from concurrent.futures import ThreadPoolExecutor
+
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(6)
+    stacks = [_stack(rng, 24, 120, 16, 0.2, 30, 8)[0] for _ in range(2)]
+    X = rng.random((40, 120), dtype=np.float32)
+    expected = [[s.vote(x[None], 3, n_threads=1) for x in X] for s in stacks]
+    for lead in (0, 10, -10):
+        monkeypatch.setattr("skdroso._core.stack._FRAME_LEAD", lead)
+        for s in stacks:
+            s._frame_plans.clear()
+
+        def vote(i, lead=lead):
+            s = i % 2
+            return s, i % len(X), stacks[s].vote(X[i % len(X)][None], 3, n_threads=2)
+
+        with ThreadPoolExecutor(6) as pool:
+            for s, i, voted in pool.map(vote, range(400)):
+                _assert_same_bits(voted, expected[s][i])
+
+
+@needs_helper
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_frame_vote_pair_runs_in_a_forked_child(monkeypatch):
+    # the child has no helper thread (fork copies one thread): it starts its own
+    monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    rng = np.random.default_rng(7)
+    fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
+    x = rng.random((1, 120), dtype=np.float32)
+    expected = fast.vote(x, 3, n_threads=2)  # the parent's helper is running
+    read, write = os.pipe()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # fork with threads (3.12+)
+        pid = os.fork()
+    if pid == 0:  # pragma: no cover (the child)
+        try:
+            os.write(write, b"".join(fast.vote(x, 3, n_threads=2).tobytes() for _ in range(5)))
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read, "rb") as child:
+        got = child.read()
+    os.waitpid(pid, 0)
+    assert got == expected.tobytes() * 5
+
+
+@needs_helper
+def test_compiled_frame_vote_pair_checks_its_arguments():
+    from skdroso._core import _ckernels
+
+    rng = np.random.default_rng(8)
+    fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
+    x = rng.random((1, 120), dtype=np.float32)
+    per_block = kernels.vote_block(20, 30, 3)
+
+    def part(lo, hi, r=3, defer=0, n_blocks=1):
+        plan = list(kernels.frame_vote_plan(fast._projection, fast._layers, 8, r, (lo, hi)))
+        plan[-1] = per_block
+        return (x, *plan, kernels.exp_variant(), kernels._STREAM, defer,
+                np.empty((defer, 30), np.float32), np.empty((n_blocks, 30), np.float32))
+
+    out = np.full((1, 30), -1.0, np.float32)
+    # the helper 7 members (block 0 begun), ours 13: 1 pending, blocks 1 and 2
+    good = (part(0, 7), part(7, 20, defer=1, n_blocks=2), out)
+    assert _ckernels.frame_vote_pair(*good) is True
+    _assert_same_bits(out, range_vote(fast.proba(x), 3))
+    for bad in ((part(0, 7, defer=1), part(7, 20, defer=1, n_blocks=2), out),  # helper defers
+                (part(0, 7, r=2), part(7, 20, defer=1, n_blocks=2), out),  # vote ranges
+                (part(0, 7), part(7, 20, defer=1, n_blocks=2), out[:, :29])):  # out's size
+        with pytest.raises(ValueError, match="frame_vote_pair: the two parts"):
+            _ckernels.frame_vote_pair(*bad)
+    with pytest.raises(ValueError, match="blocks has"):
+        _ckernels.frame_vote_pair(part(0, 7), part(7, 20, defer=1, n_blocks=3), out)
+    with pytest.raises(TypeError, match="tuple of arguments"):
+        _ckernels.frame_vote_pair(list(part(0, 7)), part(7, 20, defer=1, n_blocks=2), out)
+    # an activation that overflows: False, out untouched
+    x[0, :] = 3e37
+    out[:] = -1.0
+    assert _ckernels.frame_vote_pair(*good) is False
+    assert (out == -1.0).all()
 
 
 @needs_kernels

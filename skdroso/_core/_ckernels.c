@@ -3632,50 +3632,71 @@ static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
     return run_vote(args, 1);
 }
 
-/* Parse (x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k,
- * W, n_classes, stride, scale, bias, r, per_block, exp_variant, stream,
- * defer, pending, blocks) and run frame_vote; True, or False where an
- * activation is not finite. */
-static PyObject *py_frame_vote(PyObject *self, PyObject *args)
-{
-    Call call = {.n_args = 7};
-    Arg *a = call.args;
+/* One frame_vote call: its buffers (held between parsing and release), its
+ * sizes and its scratch. */
+typedef struct {
+    Call call;
+    FrameScratch s;
     Py_ssize_t n_features, c, n_groups, first, n_members, n_neurons, k, n_classes, stride, r;
-    Py_ssize_t per_block, defer;
+    Py_ssize_t per_block, defer, n_blocks;
     int exp_variant, stream;
-    if (!PyArg_ParseTuple(args, "y*ny*nnnnnny*nny*y*nnipnw*w*", &a[0].view, &n_features,
-                          &a[1].view, &c, &n_groups, &first, &n_members, &n_neurons, &k,
-                          &a[2].view, &n_classes, &stride, &a[3].view, &a[4].view, &r,
-                          &per_block, &exp_variant, &stream, &defer, &a[5].view, &a[6].view)) {
-        return NULL;
+} FrameJob;
+
+/* Parse one frame_vote argument tuple (x, n_features, lanes, c, n_groups,
+ * first, n_members, n_neurons, k, W, n_classes, stride, scale, bias, r,
+ * per_block, exp_variant, stream, defer, pending, blocks) into `j`, check
+ * it and allocate its scratch: 0, or -1 with the exception set and nothing
+ * held. */
+static int frame_job_parse(PyObject *args, FrameJob *j)
+{
+    memset(j, 0, sizeof *j);
+    j->call.n_args = 7;
+    Arg *a = j->call.args;
+    if (!PyTuple_Check(args)) {
+        PyErr_SetString(PyExc_TypeError, "frame_vote: expected a tuple of arguments");
+        return -1;
     }
-    Py_ssize_t voted = n_members - defer;
-    Py_ssize_t n_blocks = per_block > 0 && voted > 0 ? (voted + per_block - 1) / per_block : 0;
-    expect(&call, 0, "x", n_features, sizeof(float));
-    expect(&call, 1, "lanes", n_groups * c * LANES, sizeof(uint16_t));
-    expect(&call, 2, "W", n_members * n_neurons * stride, 1);
-    expect(&call, 3, "scale", n_members, sizeof(float));
-    expect(&call, 4, "bias", n_members * n_classes, sizeof(float));
-    expect(&call, 5, "pending", defer * n_classes, sizeof(float));
-    expect(&call, 6, "blocks", n_blocks * n_classes, sizeof(float));
+    if (!PyArg_ParseTuple(args, "y*ny*nnnnnny*nny*y*nnipnw*w*", &a[0].view, &j->n_features,
+                          &a[1].view, &j->c, &j->n_groups, &j->first, &j->n_members,
+                          &j->n_neurons, &j->k, &a[2].view, &j->n_classes, &j->stride,
+                          &a[3].view, &a[4].view, &j->r, &j->per_block, &j->exp_variant,
+                          &j->stream, &j->defer, &a[5].view, &a[6].view)) {
+        j->call.n_args = 0; /* PyArg_ParseTuple released what it took */
+        return -1;
+    }
+    Py_ssize_t n_features = j->n_features, c = j->c, n_groups = j->n_groups;
+    Py_ssize_t n_members = j->n_members, n_neurons = j->n_neurons, k = j->k;
+    Py_ssize_t n_classes = j->n_classes, stride = j->stride, per_block = j->per_block;
+    Py_ssize_t defer = j->defer, voted = n_members - defer;
+    j->n_blocks = per_block > 0 && voted > 0 ? (voted + per_block - 1) / per_block : 0;
+    Call *call = &j->call;
+    expect(call, 0, "x", n_features, sizeof(float));
+    expect(call, 1, "lanes", n_groups * c * LANES, sizeof(uint16_t));
+    expect(call, 2, "W", n_members * n_neurons * stride, 1);
+    expect(call, 3, "scale", n_members, sizeof(float));
+    expect(call, 4, "bias", n_members * n_classes, sizeof(float));
+    expect(call, 5, "pending", defer * n_classes, sizeof(float));
+    expect(call, 6, "blocks", j->n_blocks * n_classes, sizeof(float));
     if (n_members < 1 || n_neurons < 2 || k < 1 || k >= n_neurons || k > INT16_MAX / 128 ||
-        first < 0 || first + n_members * n_neurons > n_groups * LANES || n_classes < 1 ||
-        stride < n_classes || stride % NARROW != 0 || r < 0 || per_block < 1 || defer < 0 ||
+        j->first < 0 || j->first + n_members * n_neurons > n_groups * LANES || n_classes < 1 ||
+        stride < n_classes || stride % NARROW != 0 || j->r < 0 || per_block < 1 || defer < 0 ||
         defer > n_members) {
         PyErr_Format(PyExc_ValueError, "frame_vote: need 1 <= k < n_neurons, k <= %d, the"
                      " members' neurons inside the groups, 1 <= n_classes <= stride (a multiple"
                      " of %d), r >= 0, per_block >= 1, 0 <= defer <= n_members",
                      INT16_MAX / 128, NARROW);
-        return finish(&call, 0);
+        finish(call, 0);
+        return -1;
     }
-    if (check_exp_variant(exp_variant) < 0 || exp_variant == 0) {
+    if (check_exp_variant(j->exp_variant) < 0 || j->exp_variant == 0) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "frame_vote needs an exp variant (1 or 2)");
         }
-        return finish(&call, 0);
+        finish(call, 0);
+        return -1;
     }
-    if (r > n_classes) {
-        r = n_classes;
+    if (j->r > n_classes) {
+        j->r = n_classes;
     }
     Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
     Py_ssize_t words = n_pointers + (n_members + 1) + n_neurons + 1; /* rows, starts, offsets */
@@ -3683,35 +3704,305 @@ static PyObject *py_frame_vote(PyObject *self, PyObject *args)
     Py_ssize_t bytes = words * (Py_ssize_t)sizeof(void *) + floats * (Py_ssize_t)sizeof(float) +
                        n_neurons * (Py_ssize_t)sizeof(uint32_t) + n_members * n_neurons +
                        3 * stride;
-    if (prepare(&call, bytes) < 0) {
-        return finish(&call, 0);
+    /* uninitialised but for the zero row: every other part is written before
+     * it is read (zeroing all of it, about 0.2 MB a half of the benchmark
+     * model, took longer than the call's own checks) */
+    call->scratch = NULL;
+    if (check_lengths(call) < 0 ||
+        (call->scratch = PyMem_RawMalloc(bytes > 0 ? (size_t)bytes : 1)) == NULL) {
+        if (!PyErr_Occurred()) {
+            PyErr_NoMemory();
+        }
+        finish(call, 0);
+        return -1;
     }
     /* widest items first (each part aligned for its type): pointers, floats,
-     * keys, the int16 sums, the zero row (calloc'd), the codes */
-    FrameScratch s;
-    s.rows = call.scratch;
-    s.starts = (Py_ssize_t *)(s.rows + n_pointers);
-    s.offsets = s.starts + n_members + 1;
-    s.F = (float *)(s.offsets + n_neurons + 1);
-    s.scores = s.F + n_groups * LANES;
-    s.keys = (uint32_t *)(s.scores + n_members * n_classes);
-    s.acc = (int16_t *)(s.keys + n_neurons);
-    s.zeros = (const int8_t *)(s.acc + stride);
-    s.codes = (uint8_t *)(s.zeros + stride);
-    int ok;
-    Py_BEGIN_ALLOW_THREADS
-    ok = frame_vote(a[0].view.buf, n_features, a[1].view.buf, c, n_groups, first, n_members,
-                    n_neurons, k, a[2].view.buf, n_classes, stride, a[3].view.buf,
-                    a[4].view.buf, r, per_block, exp_variant, stream, defer, &s, a[5].view.buf,
-                    a[6].view.buf) == 0;
-    Py_END_ALLOW_THREADS
-    PyObject *released = finish(&call, 1);
+     * keys, the int16 sums, the zero row, the codes */
+    FrameScratch *s = &j->s;
+    s->rows = call->scratch;
+    s->starts = (Py_ssize_t *)(s->rows + n_pointers);
+    s->offsets = s->starts + n_members + 1;
+    s->F = (float *)(s->offsets + n_neurons + 1);
+    s->scores = s->F + n_groups * LANES;
+    s->keys = (uint32_t *)(s->scores + n_members * n_classes);
+    s->acc = (int16_t *)(s->keys + n_neurons);
+    s->zeros = (const int8_t *)(s->acc + stride);
+    s->codes = (uint8_t *)(s->zeros + stride);
+    memset((int8_t *)s->zeros, 0, (size_t)stride);
+    return 0;
+}
+
+/* frame_vote of a parsed job (no Python object touched: any thread). */
+static int frame_job_run(FrameJob *j)
+{
+    Arg *a = j->call.args;
+    return frame_vote(a[0].view.buf, j->n_features, a[1].view.buf, j->c, j->n_groups, j->first,
+                      j->n_members, j->n_neurons, j->k, a[2].view.buf, j->n_classes, j->stride,
+                      a[3].view.buf, a[4].view.buf, j->r, j->per_block, j->exp_variant,
+                      j->stream, j->defer, &j->s, a[5].view.buf, a[6].view.buf);
+}
+
+/* Release a parsed job's buffers and scratch (with the GIL): 0, or -1 with
+ * the exception set. */
+static int frame_job_release(FrameJob *j)
+{
+    PyObject *released = finish(&j->call, 1);
     if (released == NULL) {
-        return NULL;
+        return -1;
     }
     Py_DECREF(released);
+    return 0;
+}
+
+/* frame_vote(x, n_features, lanes, c, n_groups, first, n_members, n_neurons,
+ * k, W, n_classes, stride, scale, bias, r, per_block, exp_variant, stream,
+ * defer, pending, blocks): True, or False where an activation is not
+ * finite. */
+static PyObject *py_frame_vote(PyObject *self, PyObject *args)
+{
+    FrameJob j;
+    if (frame_job_parse(args, &j) < 0) {
+        return NULL;
+    }
+    int ok;
+    Py_BEGIN_ALLOW_THREADS
+    ok = frame_job_run(&j) == 0;
+    Py_END_ALLOW_THREADS
+    if (frame_job_release(&j) < 0) {
+        return NULL;
+    }
     return PyBool_FromLong(ok);
 }
+
+/* ---- One frame on two threads: the extension's own helper thread ----
+ *
+ * Handing half of a frame to a Python thread (concurrent.futures) costs the
+ * caller the submission (about 16 us on the 2-core AMD EPYC virtual
+ * machine), the helper its Python code before and after its compiled call
+ * (with the GIL), and the caller a wake-up where it waits for the result
+ * (about 30 us there). frame_vote_pair hands the helper's part to a POSIX
+ * thread of this module that runs frame_vote without the interpreter: the
+ * caller posts the job under a mutex, runs its own part, then takes the
+ * helper's result, or the job back where the helper has not begun it (its
+ * core busy elsewhere) and runs it itself. One pair at a time uses the
+ * helper; a concurrent caller runs both parts itself. Where POSIX threads
+ * are not there (Windows), the module has no frame_vote_pair and the Python
+ * side shares the frame through its thread pool. */
+#if defined(__unix__) || defined(__APPLE__)
+#define SKD_HELPER 1
+#include <pthread.h>
+#include <signal.h>
+#include <time.h>
+
+/* At most this long the caller spins for the helper's end (ns). */
+#define HELPER_SPIN_NS 100000L
+#if defined(__x86_64__) || defined(__i386__)
+#define SKD_RELAX() __builtin_ia32_pause()
+#elif defined(__aarch64__)
+#define SKD_RELAX() __asm__ __volatile__("yield")
+#else
+#define SKD_RELAX() ((void)0)
+#endif
+
+enum { HELPER_IDLE, HELPER_POSTED, HELPER_TAKEN, HELPER_DONE };
+
+static struct {
+    pthread_mutex_t lock;
+    pthread_cond_t work, done;
+    int started, busy, state, result;
+    FrameJob *job;
+} helper = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER,
+            0, 0, HELPER_IDLE, 0, NULL};
+
+static void *helper_main(void *unused)
+{
+    (void)unused;
+    pthread_mutex_lock(&helper.lock);
+    for (;;) {
+        while (helper.state != HELPER_POSTED) {
+            pthread_cond_wait(&helper.work, &helper.lock);
+        }
+        __atomic_store_n(&helper.state, HELPER_TAKEN, __ATOMIC_RELEASE);
+        FrameJob *job = helper.job;
+        pthread_mutex_unlock(&helper.lock);
+        int result = frame_job_run(job);
+        pthread_mutex_lock(&helper.lock);
+        helper.result = result;
+        __atomic_store_n(&helper.state, HELPER_DONE, __ATOMIC_RELEASE);
+        pthread_cond_signal(&helper.done);
+    }
+    return NULL;
+}
+
+/* A forked child has no helper thread: start afresh (the parent's lock may
+ * have been held by a thread that the child does not have). */
+static void helper_after_fork(void)
+{
+    pthread_mutex_init(&helper.lock, NULL);
+    pthread_cond_init(&helper.work, NULL);
+    pthread_cond_init(&helper.done, NULL);
+    helper.started = helper.busy = 0;
+    __atomic_store_n(&helper.state, HELPER_IDLE, __ATOMIC_RELEASE);
+    helper.job = NULL;
+}
+
+/* Start the helper thread (signals blocked in it: they belong to the
+ * interpreter's threads), with the lock held: 0, or -1 where it cannot. */
+static int helper_start(void)
+{
+    static int registered = 0;
+    if (!registered) {
+        if (pthread_atfork(NULL, NULL, helper_after_fork) != 0) {
+            return -1;
+        }
+        registered = 1;
+    }
+    sigset_t all, old;
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
+    pthread_attr_t attr;
+    pthread_t thread;
+    int failed = pthread_attr_init(&attr) != 0;
+    if (!failed) {
+        pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+        failed = pthread_create(&thread, &attr, helper_main, NULL) != 0;
+        pthread_attr_destroy(&attr);
+    }
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    if (failed) {
+        return -1;
+    }
+    helper.started = 1;
+    return 0;
+}
+
+/* Post `job` to the helper: 1, or 0 where the helper is busy with another
+ * pair or cannot start (the caller then runs the job itself). */
+static int helper_post(FrameJob *job)
+{
+    pthread_mutex_lock(&helper.lock);
+    int posted = !helper.busy && (helper.started || helper_start() == 0);
+    if (posted) {
+        helper.busy = 1;
+        helper.job = job;
+        __atomic_store_n(&helper.state, HELPER_POSTED, __ATOMIC_RELEASE);
+        pthread_cond_signal(&helper.work);
+    }
+    pthread_mutex_unlock(&helper.lock);
+    return posted;
+}
+
+/* The posted job's result, waiting for it; or, where the helper has not
+ * taken it yet, the job taken back and run here. */
+static int helper_collect(FrameJob *job)
+{
+    /* The helper ends about when we do: wait up to HELPER_SPIN_NS on its
+     * state before sleeping on the condition, whose wake-up takes 20 to 35
+     * us on a virtual machine (the core would be idle meanwhile anyway). */
+    struct timespec t0, t;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (int i = 1; __atomic_load_n(&helper.state, __ATOMIC_ACQUIRE) == HELPER_TAKEN; i++) {
+        SKD_RELAX();
+        if (i % 64 == 0) {
+            clock_gettime(CLOCK_MONOTONIC, &t);
+            if ((t.tv_sec - t0.tv_sec) * 1000000000L + (t.tv_nsec - t0.tv_nsec) > HELPER_SPIN_NS) {
+                break;
+            }
+        }
+    }
+    pthread_mutex_lock(&helper.lock);
+    int result;
+    if (helper.state == HELPER_POSTED) {
+        __atomic_store_n(&helper.state, HELPER_IDLE, __ATOMIC_RELEASE);
+        helper.busy = 0;
+        pthread_mutex_unlock(&helper.lock);
+        return frame_job_run(job);
+    }
+    while (helper.state != HELPER_DONE) {
+        pthread_cond_wait(&helper.done, &helper.lock);
+    }
+    result = helper.result;
+    __atomic_store_n(&helper.state, HELPER_IDLE, __ATOMIC_RELEASE);
+    helper.busy = 0;
+    helper.job = NULL;
+    pthread_mutex_unlock(&helper.lock);
+    return result;
+}
+
+/* frame_vote_pair(helper_args, caller_args, out): the two frame_vote calls
+ * of one frame's members (each a frame_vote argument tuple), the first on
+ * the helper thread; then the caller's pending members voted into the
+ * helper's last block (as frame_vote_rest), and out (n_classes floats) the
+ * sum of the helper's blocks and then the caller's, in order, each added to
+ * the sum of those before (numpy's np.add.reduce along the blocks: the same
+ * bits). True, or False where an activation is not finite (out is then
+ * not written). */
+static PyObject *py_frame_vote_pair(PyObject *self, PyObject *args)
+{
+    PyObject *first_args, *second_args;
+    Py_buffer out;
+    if (!PyArg_ParseTuple(args, "OOw*", &first_args, &second_args, &out)) {
+        return NULL;
+    }
+    FrameJob jobs[2];
+    if (frame_job_parse(first_args, &jobs[0]) < 0) {
+        PyBuffer_Release(&out);
+        return NULL;
+    }
+    if (frame_job_parse(second_args, &jobs[1]) < 0) {
+        frame_job_release(&jobs[0]);
+        PyBuffer_Release(&out);
+        return NULL;
+    }
+    FrameJob *h = &jobs[0], *o = &jobs[1];
+    Py_ssize_t n_classes = o->n_classes;
+    if (h->n_classes != n_classes || h->r != o->r || h->exp_variant != o->exp_variant ||
+        h->defer != 0 || (o->defer > 0 && h->n_blocks < 1) ||
+        out.len != n_classes * (Py_ssize_t)sizeof(float)) {
+        PyErr_SetString(PyExc_ValueError, "frame_vote_pair: the two parts must share their"
+                        " places, vote range and exp, the first defer nothing, the first hold a"
+                        " block for the second's pending members, and out hold n_classes floats");
+        frame_job_release(h);
+        frame_job_release(o);
+        PyBuffer_Release(&out);
+        return NULL;
+    }
+    int ok;
+    Py_BEGIN_ALLOW_THREADS
+    int posted = helper_post(h);
+    int mine = frame_job_run(o);
+    int theirs = posted ? helper_collect(h) : frame_job_run(h);
+    ok = mine == 0 && theirs == 0;
+    if (ok) {
+        const float *hb = h->call.args[6].view.buf, *ob = o->call.args[6].view.buf;
+        float *f = out.buf;
+        if (o->defer > 0) {
+            float *last = (float *)hb + (h->n_blocks - 1) * n_classes;
+            vote_members(o->call.args[5].view.buf, o->defer, 1, n_classes, o->r, 2,
+                         o->exp_variant, 0, last);
+        }
+        memcpy(f, hb, (size_t)n_classes * sizeof *f);
+        for (Py_ssize_t b = 1; b < h->n_blocks; b++) {
+            for (Py_ssize_t i = 0; i < n_classes; i++) {
+                f[i] += hb[b * n_classes + i];
+            }
+        }
+        for (Py_ssize_t b = 0; b < o->n_blocks; b++) {
+            for (Py_ssize_t i = 0; i < n_classes; i++) {
+                f[i] += ob[b * n_classes + i];
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    int released = frame_job_release(h);
+    released |= frame_job_release(o);
+    PyBuffer_Release(&out);
+    if (released < 0) {
+        return NULL;
+    }
+    return PyBool_FromLong(ok);
+}
+#endif /* SKD_HELPER */
 
 /* Parse (A, n_rows, n) and run `op` on the rows of A, in place. */
 static PyObject *run_rows(PyObject *args, void (*op)(float *, Py_ssize_t, Py_ssize_t))
@@ -4185,6 +4476,12 @@ static PyMethodDef methods[] = {
      "shift_rows_peak(A, n_rows, n, floor, has_floor, peak, total, variant[, portable]):"
      " peak = each row's maximum (at least floor), subtracted from the row in place; with"
      " variant, the row's exp and total = its sum too."},
+#ifdef SKD_HELPER
+    {"frame_vote_pair", py_frame_vote_pair, METH_VARARGS,
+     "frame_vote_pair(helper_args, caller_args, out): one frame's two frame_vote calls, the"
+     " first on the module's helper thread, their blocks summed into out; True, or False where"
+     " an activation is not finite"},
+#endif
     {"frame_vote", py_frame_vote, METH_VARARGS,
      "frame_vote(x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k, W,"
      " n_classes, stride, scale, bias, r, per_block, exp_variant, stream, defer, pending,"

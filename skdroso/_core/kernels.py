@@ -1247,6 +1247,60 @@ def frame_vote_rest(pending, r, block):
                                      False)
 
 
+def frame_vote_pair_available():
+    """Whether :func:`frame_vote_pair` can run: the compiled module with its helper thread.
+
+    The helper is a POSIX thread of the compiled module (not there on
+    Windows, nor where ``backend("numpy")`` is forced); elsewhere two
+    threads share a frame through :func:`frame_vote` calls on Python
+    threads, then :func:`frame_vote_rest` and a sum of the blocks.
+    """
+    return compiled() and hasattr(_ckernels, "frame_vote_pair")
+
+
+def frame_vote_pair(helper, plan, x, blocks, first, pending):
+    """One frame's vote by two :func:`frame_vote` calls at once, the first on the module's thread.
+
+    The same as ``frame_vote(helper, x, blocks[:first])`` and
+    ``frame_vote(plan, x, blocks[first:], pending)`` on two threads, then
+    ``frame_vote_rest(pending, r, blocks[first - 1])`` and
+    ``np.add.reduce(blocks, axis=0)`` (the blocks added one after the
+    other, in order): the same bits, with no return to the interpreter
+    between them. The helper's part runs on a POSIX thread of the compiled
+    module, posted to it without the GIL (about 2 us against 16 for
+    ``concurrent.futures``; a wake-up of the caller where it waits is
+    saved too); where that thread is busy with another frame, or has not
+    begun by the time the caller is done with its part, the caller runs it
+    itself. Check :func:`frame_vote_pair_available` first.
+
+    Parameters
+    ----------
+    helper, plan : tuple
+        :func:`frame_vote_plan` of the first members and of the rest.
+    x : ndarray of shape (1, n_features), float32, C-contiguous
+    blocks : ndarray of shape (n_blocks, n_classes), float32
+        Scratch for the blocks' sums: the helper's ``first``, then ours.
+    first : int
+        The helper's blocks, at least 1 where ``pending`` is not empty.
+    pending : ndarray of shape (n_pending, n_classes), float32
+        Scratch for our first members' logits, which end the helper's last
+        block.
+
+    Returns
+    -------
+    vote : ndarray of shape (1, n_classes), float32, or None
+        None where an activation overflowed float32 (see :func:`frame_vote`).
+    """
+    variant = exp_variant()
+    out = np.empty((1, blocks.shape[1]), np.float32)
+    finite = _ckernels.frame_vote_pair(
+        (x, *helper, variant, _STREAM, 0, _NO_PENDING, blocks[:first]),
+        (x, *plan, variant, _STREAM, len(pending), pending, blocks[first:]),
+        out,
+    )
+    return out if finite else None
+
+
 def _range_vote_numpy(scores, r, unbounded):
     # the reference of range_vote
     n_members, n_queries, n_places = scores.shape

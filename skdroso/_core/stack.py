@@ -32,6 +32,8 @@ from .kernels import (
     Projection,
     frame_vote,
     frame_vote_fits,
+    frame_vote_pair,
+    frame_vote_pair_available,
     frame_vote_plan,
     frame_vote_rest,
     range_vote,
@@ -307,20 +309,27 @@ class FlyStack:
         # the helper: members [0, split), its last block maybe begun only; we
         # score the rest, leave that block's end pending and add it after the
         # helper's part (the same additions in the same order)
-        split = max(1, n // 2 - _FRAME_LEAD)
+        split = min(n - 1, max(1, n // 2 - _FRAME_LEAD))
         helper_blocks = -(-split // per_block)
         pending = min(n, helper_blocks * per_block) - split
         return n_blocks, (plan(0, split), 0, 0), (plan(split, n), helper_blocks, pending)
 
     def _frame_vote(self, X, r, parts):
         # one frame's vote by compiled frame_vote calls: every member here, or
-        # the first members on the helper thread and the others here
+        # the first members on a helper thread and the others here (the
+        # compiled module's thread, in one call with the blocks' sum; else a
+        # Python thread)
         n_blocks, helper, (plan, first, n_pending) = parts
         blocks = np.empty((n_blocks, self.n_classes), np.float32)
         pending = np.empty((n_pending, self.n_classes), np.float32)
         x = np.ascontiguousarray(X, dtype=np.float32)
         if helper is None:
             done = (frame_vote(plan, x, blocks),)
+        elif frame_vote_pair_available():
+            vote = frame_vote_pair(helper[0], plan, x, blocks, first, pending)
+            if vote is None:
+                project(x, self._projection)  # raises: an activation overflowed
+            return vote
         else:
             done = _shared(frame_vote, (plan, x, blocks[first:], pending),
                            (helper[0], x, blocks[:first]))
@@ -342,12 +351,16 @@ class FlyStack:
         return logits
 
 
-#: One frame on two threads: members that the caller takes beyond half. The
-#: helper thread starts about 20 us after the caller (a sleeping core's
-#: wake-up on the 2-core AMD EPYC virtual machine; 1.4 members of the
-#: benchmark model), and a caller that ends last finds the helper's result
-#: ready instead of sleeping until it comes (35 us more there).
-_FRAME_LEAD = 1
+#: One frame on two threads: members that the caller takes beyond half (the
+#: helper the first ``n_members // 2 - _FRAME_LEAD``). With the compiled
+#: module's helper thread (:func:`~skdroso._core.kernels.frame_vote_pair`),
+#: which begins about 4 us after the caller and whose end the caller awaits
+#: spinning, halves are best: on the 2-core AMD EPYC virtual machine, one frame
+#: of the benchmark model through ``predict`` took 0.43 ms with 0, 0.44 with 1,
+#: 0.46 with -1 or 2. (On Python threads, where the helper began about 20 us
+#: late and the caller slept on its result, 1 was best: 0.546 against 0.563
+#: ms with 0.)
+_FRAME_LEAD = 0
 
 #: FlyStacks.proba: up to this many rows share their members between two
 #: threads rather than split the rows (3 rows would split 1 and 2).
