@@ -1494,8 +1494,16 @@ def test_stack_vote_on_two_threads_gives_the_bits_of_one(n_rows, monkeypatch):
 
 
 @needs_kernels
-def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
+@pytest.mark.parametrize("pair", [True, False])
+def test_one_frame_shares_two_cores_only_when_n_jobs_allows(pair, monkeypatch):
+    # the vote of 30 places covers the route (one block of the vote): the
+    # module's helper thread shares its members as well; Python threads
+    # take half the members' scores each
+    if pair and not kernels.frame_vote_pair_available():
+        pytest.skip("the compiled module has no helper thread")
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
+    if not pair:
+        monkeypatch.setattr("skdroso._core.stack.frame_vote_pair_available", lambda: False)
     rng = np.random.default_rng(0)
     X = rng.random((30, 120), dtype=np.float32)
     ensemble = VotingDrosoEnsemble(
@@ -1506,11 +1514,14 @@ def test_one_frame_shares_two_cores_only_when_n_jobs_allows(monkeypatch):
     real = ensemble._stack()._member_proba
     monkeypatch.setattr(ensemble._stack(), "_member_proba",
                         lambda *args: handed.append(args[1]) or real(*args))
+    real_pair = kernels.frame_vote_pair
+    monkeypatch.setattr("skdroso._core.stack.frame_vote_pair",
+                        lambda *args: handed.append("pair") or real_pair(*args))
     np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
     assert handed == []  # n_jobs=None: one core
     ensemble.set_params(n_jobs=2)
     np.testing.assert_array_equal(ensemble.predict_proba(X[:1]), expected)
-    assert sorted(handed) == [(0, 3), (3, 6)]
+    assert sorted(handed) == (["pair"] if pair else [(0, 3), (3, 6)])
 
 
 @needs_kernels
@@ -1627,52 +1638,49 @@ needs_helper = pytest.mark.skipif(
 
 @needs_helper
 def test_frame_vote_pair_is_what_two_threads_run(monkeypatch):
-    # the same split as on Python threads, in one call: the helper's 7
-    # members, ours 13 with the first pending; no frame_vote call from Python
+    # one call of every member, shared with the module's thread as it goes;
+    # no frame_vote call from Python
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
-    monkeypatch.setattr("skdroso._core.stack._FRAME_LEAD", 3)
     rng = np.random.default_rng(5)
     fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
     pairs = []
     real = kernels.frame_vote_pair
     monkeypatch.setattr(
         "skdroso._core.stack.frame_vote_pair",
-        lambda helper, plan, x, blocks, first, pending: pairs.append(
-            (helper[5], plan[5], len(blocks), first, len(pending))
-        ) or real(helper, plan, x, blocks, first, pending),
+        lambda plan, x, blocks: pairs.append((plan[5], len(blocks))) or real(plan, x, blocks),
     )
     monkeypatch.setattr("skdroso._core.stack.frame_vote", None)  # not called
     x = rng.random((1, 120), dtype=np.float32)
     _assert_same_bits(fast.vote(x, 3, n_threads=2), range_vote(fast.proba(x), 3))
-    assert pairs == [(7, 13, 3, 1, 1)]
+    assert pairs == [(20, 3)]  # 20 members, 3 blocks of the vote
 
 
 @needs_helper
-def test_frame_vote_pair_shares_its_helper_between_callers(monkeypatch):
+@pytest.mark.parametrize("r", [0, 3, 10**6])  # 10**6: one block of the vote
+def test_frame_vote_pair_shares_its_helper_between_callers(r, monkeypatch):
     # frames voted at once by many Python threads, two stacks: the helper
-    # serves one pair at a time, the other callers run both parts, a caller
-    # done before the helper began takes its part back (likely with lead -10:
-    # the helper's 22 members against our 2, both pending); every vote has the
-    # bits of one thread's
+    # serves one frame at a time, the other callers score all their members,
+    # a caller done before the helper began takes the job back, the two
+    # threads meet wherever their speeds put them; every vote has the bits of
+    # one thread's
     from concurrent.futures import ThreadPoolExecutor
 
     monkeypatch.setattr("skdroso._core.stack._SPLIT_MIN_CONNECTIONS", 0)
     rng = np.random.default_rng(6)
-    stacks = [_stack(rng, 24, 120, 16, 0.2, 30, 8)[0] for _ in range(2)]
+    stacks = [_stack(rng, n, 120, 16, 0.2, 30, 8)[0] for n in (24, 13)]
     X = rng.random((40, 120), dtype=np.float32)
-    expected = [[s.vote(x[None], 3, n_threads=1) for x in X] for s in stacks]
-    for lead in (0, 10, -10):
-        monkeypatch.setattr("skdroso._core.stack._FRAME_LEAD", lead)
-        for s in stacks:
-            s._frame_plans.clear()
+    expected = [[s.vote(x[None], r, n_threads=1) for x in X] for s in stacks]
 
-        def vote(i, lead=lead):
-            s = i % 2
-            return s, i % len(X), stacks[s].vote(X[i % len(X)][None], 3, n_threads=2)
+    def vote(i):
+        s = i % 2
+        return s, i % len(X), stacks[s].vote(X[i % len(X)][None], r, n_threads=2)
 
-        with ThreadPoolExecutor(6) as pool:
-            for s, i, voted in pool.map(vote, range(400)):
-                _assert_same_bits(voted, expected[s][i])
+    with ThreadPoolExecutor(6) as pool:
+        for s, i, voted in pool.map(vote, range(400)):
+            _assert_same_bits(voted, expected[s][i])
+    for s, stack in enumerate(stacks):  # and alone
+        for i in range(len(X)):
+            _assert_same_bits(stack.vote(X[i][None], r, n_threads=2), expected[s][i])
 
 
 @needs_helper
@@ -1707,32 +1715,35 @@ def test_compiled_frame_vote_pair_checks_its_arguments():
     rng = np.random.default_rng(8)
     fast, _ = _stack(rng, 20, 120, 16, 0.2, 30, 8)
     x = rng.random((1, 120), dtype=np.float32)
-    per_block = kernels.vote_block(20, 30, 3)
 
-    def part(lo, hi, r=3, defer=0, n_blocks=1):
-        plan = list(kernels.frame_vote_plan(fast._projection, fast._layers, 8, r, (lo, hi)))
-        plan[-1] = per_block
+    def args(defer=0, n_blocks=3, change=lambda plan: None):
+        # plan: n_features, lanes, c, n_groups, first, n_members, n_neurons, k,
+        # W, n_classes, stride, scale, bias, r, per_block
+        plan = list(kernels.frame_vote_plan(fast._projection, fast._layers, 8, 3, (0, 20)))
+        change(plan)
         return (x, *plan, kernels.exp_variant(), kernels._STREAM, defer,
                 np.empty((defer, 30), np.float32), np.empty((n_blocks, 30), np.float32))
 
+    def from_member_1(plan):  # members 1 to 19 of the groups: first = 16
+        plan[4], plan[5] = 16, 19
+        plan[8], plan[11], plan[12] = plan[8][1:], plan[11][1:], plan[12][1:]
+
     out = np.full((1, 30), -1.0, np.float32)
-    # the helper 7 members (block 0 begun), ours 13: 1 pending, blocks 1 and 2
-    good = (part(0, 7), part(7, 20, defer=1, n_blocks=2), out)
-    assert _ckernels.frame_vote_pair(*good) is True
+    assert _ckernels.frame_vote_pair(args(), out) is True
     _assert_same_bits(out, range_vote(fast.proba(x), 3))
-    for bad in ((part(0, 7, defer=1), part(7, 20, defer=1, n_blocks=2), out),  # helper defers
-                (part(0, 7, r=2), part(7, 20, defer=1, n_blocks=2), out),  # vote ranges
-                (part(0, 7), part(7, 20, defer=1, n_blocks=2), out[:, :29])):  # out's size
-        with pytest.raises(ValueError, match="frame_vote_pair: the two parts"):
+    for bad in ((args(defer=1), out), (args(), out[:, :29]), (args(change=from_member_1), out)):
+        with pytest.raises(ValueError, match="frame_vote_pair: needs"):
             _ckernels.frame_vote_pair(*bad)
     with pytest.raises(ValueError, match="blocks has"):
-        _ckernels.frame_vote_pair(part(0, 7), part(7, 20, defer=1, n_blocks=3), out)
+        _ckernels.frame_vote_pair(args(n_blocks=2), out)
+    with pytest.raises(ValueError, match="frame_vote: need"):
+        _ckernels.frame_vote_pair(args(change=lambda plan: plan.__setitem__(7, 16)), out)
     with pytest.raises(TypeError, match="tuple of arguments"):
-        _ckernels.frame_vote_pair(list(part(0, 7)), part(7, 20, defer=1, n_blocks=2), out)
+        _ckernels.frame_vote_pair(list(args()), out)
     # an activation that overflows: False, out untouched
     x[0, :] = 3e37
     out[:] = -1.0
-    assert _ckernels.frame_vote_pair(*good) is False
+    assert _ckernels.frame_vote_pair(args(), out) is False
     assert (out == -1.0).all()
 
 

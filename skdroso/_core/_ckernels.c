@@ -2334,49 +2334,88 @@ typedef struct {
     Py_ssize_t *offsets;
 } FrameScratch;
 
-/* The vote of one frame x by members [0, n_members) of a stack (their
- * neurons from `first` in the activations of the n_groups groups of
- * `lanes`; W, scale and bias theirs): project_one, top_k, the logits of
- * the int16 row kernel the caller names (`stream`: logits_stream, else
- * logits16), then vote_members with the exp for each block of `per_block`
- * members, whose sum goes to its row of `blocks` (zeroed first): the calls
- * skdroso._core.kernels makes for one frame, so the same bits. The first
- * `defer` members are scored only, their logits copied to `pending`, for
+/* Members [lo, hi) of a stack scored for one frame x (their neurons from
+ * `first` in the activations of the groups of `lanes`, which start at member
+ * 0's; W, scale and bias those of member 0 on): project_one of their groups
+ * into F, top_k into codes, the logits of the int16 row kernel the caller
+ * names (`stream`: logits_stream, else logits16) into scores, each array
+ * indexed from member 0, with the row kernels' scratch of `s` (its keys,
+ * rows, starts, acc, zeros and offsets). The calls skdroso._core.kernels
+ * makes for one frame, member by member the same bits whichever members a
+ * call takes. Returns 0, or -1 (nothing encoded) where an activation is not
+ * finite. */
+static int frame_score(const float *x, Py_ssize_t n_features, const uint16_t *lanes, Py_ssize_t c,
+                       Py_ssize_t first, Py_ssize_t lo, Py_ssize_t hi, Py_ssize_t n_neurons,
+                       Py_ssize_t k, const int8_t *W, Py_ssize_t n_classes, Py_ssize_t stride,
+                       const float *scale, const float *bias, int stream, FrameScratch *s,
+                       float *F, uint8_t *codes, float *scores)
+{
+    /* the groups that hold the members' neurons */
+    Py_ssize_t n0 = first + lo * n_neurons, n1 = first + hi * n_neurons;
+    Py_ssize_t g0 = n0 / LANES, g1 = (n1 + LANES - 1) / LANES;
+    project_one(x, 1, n_features, lanes + g0 * c * LANES, c, g1 - g0, FRAME_AUTO, F + g0 * LANES);
+    Py_ssize_t n = hi - lo;
+    const float *Fm = F + n0;
+    for (Py_ssize_t i = 0; i < n * n_neurons; i++) {
+        if (!isfinite(Fm[i])) {
+            return -1;
+        }
+    }
+    uint8_t *cm = codes + lo * n_neurons;
+    top_k(Fm, n, n_neurons, k, s->keys, 0, cm);
+    const int8_t *Wm = W + lo * n_neurons * stride;
+    float *out = scores + lo * n_classes;
+    if (stream) {
+        logits_stream(Wm, n, n_neurons, n_classes, stride, cm, 1, scale + lo,
+                      bias + lo * n_classes, 0, s->rows, s->starts, s->acc, s->zeros, out);
+    } else {
+        logits16(Wm, n, n_neurons, n_classes, stride, cm, 1, scale + lo, bias + lo * n_classes,
+                 s->offsets, s->offsets + n_neurons, out);
+    }
+    return 0;
+}
+
+/* The votes of members [lo, hi) (their logits in rows lo to hi - 1 of
+ * `scores`, normalised in place) into the blocks of `per_block` members
+ * counted from member 0 (row b of `blocks` for members b * per_block on):
+ * vote_members with the exp, a block at a time; a block that starts here is
+ * zeroed first, one begun before (lo inside it) is added to, so that a block
+ * voted in two calls, the earlier members first, gets the additions of one. */
+static void vote_blocks(float *scores, Py_ssize_t lo, Py_ssize_t hi, Py_ssize_t n_classes,
+                        Py_ssize_t r, Py_ssize_t per_block, int exp_variant, float *blocks)
+{
+    while (lo < hi) {
+        Py_ssize_t b = lo / per_block, end = (b + 1) * per_block < hi ? (b + 1) * per_block : hi;
+        float *block = blocks + b * n_classes;
+        if (lo % per_block == 0) {
+            memset(block, 0, (size_t)n_classes * sizeof *block);
+        }
+        vote_members(scores + lo * n_classes, end - lo, 1, n_classes, r, 2, exp_variant, 0, block);
+        lo = end;
+    }
+}
+
+/* The vote of one frame x by members [0, n_members) of a stack (frame_score's
+ * arguments; s its scratch): frame_score of every member, then vote_blocks
+ * of all but the first `defer`, whose logits go to `pending` instead, for
  * the thread that adds them to a block another thread started; the blocks
  * start after them. Returns 0, or -1 (nothing voted) where an activation is
  * not finite. */
 static int frame_vote(const float *x, Py_ssize_t n_features, const uint16_t *lanes, Py_ssize_t c,
-                      Py_ssize_t n_groups, Py_ssize_t first, Py_ssize_t n_members,
-                      Py_ssize_t n_neurons, Py_ssize_t k, const int8_t *W, Py_ssize_t n_classes,
-                      Py_ssize_t stride, const float *scale, const float *bias, Py_ssize_t r,
-                      Py_ssize_t per_block, int exp_variant, int stream, Py_ssize_t defer,
-                      FrameScratch *s, float *pending, float *blocks)
+                      Py_ssize_t first, Py_ssize_t n_members, Py_ssize_t n_neurons, Py_ssize_t k,
+                      const int8_t *W, Py_ssize_t n_classes, Py_ssize_t stride, const float *scale,
+                      const float *bias, Py_ssize_t r, Py_ssize_t per_block, int exp_variant,
+                      int stream, Py_ssize_t defer, FrameScratch *s, float *pending, float *blocks)
 {
-    project_one(x, 1, n_features, lanes, c, n_groups, FRAME_AUTO, s->F);
-    const float *F = s->F + first;
-    Py_ssize_t n_active = n_members * n_neurons;
-    for (Py_ssize_t i = 0; i < n_active; i++) {
-        if (!isfinite(F[i])) {
-            return -1;
-        }
-    }
-    top_k(F, n_members, n_neurons, k, s->keys, 0, s->codes);
-    if (stream) {
-        logits_stream(W, n_members, n_neurons, n_classes, stride, s->codes, 1, scale, bias, 0,
-                      s->rows, s->starts, s->acc, s->zeros, s->scores);
-    } else {
-        logits16(W, n_members, n_neurons, n_classes, stride, s->codes, 1, scale, bias,
-                 s->offsets, s->offsets + n_neurons, s->scores);
+    if (frame_score(x, n_features, lanes, c, first, 0, n_members, n_neurons, k, W, n_classes,
+                    stride, scale, bias, stream, s, s->F, s->codes, s->scores) < 0) {
+        return -1;
     }
     if (defer > 0) {
         memcpy(pending, s->scores, (size_t)(defer * n_classes) * sizeof *pending);
     }
-    for (Py_ssize_t lo = defer, b = 0; lo < n_members; lo += per_block, b++) {
-        Py_ssize_t n = n_members - lo < per_block ? n_members - lo : per_block;
-        float *block = blocks + b * n_classes;
-        memset(block, 0, (size_t)n_classes * sizeof *block);
-        vote_members(s->scores + lo * n_classes, n, 1, n_classes, r, 2, exp_variant, 0, block);
-    }
+    vote_blocks(s->scores + defer * n_classes, 0, n_members - defer, n_classes, r, per_block,
+                exp_variant, blocks);
     return 0;
 }
 
@@ -3736,7 +3775,7 @@ static int frame_job_parse(PyObject *args, FrameJob *j)
 static int frame_job_run(FrameJob *j)
 {
     Arg *a = j->call.args;
-    return frame_vote(a[0].view.buf, j->n_features, a[1].view.buf, j->c, j->n_groups, j->first,
+    return frame_vote(a[0].view.buf, j->n_features, a[1].view.buf, j->c, j->first,
                       j->n_members, j->n_neurons, j->k, a[2].view.buf, j->n_classes, j->stride,
                       a[3].view.buf, a[4].view.buf, j->r, j->per_block, j->exp_variant,
                       j->stream, j->defer, &j->s, a[5].view.buf, a[6].view.buf);
@@ -3780,14 +3819,22 @@ static PyObject *py_frame_vote(PyObject *self, PyObject *args)
  * caller the submission (about 16 us on the 2-core AMD EPYC virtual
  * machine), the helper its Python code before and after its compiled call
  * (with the GIL), and the caller a wake-up where it waits for the result
- * (about 30 us there). frame_vote_pair hands the helper's part to a POSIX
- * thread of this module that runs frame_vote without the interpreter: the
- * caller posts the job under a mutex, runs its own part, then takes the
- * helper's result, or the job back where the helper has not begun it (its
- * core busy elsewhere) and runs it itself. One pair at a time uses the
- * helper; a concurrent caller runs both parts itself. Where POSIX threads
- * are not there (Windows), the module has no frame_vote_pair and the Python
- * side shares the frame through its thread pool. */
+ * (about 30 us there). frame_vote_pair hands work to a POSIX thread of this
+ * module that runs without the interpreter: the caller posts the job under
+ * a mutex, and the two threads share the frame's members, the helper taking
+ * them from the first member up, the caller from the last down, a quarter of
+ * what is left at a time (at least FRAME_GRAIN members), until they meet
+ * (guided self-scheduling); a half that runs slower (a helper that
+ * began late, a core that the machine gave to other work for a while, the
+ * slower cores of a big.LITTLE CPU) then scores fewer members, and the two
+ * end within a grain of each other. Each thread then votes its own members'
+ * blocks; the caller adds its first members to the block the helper's last
+ * members began, after them. Where the helper has not begun by the time the
+ * caller is done (its core busy elsewhere), the caller has scored every
+ * member and takes the job back. One frame at a time uses the helper; a
+ * concurrent caller runs its frame alone. Where POSIX threads are not there
+ * (Windows), the module has no frame_vote_pair and the Python side shares
+ * the frame through its thread pool. */
 #if defined(__unix__) || defined(__APPLE__)
 #define SKD_HELPER 1
 #include <pthread.h>
@@ -3796,6 +3843,9 @@ static PyObject *py_frame_vote(PyObject *self, PyObject *args)
 
 /* At most this long the caller spins for the helper's end (ns). */
 #define HELPER_SPIN_NS 100000L
+/* The fewest members a thread claims at a time: the two threads end within
+ * one such grain of each other (about 25 us of the benchmark model's 2). */
+#define FRAME_GRAIN 2
 #if defined(__x86_64__) || defined(__i386__)
 #define SKD_RELAX() __builtin_ia32_pause()
 #elif defined(__aarch64__)
@@ -3804,15 +3854,89 @@ static PyObject *py_frame_vote(PyObject *self, PyObject *args)
 #define SKD_RELAX() ((void)0)
 #endif
 
+/* One frame's members shared by two threads: the claimed range's ends
+ * (lo << 32 | hi: the helper's next member, the caller's last plus one),
+ * whether an activation was not finite, and each thread's row-kernel
+ * scratch; the activations, codes and scores are the job's. */
+typedef struct {
+    FrameJob *job;
+    FrameScratch scratch[2]; /* the helper's, the caller's */
+    uint64_t range;
+    int bad;
+} FrameShare;
+
+/* Claim the next grain from the low end (the helper) or the high end (the
+ * caller) into [*lo, *hi): 1, or 0 where the two ends have met. */
+static int frame_claim(FrameShare *f, int high, Py_ssize_t *lo, Py_ssize_t *hi)
+{
+    uint64_t old = __atomic_load_n(&f->range, __ATOMIC_ACQUIRE), new;
+    do {
+        uint64_t a = old >> 32, b = old & 0xffffffffu;
+        if (a >= b) {
+            return 0;
+        }
+        /* a quarter of what is left, at least a grain: few claims while the
+         * threads are far apart, small ones where they are about to meet */
+        uint64_t g = (b - a) / 4 > FRAME_GRAIN ? (b - a) / 4 : FRAME_GRAIN;
+        g = g < b - a ? g : b - a;
+        if (high) {
+            *hi = (Py_ssize_t)b;
+            *lo = (Py_ssize_t)(b - g);
+            new = a << 32 | (uint64_t)*lo;
+        } else {
+            *lo = (Py_ssize_t)a;
+            *hi = (Py_ssize_t)(a + g);
+            new = (uint64_t)*hi << 32 | b;
+        }
+    } while (!__atomic_compare_exchange_n(&f->range, &old, new, 1, __ATOMIC_ACQ_REL,
+                                          __ATOMIC_ACQUIRE));
+    return 1;
+}
+
+/* Score grains from one end until the ends meet (or an activation is not
+ * finite: -1); *meet is then where they met. */
+static int frame_share_score(FrameShare *f, int high, Py_ssize_t *meet)
+{
+    FrameJob *j = f->job;
+    Arg *a = j->call.args;
+    Py_ssize_t lo, hi;
+    while (!__atomic_load_n(&f->bad, __ATOMIC_RELAXED) && frame_claim(f, high, &lo, &hi)) {
+        if (frame_score(a[0].view.buf, j->n_features, a[1].view.buf, j->c, j->first, lo, hi,
+                        j->n_neurons, j->k, a[2].view.buf, j->n_classes, j->stride,
+                        a[3].view.buf, a[4].view.buf, j->stream, &f->scratch[high], j->s.F,
+                        j->s.codes, j->s.scores) < 0) {
+            __atomic_store_n(&f->bad, 1, __ATOMIC_RELAXED);
+        }
+    }
+    *meet = (Py_ssize_t)(__atomic_load_n(&f->range, __ATOMIC_ACQUIRE) >> 32);
+    return __atomic_load_n(&f->bad, __ATOMIC_RELAXED) ? -1 : 0;
+}
+
+/* The helper's part: its grains from member 0 up, then the votes of the
+ * members it scored (from 0 to where the two met). */
+static int frame_share_low(void *arg)
+{
+    FrameShare *f = arg;
+    FrameJob *j = f->job;
+    Py_ssize_t meet;
+    if (frame_share_score(f, 0, &meet) < 0) {
+        return -1;
+    }
+    vote_blocks(j->s.scores, 0, meet, j->n_classes, j->r, j->per_block, j->exp_variant,
+                j->call.args[6].view.buf);
+    return 0;
+}
+
 enum { HELPER_IDLE, HELPER_POSTED, HELPER_TAKEN, HELPER_DONE };
 
 static struct {
     pthread_mutex_t lock;
     pthread_cond_t work, done;
     int started, busy, state, result;
-    FrameJob *job;
+    int (*run)(void *);
+    void *arg;
 } helper = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, PTHREAD_COND_INITIALIZER,
-            0, 0, HELPER_IDLE, 0, NULL};
+            0, 0, HELPER_IDLE, 0, NULL, NULL};
 
 static void *helper_main(void *unused)
 {
@@ -3823,9 +3947,10 @@ static void *helper_main(void *unused)
             pthread_cond_wait(&helper.work, &helper.lock);
         }
         __atomic_store_n(&helper.state, HELPER_TAKEN, __ATOMIC_RELEASE);
-        FrameJob *job = helper.job;
+        int (*run)(void *) = helper.run;
+        void *arg = helper.arg;
         pthread_mutex_unlock(&helper.lock);
-        int result = frame_job_run(job);
+        int result = run(arg);
         pthread_mutex_lock(&helper.lock);
         helper.result = result;
         __atomic_store_n(&helper.state, HELPER_DONE, __ATOMIC_RELEASE);
@@ -3843,7 +3968,8 @@ static void helper_after_fork(void)
     pthread_cond_init(&helper.done, NULL);
     helper.started = helper.busy = 0;
     __atomic_store_n(&helper.state, HELPER_IDLE, __ATOMIC_RELEASE);
-    helper.job = NULL;
+    helper.run = NULL;
+    helper.arg = NULL;
 }
 
 /* Start the helper thread (signals blocked in it: they belong to the
@@ -3876,15 +4002,16 @@ static int helper_start(void)
     return 0;
 }
 
-/* Post `job` to the helper: 1, or 0 where the helper is busy with another
- * pair or cannot start (the caller then runs the job itself). */
-static int helper_post(FrameJob *job)
+/* Post run(arg) to the helper: 1, or 0 where the helper is busy with another
+ * frame or cannot start (the caller then does the work itself). */
+static int helper_post(int (*run)(void *), void *arg)
 {
     pthread_mutex_lock(&helper.lock);
     int posted = !helper.busy && (helper.started || helper_start() == 0);
     if (posted) {
         helper.busy = 1;
-        helper.job = job;
+        helper.run = run;
+        helper.arg = arg;
         __atomic_store_n(&helper.state, HELPER_POSTED, __ATOMIC_RELEASE);
         pthread_cond_signal(&helper.work);
     }
@@ -3894,7 +4021,7 @@ static int helper_post(FrameJob *job)
 
 /* The posted job's result, waiting for it; or, where the helper has not
  * taken it yet, the job taken back and run here. */
-static int helper_collect(FrameJob *job)
+static int helper_collect(void)
 {
     /* The helper ends about when we do: wait up to HELPER_SPIN_NS on its
      * state before sleeping on the condition, whose wake-up takes 20 to 35
@@ -3913,10 +4040,12 @@ static int helper_collect(FrameJob *job)
     pthread_mutex_lock(&helper.lock);
     int result;
     if (helper.state == HELPER_POSTED) {
+        int (*run)(void *) = helper.run;
+        void *arg = helper.arg;
         __atomic_store_n(&helper.state, HELPER_IDLE, __ATOMIC_RELEASE);
         helper.busy = 0;
         pthread_mutex_unlock(&helper.lock);
-        return frame_job_run(job);
+        return run(arg);
     }
     while (helper.state != HELPER_DONE) {
         pthread_cond_wait(&helper.done, &helper.lock);
@@ -3924,78 +4053,88 @@ static int helper_collect(FrameJob *job)
     result = helper.result;
     __atomic_store_n(&helper.state, HELPER_IDLE, __ATOMIC_RELEASE);
     helper.busy = 0;
-    helper.job = NULL;
     pthread_mutex_unlock(&helper.lock);
     return result;
 }
 
-/* frame_vote_pair(helper_args, caller_args, out): the two frame_vote calls
- * of one frame's members (each a frame_vote argument tuple), the first on
- * the helper thread; then the caller's pending members voted into the
- * helper's last block (as frame_vote_rest), and out (n_classes floats) the
- * sum of the helper's blocks and then the caller's, in order, each added to
- * the sum of those before (numpy's np.add.reduce along the blocks: the same
- * bits). True, or False where an activation is not finite (out is then
- * not written). */
+/* frame_vote_pair(args, out): frame_vote(*args) of every member of a stack
+ * (defer 0), the members shared with the helper thread, and out (n_classes
+ * floats) the sum of the blocks, in order, each added to the sum of those
+ * before (numpy's np.add.reduce along the blocks: the same bits). True, or
+ * False where an activation is not finite (out is then not written). */
 static PyObject *py_frame_vote_pair(PyObject *self, PyObject *args)
 {
-    PyObject *first_args, *second_args;
+    PyObject *job_args;
     Py_buffer out;
-    if (!PyArg_ParseTuple(args, "OOw*", &first_args, &second_args, &out)) {
+    if (!PyArg_ParseTuple(args, "Ow*", &job_args, &out)) {
         return NULL;
     }
-    FrameJob jobs[2];
-    if (frame_job_parse(first_args, &jobs[0]) < 0) {
+    FrameShare f;
+    FrameJob *j = &(FrameJob){0};
+    if (frame_job_parse(job_args, j) < 0) {
         PyBuffer_Release(&out);
         return NULL;
     }
-    if (frame_job_parse(second_args, &jobs[1]) < 0) {
-        frame_job_release(&jobs[0]);
-        PyBuffer_Release(&out);
-        return NULL;
-    }
-    FrameJob *h = &jobs[0], *o = &jobs[1];
-    Py_ssize_t n_classes = o->n_classes;
-    if (h->n_classes != n_classes || h->r != o->r || h->exp_variant != o->exp_variant ||
-        h->defer != 0 || (o->defer > 0 && h->n_blocks < 1) ||
+    f.job = j;
+    Py_ssize_t n_classes = j->n_classes, n = j->n_members;
+    if (j->defer != 0 || j->first != 0 || j->n_neurons % LANES != 0 || n > 0x7fffffff ||
         out.len != n_classes * (Py_ssize_t)sizeof(float)) {
-        PyErr_SetString(PyExc_ValueError, "frame_vote_pair: the two parts must share their"
-                        " places, vote range and exp, the first defer nothing, the first hold a"
-                        " block for the second's pending members, and out hold n_classes floats");
-        frame_job_release(h);
-        frame_job_release(o);
+        PyErr_SetString(PyExc_ValueError, "frame_vote_pair: needs defer = 0, first = 0, whole"
+                        " groups of neurons a member, and out of n_classes floats");
+        frame_job_release(j);
         PyBuffer_Release(&out);
         return NULL;
     }
+    /* the helper's row-kernel scratch (the caller's is the job's) */
+    Py_ssize_t n_pointers = n * (j->n_neurons + STREAM_ROWS) + STREAM_AHEAD;
+    Py_ssize_t bytes = (n_pointers + n + 1 + j->n_neurons + 1) * (Py_ssize_t)sizeof(void *) +
+                       j->n_neurons * (Py_ssize_t)sizeof(uint32_t) + 3 * j->stride;
+    void *mem = PyMem_RawMalloc((size_t)bytes);
+    if (mem == NULL) {
+        frame_job_release(j);
+        PyBuffer_Release(&out);
+        return PyErr_NoMemory();
+    }
+    FrameScratch *h = &f.scratch[0];
+    h->rows = mem;
+    h->starts = (Py_ssize_t *)(h->rows + n_pointers);
+    h->offsets = h->starts + n + 1;
+    h->keys = (uint32_t *)(h->offsets + j->n_neurons + 1);
+    h->acc = (int16_t *)(h->keys + j->n_neurons);
+    h->zeros = (const int8_t *)(h->acc + j->stride);
+    memset((int8_t *)h->zeros, 0, (size_t)j->stride);
+    f.scratch[1] = j->s;
+    f.range = (uint64_t)n; /* lo 0, hi n */
+    f.bad = 0;
     int ok;
     Py_BEGIN_ALLOW_THREADS
-    int posted = helper_post(h);
-    int mine = frame_job_run(o);
-    int theirs = posted ? helper_collect(h) : frame_job_run(h);
+    Py_ssize_t meet;
+    float *blocks = j->call.args[6].view.buf, *scores = j->s.scores;
+    int posted = helper_post(frame_share_low, &f);
+    int mine = frame_share_score(&f, 1, &meet);
+    Py_ssize_t shared_end = (meet + j->per_block - 1) / j->per_block * j->per_block;
+    shared_end = shared_end < n ? shared_end : n;
+    if (mine == 0) {
+        /* our blocks but the one the helper began */
+        vote_blocks(scores, shared_end, n, n_classes, j->r, j->per_block, j->exp_variant, blocks);
+    }
+    int theirs = posted ? helper_collect() : frame_share_low(&f);
     ok = mine == 0 && theirs == 0;
     if (ok) {
-        const float *hb = h->call.args[6].view.buf, *ob = o->call.args[6].view.buf;
-        float *f = out.buf;
-        if (o->defer > 0) {
-            float *last = (float *)hb + (h->n_blocks - 1) * n_classes;
-            vote_members(o->call.args[5].view.buf, o->defer, 1, n_classes, o->r, 2,
-                         o->exp_variant, 0, last);
-        }
-        memcpy(f, hb, (size_t)n_classes * sizeof *f);
-        for (Py_ssize_t b = 1; b < h->n_blocks; b++) {
+        /* the end of the helper's last block, then every block in order */
+        vote_blocks(scores, meet, shared_end, n_classes, j->r, j->per_block, j->exp_variant,
+                    blocks);
+        float *sum = out.buf;
+        memcpy(sum, blocks, (size_t)n_classes * sizeof *sum);
+        for (Py_ssize_t b = 1; b < j->n_blocks; b++) {
             for (Py_ssize_t i = 0; i < n_classes; i++) {
-                f[i] += hb[b * n_classes + i];
-            }
-        }
-        for (Py_ssize_t b = 0; b < o->n_blocks; b++) {
-            for (Py_ssize_t i = 0; i < n_classes; i++) {
-                f[i] += ob[b * n_classes + i];
+                sum[i] += blocks[b * n_classes + i];
             }
         }
     }
     Py_END_ALLOW_THREADS
-    int released = frame_job_release(h);
-    released |= frame_job_release(o);
+    PyMem_RawFree(mem);
+    int released = frame_job_release(j);
     PyBuffer_Release(&out);
     if (released < 0) {
         return NULL;
@@ -4478,9 +4617,9 @@ static PyMethodDef methods[] = {
      " variant, the row's exp and total = its sum too."},
 #ifdef SKD_HELPER
     {"frame_vote_pair", py_frame_vote_pair, METH_VARARGS,
-     "frame_vote_pair(helper_args, caller_args, out): one frame's two frame_vote calls, the"
-     " first on the module's helper thread, their blocks summed into out; True, or False where"
-     " an activation is not finite"},
+     "frame_vote_pair(args, out): frame_vote(*args) of every member, shared with the module's"
+     " helper thread, the blocks summed into out; True, or False where an activation is not"
+     " finite"},
 #endif
     {"frame_vote", py_frame_vote, METH_VARARGS,
      "frame_vote(x, n_features, lanes, c, n_groups, first, n_members, n_neurons, k, W,"

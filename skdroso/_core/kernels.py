@@ -1253,50 +1253,46 @@ def frame_vote_pair_available():
     The helper is a POSIX thread of the compiled module (not there on
     Windows, nor where ``backend("numpy")`` is forced); elsewhere two
     threads share a frame through :func:`frame_vote` calls on Python
-    threads, then :func:`frame_vote_rest` and a sum of the blocks.
+    threads, a fixed half each, then :func:`frame_vote_rest` and a sum of
+    the blocks.
     """
     return compiled() and hasattr(_ckernels, "frame_vote_pair")
 
 
-def frame_vote_pair(helper, plan, x, blocks, first, pending):
-    """One frame's vote by two :func:`frame_vote` calls at once, the first on the module's thread.
+def frame_vote_pair(plan, x, blocks):
+    """One frame's vote by :func:`frame_vote`, its members shared with the module's own thread.
 
-    The same as ``frame_vote(helper, x, blocks[:first])`` and
-    ``frame_vote(plan, x, blocks[first:], pending)`` on two threads, then
-    ``frame_vote_rest(pending, r, blocks[first - 1])`` and
-    ``np.add.reduce(blocks, axis=0)`` (the blocks added one after the
-    other, in order): the same bits, with no return to the interpreter
-    between them. The helper's part runs on a POSIX thread of the compiled
-    module, posted to it without the GIL (about 2 us against 16 for
-    ``concurrent.futures``; a wake-up of the caller where it waits is
-    saved too); where that thread is busy with another frame, or has not
-    begun by the time the caller is done with its part, the caller runs it
-    itself. Check :func:`frame_vote_pair_available` first.
+    The same as ``frame_vote(plan, x, blocks)`` then ``np.add.reduce(blocks,
+    axis=0)`` (the blocks added one after the other, in order): the same
+    bits, on two threads, with no return to the interpreter between them.
+    The second thread is a POSIX thread of the compiled module, posted to
+    without the GIL (about 5 us, against 16 for ``concurrent.futures``). It
+    takes members two at a time from the first one up while the caller takes
+    them from the last one down, until the two meet, so that a thread that
+    runs slower (begun late, its core lent to other work for a while, a
+    slower core) scores fewer members and the two end within two members of
+    each other; each then votes its own members' blocks, the caller adding
+    its first members to the block that the helper's last ones began, after
+    them. Where the helper is busy with another frame, or has not begun by
+    the time the caller is done, the caller has scored every member itself.
+    Check :func:`frame_vote_pair_available` first.
 
     Parameters
     ----------
-    helper, plan : tuple
-        :func:`frame_vote_plan` of the first members and of the rest.
+    plan : tuple
+        :func:`frame_vote_plan` of every member (``(0, n_members)``).
     x : ndarray of shape (1, n_features), float32, C-contiguous
     blocks : ndarray of shape (n_blocks, n_classes), float32
-        Scratch for the blocks' sums: the helper's ``first``, then ours.
-    first : int
-        The helper's blocks, at least 1 where ``pending`` is not empty.
-    pending : ndarray of shape (n_pending, n_classes), float32
-        Scratch for our first members' logits, which end the helper's last
-        block.
+        Scratch for the blocks' sums.
 
     Returns
     -------
     vote : ndarray of shape (1, n_classes), float32, or None
         None where an activation overflowed float32 (see :func:`frame_vote`).
     """
-    variant = exp_variant()
     out = np.empty((1, blocks.shape[1]), np.float32)
     finite = _ckernels.frame_vote_pair(
-        (x, *helper, variant, _STREAM, 0, _NO_PENDING, blocks[:first]),
-        (x, *plan, variant, _STREAM, len(pending), pending, blocks[first:]),
-        out,
+        (x, *plan, exp_variant(), _STREAM, 0, _NO_PENDING, blocks), out
     )
     return out if finite else None
 

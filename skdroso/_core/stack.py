@@ -261,6 +261,14 @@ class FlyStack:
         ):
             two = (n_threads > 1 and self.n_members > 1
                    and self._projection.n_connections >= _SPLIT_MIN_CONNECTIONS)
+            if two and frame_vote_pair_available():
+                # the members shared with the compiled module's thread
+                n_blocks, _, (plan, _, _) = self._frame_parts(r, False)
+                x = np.ascontiguousarray(X, dtype=np.float32)
+                vote = frame_vote_pair(plan, x, np.empty((n_blocks, self.n_classes), np.float32))
+                if vote is None:
+                    project(x, self._projection)  # raises: an activation overflowed
+                return vote
             parts = self._frame_parts(r, two)
             if parts is not None:
                 return self._frame_vote(X, r, parts)
@@ -316,20 +324,13 @@ class FlyStack:
 
     def _frame_vote(self, X, r, parts):
         # one frame's vote by compiled frame_vote calls: every member here, or
-        # the first members on a helper thread and the others here (the
-        # compiled module's thread, in one call with the blocks' sum; else a
-        # Python thread)
+        # the first members on a Python thread and the others here
         n_blocks, helper, (plan, first, n_pending) = parts
         blocks = np.empty((n_blocks, self.n_classes), np.float32)
         pending = np.empty((n_pending, self.n_classes), np.float32)
         x = np.ascontiguousarray(X, dtype=np.float32)
         if helper is None:
             done = (frame_vote(plan, x, blocks),)
-        elif frame_vote_pair_available():
-            vote = frame_vote_pair(helper[0], plan, x, blocks, first, pending)
-            if vote is None:
-                project(x, self._projection)  # raises: an activation overflowed
-            return vote
         else:
             done = _shared(frame_vote, (plan, x, blocks[first:], pending),
                            (helper[0], x, blocks[:first]))
@@ -351,16 +352,16 @@ class FlyStack:
         return logits
 
 
-#: One frame on two threads: members that the caller takes beyond half (the
-#: helper the first ``n_members // 2 - _FRAME_LEAD``). With the compiled
-#: module's helper thread (:func:`~skdroso._core.kernels.frame_vote_pair`),
-#: which begins about 4 us after the caller and whose end the caller awaits
-#: spinning, halves are best: on the 2-core AMD EPYC virtual machine, one frame
-#: of the benchmark model through ``predict`` took 0.43 ms with 0, 0.44 with 1,
-#: 0.46 with -1 or 2. (On Python threads, where the helper began about 20 us
-#: late and the caller slept on its result, 1 was best: 0.546 against 0.563
-#: ms with 0.)
-_FRAME_LEAD = 0
+#: One frame on two Python threads (where the compiled module has no helper
+#: thread of its own, :func:`~skdroso._core.kernels.frame_vote_pair_available`):
+#: members that the caller takes beyond half, the helper the first
+#: ``n_members // 2 - _FRAME_LEAD``. The Python helper begins about 20 us after
+#: the caller (a sleeping core's wake-up on the 2-core AMD EPYC virtual
+#: machine, 1.4 members of the benchmark model), and a caller that ends last
+#: finds its result ready instead of sleeping until it comes: 1 was best
+#: there (0.546 ms a frame against 0.563 with 0). The compiled helper shares
+#: the members as they go and needs no such constant.
+_FRAME_LEAD = 1
 
 #: FlyStacks.proba: up to this many rows share their members between two
 #: threads rather than split the rows (3 rows would split 1 and 2).
