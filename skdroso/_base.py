@@ -151,6 +151,15 @@ def check_fitted(estimator):
     call, 14 us after one frame of the 64-member ensemble has swept the
     caches (the frame's vote takes 0.46 ms). Everything else goes through
     ``check_is_fitted`` and gets its errors.
+
+    Parameters
+    ----------
+    estimator : estimator instance
+
+    Raises
+    ------
+    sklearn.exceptions.NotFittedError
+        Where ``check_is_fitted`` raises it.
     """
     if "classes_" in vars(estimator) and not hasattr(type(estimator), "__sklearn_is_fitted__"):
         return

@@ -1255,6 +1255,10 @@ def frame_vote_pair_available():
     threads share a frame through :func:`frame_vote` calls on Python
     threads, a fixed half each, then :func:`frame_vote_rest` and a sum of
     the blocks.
+
+    Returns
+    -------
+    available : bool
     """
     return compiled() and hasattr(_ckernels, "frame_vote_pair")
 
