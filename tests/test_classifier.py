@@ -277,3 +277,31 @@ def test_float32_fast_path_equals_validated_input(route):
     fast = clf.decision_function(query.astype(np.float32))
     np.testing.assert_array_equal(fast, clf.decision_function(query.astype(np.float64)))
     np.testing.assert_array_equal(fast, clf.decision_function(query.tolist()))
+
+
+@pytest.mark.parametrize("cls", [DrosoNetClassifier, VotingDrosoEnsemble])
+def test_check_fitted_answers_as_check_is_fitted(cls):
+    from sklearn.exceptions import NotFittedError
+    from sklearn.utils.validation import check_is_fitted
+
+    from skdroso._base import check_fitted
+
+    model = cls()
+    for check in (check_fitted, check_is_fitted):
+        with pytest.raises(NotFittedError, match="is not fitted yet"):
+            check(model)
+    with pytest.raises(NotFittedError, match="is not fitted yet"):
+        model.predict(np.zeros((1, 4), np.float32))
+    model.classes_ = np.arange(3)  # what fit sets: both pass
+    check_fitted(model)
+    check_is_fitted(model)
+
+    class SaysNotFitted(cls):  # a subclass that decides for itself: it is asked
+        def __sklearn_is_fitted__(self):
+            return False
+
+    odd = SaysNotFitted()
+    odd.classes_ = np.arange(3)
+    for check in (check_fitted, check_is_fitted):
+        with pytest.raises(NotFittedError):
+            check(odd)
