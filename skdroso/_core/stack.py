@@ -253,7 +253,10 @@ class FlyStack:
         One frame takes one compiled call a thread where the kernels allow
         (:func:`~skdroso._core.kernels.frame_vote`): its projection, codes,
         logits, softmax and vote without a return to the interpreter between
-        them, the two threads' members split at a block of the vote, whose
+        them. On two threads the members are shared with the compiled
+        module's own thread as they go
+        (:func:`~skdroso._core.kernels.frame_vote_pair`), or, without it,
+        split at a block of the vote between two Python threads; the
         blocks' sums are then added in order.
         """
         if len(X) == 1 and self._layers is not None and frame_vote_fits(
