@@ -3671,6 +3671,48 @@ static PyObject *py_normalise_vote_members(PyObject *self, PyObject *args)
     return run_vote(args, 1);
 }
 
+/* Bytes of a FrameScratch for members of n_neurons neurons in n_groups
+ * groups, n_classes places in rows of `stride`: the row kernels' parts
+ * (keys, rows, starts, offsets, acc, zeros) and, with `shared`, the
+ * activations, scores and codes too. */
+static Py_ssize_t frame_scratch_bytes(Py_ssize_t n_members, Py_ssize_t n_neurons,
+                                      Py_ssize_t n_groups, Py_ssize_t n_classes,
+                                      Py_ssize_t stride, int shared)
+{
+    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
+    Py_ssize_t words = n_pointers + (n_members + 1) + n_neurons + 1; /* rows, starts, offsets */
+    Py_ssize_t bytes = words * (Py_ssize_t)sizeof(void *) +
+                       n_neurons * (Py_ssize_t)sizeof(uint32_t) + 3 * stride;
+    if (shared) {
+        bytes += (n_groups * LANES + n_members * n_classes) * (Py_ssize_t)sizeof(float) +
+                 n_members * n_neurons;
+    }
+    return bytes;
+}
+
+/* Carve a FrameScratch of frame_scratch_bytes(...) out of `mem`, widest
+ * items first (each part aligned for its type): pointers, floats, keys, the
+ * int16 sums, the zero row, the codes. Uninitialised but for the zero row:
+ * every other part is written before it is read (zeroing all of it, about
+ * 0.2 MB a half of the benchmark model, took longer than a call's checks). */
+static void frame_scratch(void *mem, Py_ssize_t n_members, Py_ssize_t n_neurons,
+                          Py_ssize_t n_groups, Py_ssize_t n_classes, Py_ssize_t stride,
+                          int shared, FrameScratch *s)
+{
+    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
+    s->rows = mem;
+    s->starts = (Py_ssize_t *)(s->rows + n_pointers);
+    s->offsets = s->starts + n_members + 1;
+    float *floats = (float *)(s->offsets + n_neurons + 1);
+    s->F = shared ? floats : NULL;
+    s->scores = shared ? floats + n_groups * LANES : NULL;
+    s->keys = (uint32_t *)(shared ? s->scores + n_members * n_classes : floats);
+    s->acc = (int16_t *)(s->keys + n_neurons);
+    s->zeros = (const int8_t *)(s->acc + stride);
+    s->codes = shared ? (uint8_t *)(s->zeros + stride) : NULL;
+    memset((int8_t *)s->zeros, 0, (size_t)stride);
+}
+
 /* One frame_vote call: its buffers (held between parsing and release), its
  * sizes and its scratch. */
 typedef struct {
@@ -3737,15 +3779,7 @@ static int frame_job_parse(PyObject *args, FrameJob *j)
     if (j->r > n_classes) {
         j->r = n_classes;
     }
-    Py_ssize_t n_pointers = n_members * (n_neurons + STREAM_ROWS) + STREAM_AHEAD;
-    Py_ssize_t words = n_pointers + (n_members + 1) + n_neurons + 1; /* rows, starts, offsets */
-    Py_ssize_t floats = n_groups * LANES + n_members * n_classes;
-    Py_ssize_t bytes = words * (Py_ssize_t)sizeof(void *) + floats * (Py_ssize_t)sizeof(float) +
-                       n_neurons * (Py_ssize_t)sizeof(uint32_t) + n_members * n_neurons +
-                       3 * stride;
-    /* uninitialised but for the zero row: every other part is written before
-     * it is read (zeroing all of it, about 0.2 MB a half of the benchmark
-     * model, took longer than the call's own checks) */
+    Py_ssize_t bytes = frame_scratch_bytes(n_members, n_neurons, n_groups, n_classes, stride, 1);
     call->scratch = NULL;
     if (check_lengths(call) < 0 ||
         (call->scratch = PyMem_RawMalloc(bytes > 0 ? (size_t)bytes : 1)) == NULL) {
@@ -3755,19 +3789,7 @@ static int frame_job_parse(PyObject *args, FrameJob *j)
         finish(call, 0);
         return -1;
     }
-    /* widest items first (each part aligned for its type): pointers, floats,
-     * keys, the int16 sums, the zero row, the codes */
-    FrameScratch *s = &j->s;
-    s->rows = call->scratch;
-    s->starts = (Py_ssize_t *)(s->rows + n_pointers);
-    s->offsets = s->starts + n_members + 1;
-    s->F = (float *)(s->offsets + n_neurons + 1);
-    s->scores = s->F + n_groups * LANES;
-    s->keys = (uint32_t *)(s->scores + n_members * n_classes);
-    s->acc = (int16_t *)(s->keys + n_neurons);
-    s->zeros = (const int8_t *)(s->acc + stride);
-    s->codes = (uint8_t *)(s->zeros + stride);
-    memset((int8_t *)s->zeros, 0, (size_t)stride);
+    frame_scratch(call->scratch, n_members, n_neurons, n_groups, n_classes, stride, 1, &j->s);
     return 0;
 }
 
@@ -4085,24 +4107,16 @@ static PyObject *py_frame_vote_pair(PyObject *self, PyObject *args)
         PyBuffer_Release(&out);
         return NULL;
     }
-    /* the helper's row-kernel scratch (the caller's is the job's) */
-    Py_ssize_t n_pointers = n * (j->n_neurons + STREAM_ROWS) + STREAM_AHEAD;
-    Py_ssize_t bytes = (n_pointers + n + 1 + j->n_neurons + 1) * (Py_ssize_t)sizeof(void *) +
-                       j->n_neurons * (Py_ssize_t)sizeof(uint32_t) + 3 * j->stride;
-    void *mem = PyMem_RawMalloc((size_t)bytes);
+    /* the helper's row-kernel scratch (the caller's, with the shared parts,
+     * is the job's) */
+    void *mem = PyMem_RawMalloc((size_t)frame_scratch_bytes(n, j->n_neurons, j->n_groups,
+                                                            n_classes, j->stride, 0));
     if (mem == NULL) {
         frame_job_release(j);
         PyBuffer_Release(&out);
         return PyErr_NoMemory();
     }
-    FrameScratch *h = &f.scratch[0];
-    h->rows = mem;
-    h->starts = (Py_ssize_t *)(h->rows + n_pointers);
-    h->offsets = h->starts + n + 1;
-    h->keys = (uint32_t *)(h->offsets + j->n_neurons + 1);
-    h->acc = (int16_t *)(h->keys + j->n_neurons);
-    h->zeros = (const int8_t *)(h->acc + j->stride);
-    memset((int8_t *)h->zeros, 0, (size_t)j->stride);
+    frame_scratch(mem, n, j->n_neurons, j->n_groups, n_classes, j->stride, 0, &f.scratch[0]);
     f.scratch[1] = j->s;
     f.range = (uint64_t)n; /* lo 0, hi n */
     f.bad = 0;

@@ -1219,12 +1219,18 @@ def frame_vote(plan, x, blocks, pending=None):
         False where an activation overflowed float32; nothing is voted then
         (:func:`skdroso._core.encoding.project` of the frame raises the error).
     """
-    if pending is None:
-        pending = _NO_PENDING
-    return _ckernels.frame_vote(x, *plan, exp_variant(), _STREAM, len(pending), pending, blocks)
+    return _ckernels.frame_vote(*_frame_args(plan, x, blocks, pending))
 
 
 _NO_PENDING = np.empty((0, 0), np.float32)
+
+
+def _frame_args(plan, x, blocks, pending=None):
+    # the compiled frame_vote's arguments: the frame, the plan, the exp and
+    # row kernel of this machine, the pending members and the blocks
+    if pending is None:
+        pending = _NO_PENDING
+    return (x, *plan, exp_variant(), _STREAM, len(pending), pending, blocks)
 
 
 def frame_vote_rest(pending, r, block):
@@ -1295,9 +1301,7 @@ def frame_vote_pair(plan, x, blocks):
         None where an activation overflowed float32 (see :func:`frame_vote`).
     """
     out = np.empty((1, blocks.shape[1]), np.float32)
-    finite = _ckernels.frame_vote_pair(
-        (x, *plan, exp_variant(), _STREAM, 0, _NO_PENDING, blocks), out
-    )
+    finite = _ckernels.frame_vote_pair(_frame_args(plan, x, blocks), out)
     return out if finite else None
 
 
